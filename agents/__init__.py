@@ -1,0 +1,1 @@
+"""Controllers, RL agents and the evaluation harness for stick-slip suppression."""

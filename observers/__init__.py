@@ -1,0 +1,1 @@
+"""State estimation for Lur'e systems with maximal monotone nonlinearities (SPR observers)."""

@@ -1,0 +1,49 @@
+"""rotor-gym: the two-disc rotor with set-valued Stribeck friction as a Gymnasium env.
+
+``import rotor_gym`` registers ``RotorFriction-v0`` and exposes the model (parameters,
+friction law, Lur'e matrices, exact nonsmooth simulator). It never imports torch, cvxpy
+or stable-baselines3.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from rotor_gym.friction import (
+    StribeckSlope,
+    friction_interval,
+    friction_resolvent,
+    friction_slope,
+    friction_torque,
+    loop_transform,
+    stribeck_min_slope,
+    transformed_friction,
+)
+from rotor_gym.lure import LureMatrices, lure_matrices
+from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "DEFAULT_PARAMS",
+    "LureMatrices",
+    "RotorParams",
+    "StribeckSlope",
+    "friction_interval",
+    "friction_resolvent",
+    "friction_slope",
+    "friction_torque",
+    "loop_transform",
+    "lure_matrices",
+    "stribeck_min_slope",
+    "transformed_friction",
+]
+
+ENV_ID = "RotorFriction-v0"
+
+if ENV_ID not in registry:
+    register(
+        id=ENV_ID,
+        entry_point="rotor_gym.envs.rotor_friction:RotorFrictionEnv",
+        max_episode_steps=None,  # the env truncates itself at its horizon (20 s default)
+    )
