@@ -25,14 +25,14 @@ from scipy.optimize import minimize_scalar
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 
 __all__ = [
-    "friction_torque",
-    "friction_interval",
-    "friction_slope",
     "StribeckSlope",
-    "stribeck_min_slope",
-    "loop_transform",
-    "transformed_friction",
+    "friction_interval",
     "friction_resolvent",
+    "friction_slope",
+    "friction_torque",
+    "loop_transform",
+    "stribeck_min_slope",
+    "transformed_friction",
 ]
 
 

@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["RotorParams", "DEFAULT_PARAMS"]
+__all__ = ["DEFAULT_PARAMS", "RotorParams"]
 
 # Field name -> (lower bound, strict).  ``None`` means any finite value is allowed.
 _CONSTRAINTS: dict[str, tuple[float, bool] | None] = {

@@ -1,0 +1,147 @@
+"""Lur'e systems with a maximal monotone feedback nonlinearity, the class (4) of the paper.
+
+.. math::
+
+    \\dot x \\in A x + B u - G \\rho(H x), \\qquad y = C x,              \\qquad (4)
+
+with ``x`` in R^n, ``u`` in R^m, ``y`` in R^p, ``G`` (n x l) of full column rank, ``H``
+(l x n) and ``rho: R^l -> 2^{R^l}`` maximal monotone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from observers.monotone import MonotoneMap
+
+__all__ = ["LureSystem", "as_matrix"]
+
+
+def as_matrix(
+    value: ArrayLike, name: str, shape: tuple[int | None, int | None]
+) -> NDArray[np.float64]:
+    """Convert ``value`` to a finite 2-D float array of the given shape.
+
+    A 1-D input is taken as a column when the row count is fixed (and not 1) and the column
+    count is free or 1 (``B``, ``G``, ``L``), otherwise as a row (``C``, ``H``).
+    ``None`` in ``shape`` accepts any size along that axis.
+
+    Parameters
+    ----------
+    value : array_like
+        The matrix.
+    name : str
+        Name used in error messages.
+    shape : tuple of (int or None)
+        Required ``(rows, cols)``.
+
+    Returns
+    -------
+    ndarray
+        A read-only ``float64`` copy of shape ``shape``.
+
+    Raises
+    ------
+    ValueError
+        If ``value`` is not numeric, not finite, or has the wrong shape.
+    """
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real matrix, got {value!r}") from None
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        column = shape[0] not in (None, 1) and shape[1] in (None, 1)
+        arr = arr.reshape(-1, 1) if column else arr.reshape(1, -1)
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must be 2-D, got shape {arr.shape}")
+    for axis, want in enumerate(shape):
+        if want is not None and arr.shape[axis] != want:
+            raise ValueError(
+                f"{name} must have shape {tuple('*' if s is None else s for s in shape)}, "
+                f"got {arr.shape}"
+            )
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class LureSystem:
+    """The Lur'e system (4): ``x' in A x + B u - G rho(H x)``, ``y = C x``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        System matrix (``A~ = A - m G H`` after a loop transformation (14)).
+    B : array_like, shape (n, m)
+        Input matrix (a 1-D array is a column).
+    C : array_like, shape (p, n)
+        Output matrix (a 1-D array is a row).
+    G : array_like, shape (n, l)
+        Nonlinearity input matrix, full column rank.
+    H : array_like, shape (l, n)
+        Nonlinearity argument matrix.
+    rho : MonotoneMap
+        Maximal monotone map with ``rho.dim == l``.
+
+    Raises
+    ------
+    ValueError
+        On non-finite entries, inconsistent shapes, a rank-deficient ``G``, or a ``rho``
+        that is not a :class:`~observers.monotone.MonotoneMap` of dimension ``l``.
+    """
+
+    A: NDArray[np.float64]
+    B: NDArray[np.float64]
+    C: NDArray[np.float64]
+    G: NDArray[np.float64]
+    H: NDArray[np.float64]
+    rho: MonotoneMap = field(repr=True)
+
+    def __post_init__(self) -> None:
+        A = as_matrix(self.A, "A", (None, None))
+        n = A.shape[0]
+        if A.shape != (n, n):
+            raise ValueError(f"A must be square, got shape {A.shape}")
+        B = as_matrix(self.B, "B", (n, None))
+        C = as_matrix(self.C, "C", (None, n))
+        G = as_matrix(self.G, "G", (n, None))
+        l = G.shape[1]
+        H = as_matrix(self.H, "H", (l, n))
+        if np.linalg.matrix_rank(G) < l:
+            raise ValueError("G must have full column rank")
+        if not isinstance(self.rho, MonotoneMap):
+            raise ValueError(
+                "rho must implement the MonotoneMap protocol (dim, __call__, interval, "
+                f"resolvent), got {type(self.rho).__name__}"
+            )
+        if self.rho.dim != l:
+            raise ValueError(f"rho.dim = {self.rho.dim} but G has {l} columns")
+        for name, value in (("A", A), ("B", B), ("C", C), ("G", G), ("H", H)):
+            object.__setattr__(self, name, value)
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return int(self.A.shape[0])
+
+    @property
+    def n_inputs(self) -> int:
+        """Input dimension ``m``."""
+        return int(self.B.shape[1])
+
+    @property
+    def n_outputs(self) -> int:
+        """Output dimension ``p``."""
+        return int(self.C.shape[0])
+
+    @property
+    def n_nonlinear(self) -> int:
+        """Dimension ``l`` of the argument of ``rho``."""
+        return int(self.G.shape[1])

@@ -1,0 +1,335 @@
+"""``RotorFriction-v0``: the two-disc rotor with set-valued Stribeck friction."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.rewards import stick_slip_reward
+from rotor_gym.simulation import DEFAULT_MAX_STEP, get_stepper, simulate_reference
+
+__all__ = ["THETA_MAX", "Y_MAX", "RotorFrictionEnv"]
+
+#: Sensor range of the measured twist ``y = x1`` [rad]. Resonant bang-bang inputs at the
+#: 5 V limit reach ``|x1| ~ 21`` rad; readings beyond the range saturate.
+Y_MAX = 50.0
+#: Range of the encoder angles when they are observed [rad] (~16000 turns).
+THETA_MAX = 1.0e5
+_OMEGA_REF_DEFAULT = 3.5  # rad/s: the open loop stick-slips for 1.3 <~ omega <~ 8 rad/s
+
+
+def _check_positive(name: str, value: float, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
+        op = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be finite and {op}, got {value!r}")
+    return v
+
+
+class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
+    """
+    ## Description
+
+    The experimental rotor of Juloski, Mihajlović, Heemels, van de Wouw and Nijmeijer,
+    *Observer Design for an Experimental Rotor System with Discontinuous Friction*: a DC
+    motor drives an upper disc, which is coupled through a low-stiffness string to a lower
+    disc with a brake. The brake's friction (13) is set valued at zero speed and has a
+    Stribeck hump, so a constant voltage produces a **stick-slip limit cycle**: the lower
+    disc alternates between exact rest and slipping. The task is to suppress it and make
+    the lower disc turn steadily at ``omega_ref`` while only the string twist is measured.
+
+    The state is ``x = (x1, x2, x3)``: string twist ``theta_u - theta_l`` [rad], upper-disc
+    speed [rad/s], lower-disc speed [rad/s], with the dynamics (12). The simulation is
+    exact in the sense of nonsmooth mechanics: stick is exact (``x3 == 0.0`` while
+    ``|k_theta x1| <= Tsl``), switching instants are located inside the control period and
+    the smooth phases are integrated with RK4 (``integrator="event"``, max state error
+    ~1e-7 against a tolerance-1e-12 reference over the paper's 20 s run) or by the
+    reference itself (``integrator="accurate"``, scipy DOP853 with event location).
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``: the normalised motor voltage; ``u = u_max * a`` with
+    ``u_max = params.u_max = 5`` V, the hardware limit. Held constant over one control
+    period ``dt`` (zero-order hold). Values outside ``[-1, 1]`` are clipped; NaN/inf or a
+    wrong shape raise ``ValueError`` and leave the environment unchanged.
+
+    ## Observation Space
+
+    ``Box(-50, 50, (1,), float64)``: the measured output ``y = x1`` [rad] (the only signal
+    the hardware's observer uses), optionally with Gaussian noise and encoder quantization,
+    saturated at the sensor range. With ``observe_encoders=True`` the observation is
+    ``Box((3,), float64)``: ``(y, theta_u, theta_l)``, the two encoder angles [rad] beside
+    ``y`` (``theta_l = 0`` at reset; range +-1e5 rad). The true state is never part of the observation; it is
+    in ``info["state"]`` for evaluation.
+
+    ## Rewards
+
+    ``r = exp(-0.5 ((x3 - omega_ref) / reward_width)^2) - effort_weight * a^2`` evaluated
+    at the end of the step, bounded in ``[-effort_weight, 1]``: 1 when the lower disc turns
+    at the set-point, about 0 while it sticks.
+
+    ## Starting State
+
+    With ``options={"state": [x1, x2, x3]}`` the given true state exactly. Otherwise the
+    rotor starts at rest with a random pre-twist: ``x1 ~ U(-1, 1)`` rad,
+    ``x2 ~ U(-0.5, 0.5)`` rad/s, ``x3 = 0`` (stuck, as ``|k_theta x1| < Tsl``), drawn from
+    the env's seeded ``np_random``. The paper's experiment is ``state = [0, 0, 0]`` with
+    ``a = 0.4`` (u = 2 V).
+
+    ## Episode End
+
+    No termination (the rotor has no failure state). Truncation after ``horizon`` seconds
+    (default 20 s, i.e. 2000 steps at the default ``dt``).
+
+    ## Arguments
+
+    ```python
+    gym.make("RotorFriction-v0", params=RotorParams(), dt=0.01, omega_ref=3.5,
+             horizon=20.0, noise_std=0.0, quantization=0.0, reward_width=1.0,
+             effort_weight=0.01, integrator="event", max_step=0.01,
+             observe_encoders=False, render_mode=None)
+    ```
+
+    * ``params``: :class:`rotor_gym.RotorParams` (Table I by default).
+    * ``dt``: control period [s]; the physics stays accurate for any ``dt`` (sub-steps of at
+      most ``max_step``).
+    * ``omega_ref``: desired lower-disc speed [rad/s], default 3.5 (the equilibrium speed
+      for u = 2 V, in the stick-slip range).
+    * ``horizon``: episode length [s].
+    * ``noise_std``: standard deviation of additive Gaussian noise on ``y`` [rad] (0: off).
+    * ``quantization``: encoder resolution [rad], e.g. ``2*pi/2000`` (0: off). Like real
+      incremental encoders, each disc angle is floored to whole increments and
+      ``y = theta_u_q - theta_l_q``.
+    * ``observe_encoders``: also observe both (quantized) encoder angles.
+    * ``reward_width``, ``effort_weight``: reward shape, see Rewards.
+    * ``integrator``: ``"event"`` (fast, exact event-driven RK4) or ``"accurate"``
+      (reference DOP853 with event location, slow, for validation).
+    * ``render_mode``: ``"rgb_array"`` or ``"human"`` (needs a display; pygame).
+
+    ``info`` after ``reset`` and every ``step``: ``"state"`` (true state, float64, (3,)),
+    ``"stuck"`` (``x3 == 0``), ``"u"`` (applied voltage), ``"time"`` [s]. The exact disc
+    angles are ``env.unwrapped.angles``.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        params: RotorParams | None = None,
+        dt: float = 0.01,
+        omega_ref: float = _OMEGA_REF_DEFAULT,
+        horizon: float = 20.0,
+        noise_std: float = 0.0,
+        quantization: float = 0.0,
+        reward_width: float = 1.0,
+        effort_weight: float = 0.01,
+        integrator: str = "event",
+        max_step: float = DEFAULT_MAX_STEP,
+        observe_encoders: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        if params is None:
+            params = DEFAULT_PARAMS
+        if not isinstance(params, RotorParams):
+            raise ValueError(f"params must be a RotorParams, got {type(params).__name__}")
+        self.params = params
+        self.dt = _check_positive("dt", dt)
+        try:
+            self.omega_ref = float(omega_ref)
+        except (TypeError, ValueError):
+            raise ValueError(f"omega_ref must be a real number, got {omega_ref!r}") from None
+        if not math.isfinite(self.omega_ref):
+            raise ValueError(f"omega_ref must be finite, got {omega_ref!r}")
+        self.horizon = _check_positive("horizon", horizon)
+        self.noise_std = _check_positive("noise_std", noise_std, allow_zero=True)
+        self.quantization = _check_positive("quantization", quantization, allow_zero=True)
+        self.reward_width = _check_positive("reward_width", reward_width)
+        self.effort_weight = _check_positive("effort_weight", effort_weight, allow_zero=True)
+        if integrator not in ("event", "accurate"):
+            raise ValueError(f"integrator must be 'event' or 'accurate', got {integrator!r}")
+        self.integrator = integrator
+        self.max_step = _check_positive("max_step", max_step)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.u_max = params.u_max
+        self.max_steps = max(1, round(self.horizon / self.dt))
+
+        self.observe_encoders = bool(observe_encoders)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        if self.observe_encoders:
+            high = np.array((Y_MAX, THETA_MAX, THETA_MAX))
+            self.observation_space = spaces.Box(-high, high, shape=(3,), dtype=np.float64)
+        else:
+            self.observation_space = spaces.Box(-Y_MAX, Y_MAX, shape=(1,), dtype=np.float64)
+
+        self._stepper = get_stepper(params, self.max_step)
+        self._x1 = self._x2 = self._x3 = 0.0
+        self._theta_l = 0.0
+        self._u = 0.0
+        self._steps = 0
+        self._renderer: Any = None
+        # recent (t, x2, x3, u) for the rendered speed traces; only filled when rendering
+        self._trace: deque[tuple[float, float, float, float]] = deque(maxlen=400)
+
+    # ----------------------------------------------------------------- accessors
+    @property
+    def state(self) -> NDArray[np.float64]:
+        """Copy of the true state ``(x1, x2, x3)``."""
+        return np.array((self._x1, self._x2, self._x3))
+
+    @property
+    def angles(self) -> tuple[float, float]:
+        """Disc angles ``(theta_u, theta_l)`` [rad], ``theta_l(0) = 0`` at reset."""
+        return self._x1 + self._theta_l, self._theta_l
+
+    @property
+    def time(self) -> float:
+        return self._steps * self.dt
+
+    # ----------------------------------------------------------------- gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        super().reset(seed=seed)
+        if options is not None and options.get("state") is not None:
+            x = np.asarray(options["state"], dtype=np.float64)
+            if x.shape != (3,) or not np.all(np.isfinite(x)):
+                raise ValueError(
+                    f"options['state'] must be a finite [x1, x2, x3], got {options['state']!r}"
+                )
+        else:
+            rng = self.np_random
+            x = np.array((rng.uniform(-1.0, 1.0), rng.uniform(-0.5, 0.5), 0.0))
+        self._x1, self._x2, self._x3 = float(x[0]), float(x[1]), float(x[2])
+        self._theta_l = 0.0
+        self._u = 0.0
+        self._steps = 0
+        self._trace.clear()
+        if self.render_mode is not None:
+            self._trace.append((0.0, self._x2, self._x3, 0.0))
+        if self.render_mode == "human":
+            self.render()
+        return self._observe(), self._info()
+
+    def step(
+        self, action: NDArray[np.float32]
+    ) -> tuple[NDArray[np.float64], SupportsFloat, bool, bool, dict[str, Any]]:
+        a = self._action_value(action)
+        u = self.u_max * a
+        if self.integrator == "event":
+            self._x1, self._x2, self._x3, dth = self._stepper.step(
+                self._x1, self._x2, self._x3, u, self.dt
+            )
+            self._theta_l += dth
+        else:
+            x = simulate_reference(self.state, (u,), self.dt, self.params)[-1]
+            self._theta_l += 0.5 * self.dt * (self._x3 + float(x[2]))  # angle: trapezoid
+            self._x1, self._x2, self._x3 = float(x[0]), float(x[1]), float(x[2])
+        self._u = u
+        self._steps += 1
+        reward = stick_slip_reward(
+            self._x3, self.omega_ref, a, self.reward_width, self.effort_weight
+        )
+        truncated = self._steps >= self.max_steps
+        if self.render_mode is not None:
+            self._trace.append((self._steps * self.dt, self._x2, self._x3, u))
+            if self.render_mode == "human":
+                self.render()
+        return self._observe(), reward, False, truncated, self._info()
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                'Set render_mode="rgb_array" or "human" at construction.'
+            )
+            return None
+        if self._renderer is None:
+            from rotor_gym.render import RotorRenderer
+
+            self._renderer = RotorRenderer(self.render_mode, fps=self.metadata["render_fps"])
+        theta_u, theta_l = self.angles
+        return self._renderer.draw(
+            theta_u=theta_u,
+            theta_l=theta_l,
+            state=(self._x1, self._x2, self._x3),
+            u=self._u,
+            u_max=self.u_max,
+            omega_ref=self.omega_ref,
+            t=self.time,
+            history=self._trace,
+        )
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ----------------------------------------------------------------- helpers
+    def _action_value(self, action: Any) -> float:
+        """Validated, clipped scalar action; raises before any state changes."""
+        if type(action) is np.ndarray and action.shape == (1,):
+            a = float(action[0])
+        else:
+            arr = np.asarray(action, dtype=np.float64)
+            if arr.shape not in ((1,), ()):
+                raise ValueError(
+                    f"action must have shape (1,) (the normalised voltage), got {arr.shape}"
+                )
+            a = float(arr.reshape(-1)[0])
+        if not math.isfinite(a):
+            raise ValueError(f"action must be finite, got {action!r}")
+        return 1.0 if a > 1.0 else (-1.0 if a < -1.0 else a)
+
+    def _observe(self) -> NDArray[np.float64]:
+        q = self.quantization
+        if q > 0.0 or self.observe_encoders:
+            # incremental encoders count whole increments of each disc angle
+            th_u, th_l = self._x1 + self._theta_l, self._theta_l
+            if q > 0.0:
+                th_u = q * math.floor(th_u / q)
+                th_l = q * math.floor(th_l / q)
+            y = th_u - th_l
+        else:
+            y = self._x1
+        if self.noise_std > 0.0:
+            y += self.noise_std * float(self.np_random.standard_normal())
+        if y > Y_MAX:
+            y = Y_MAX
+        elif y < -Y_MAX:
+            y = -Y_MAX
+        if self.observe_encoders:
+            return np.array(
+                (y, min(max(th_u, -THETA_MAX), THETA_MAX), min(max(th_l, -THETA_MAX), THETA_MAX))
+            )
+        return np.array((y,))
+
+    def _info(self) -> dict[str, Any]:
+        return {
+            "state": np.array((self._x1, self._x2, self._x3)),
+            "stuck": self._x3 == 0.0,
+            "u": self._u,
+            "time": self._steps * self.dt,
+        }
+
+    def __getstate__(self) -> dict[str, Any]:
+        d = self.__dict__.copy()
+        d["_renderer"] = None  # pygame surfaces do not pickle
+        return d

@@ -1,0 +1,493 @@
+"""Exact simulation of the rotor (12) with the set-valued friction law (13).
+
+The vector field is smooth inside each of three modes, so the simulator is event driven:
+
+* **stick** (``x3 == 0`` and ``|k_theta x1| <= Tsl``): the lower disc is at rest, ``x3`` is
+  exactly ``0.0`` and ``(x1, x2)`` follow a *linear* ODE with constant input, which is
+  solved in closed form (modal solution of the 2x2 system). The stick ends when
+  ``|k_theta x1|`` reaches ``Tsl``; that instant is located by Newton's method on the
+  closed-form ``x1(t)`` (to round-off).
+* **slip** ``s = +1`` / ``s = -1`` (``sign(x3) = s``, or ``x3 == 0`` with the string torque
+  beyond the static level): the smooth ODE with ``Tfl(x3) = (...) s + bl x3`` is integrated
+  with the classical 4th-order Runge-Kutta method. When ``x3`` crosses zero the crossing
+  time is located by Newton's method on the RK4 solution as a function of the step length,
+  ``x3`` is set to exactly ``0.0`` and the next mode is decided by the stick condition.
+
+Each control period ``dt`` (input held constant) is split into sub-steps of at most
+``max_step`` so the accuracy does not depend on ``dt``. With the defaults the state error
+against a tolerance-1e-12 event-driven reference stays below 1e-6 (see
+``scripts/bench_accuracy.py``). :func:`simulate_reference` is that reference integrator
+(scipy ``solve_ivp`` DOP853 with event location), shipped as the ``"accurate"`` mode.
+
+Nothing here is smoothed: ``sign(x3)`` is never evaluated at ``x3 == 0``.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+from collections.abc import Callable
+from functools import lru_cache
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import solve_ivp
+
+from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+
+__all__ = [
+    "DEFAULT_MAX_STEP",
+    "Method",
+    "RotorStepper",
+    "get_stepper",
+    "is_stuck",
+    "simulate",
+    "simulate_reference",
+    "transition",
+]
+
+Method = Literal["event", "accurate"]
+
+#: Largest internal step of the RK4 slip integration [s].
+DEFAULT_MAX_STEP = 0.01
+_MAX_EVENTS = 64  # per control period; far above anything physical
+
+
+def is_stuck(state: ArrayLike, params: RotorParams = DEFAULT_PARAMS) -> bool:
+    """Whether ``state`` is in the stick mode: ``x3 == 0`` and ``|k_theta x1| <= Tsl``."""
+    x = np.asarray(state, dtype=np.float64)
+    return bool(x[2] == 0.0 and abs(params.k_theta * x[0]) <= params.Tsl)
+
+
+class RotorStepper:
+    """Precomputed coefficients and the exact event-driven stepper for one ``RotorParams``.
+
+    Scalar, allocation-free code (plain floats) because it sits in ``env.step``.
+    Use :func:`get_stepper` to share one instance per parameter set.
+    """
+
+    def __init__(self, params: RotorParams = DEFAULT_PARAMS, max_step: float = DEFAULT_MAX_STEP):
+        if not (math.isfinite(max_step) and max_step > 0.0):
+            raise ValueError(f"max_step must be finite and > 0, got {max_step!r}")
+        p = params
+        self.params = p
+        self.max_step = float(max_step)
+        self.a21 = -p.k_theta / p.Ju
+        self.a22 = -p.bup / p.Ju
+        self.b2 = p.km / p.Ju
+        self.a31 = p.k_theta / p.Jl
+        self.inv_jl = 1.0 / p.Jl
+        self.k_theta = p.k_theta
+        self.tsl = p.Tsl
+        self.t1 = p.T1
+        self.t2 = p.T2
+        self.c1 = 0.5 * p.w1
+        self.c2 = 0.5 * p.w2
+        self.bl = p.bl
+        # Stick subsystem z = (x1, x2): z' = [[0, 1], [a21, a22]] z + [0, b2] u.
+        # Eigenvalues of s^2 - a22 s - a21 = 0 (a21 < 0, so never zero).
+        disc = cmath.sqrt(self.a22 * self.a22 + 4.0 * self.a21)
+        self.lam1 = 0.5 * (self.a22 + disc)
+        self.lam2 = 0.5 * (self.a22 - disc)
+        self.repeated = abs(self.lam1 - self.lam2) <= 1e-9 * max(1.0, abs(self.lam1))
+
+    # ------------------------------------------------------------------ stick phase
+    def _stick_modal(self, x1: float, x2: float, u: float) -> tuple[float, complex, complex]:
+        """Coefficients of ``x1(t) = x1eq + c1 e^{lam1 t} + c2 e^{lam2 t}`` (or the repeated
+        root form ``x1eq + (c1 + c2 t) e^{lam t}``)."""
+        x1eq = -self.b2 * u / self.a21  # = km u / k_theta
+        d1 = x1 - x1eq
+        if self.repeated:
+            lam = self.lam1
+            return x1eq, complex(d1), x2 - lam * d1
+        # c1 + c2 = d1, lam1 c1 + lam2 c2 = x2
+        c1 = (x2 - self.lam2 * d1) / (self.lam1 - self.lam2)
+        return x1eq, c1, d1 - c1
+
+    def _stick_eval(
+        self, modal: tuple[float, complex, complex], t: float
+    ) -> tuple[float, float, float]:
+        """``(x1(t), x2(t), x2'(t))`` of the stick solution."""
+        x1eq, c1, c2 = modal
+        if self.repeated:
+            lam = self.lam1
+            e = cmath.exp(lam * t)
+            x1 = x1eq + ((c1 + c2 * t) * e).real
+            x2 = ((lam * (c1 + c2 * t) + c2) * e).real
+            dx2 = ((lam * lam * (c1 + c2 * t) + 2.0 * lam * c2) * e).real
+            return x1, x2, dx2
+        e1 = cmath.exp(self.lam1 * t)
+        e2 = cmath.exp(self.lam2 * t)
+        l1, l2 = self.lam1, self.lam2
+        return (
+            x1eq + (c1 * e1 + c2 * e2).real,
+            (l1 * c1 * e1 + l2 * c2 * e2).real,
+            (l1 * l1 * c1 * e1 + l2 * l2 * c2 * e2).real,
+        )
+
+    def _newton_time(
+        self,
+        fun: Callable[[float], tuple[float, float]],
+        lo: float,
+        hi: float,
+        t0: float,
+    ) -> float:
+        """Root of ``fun`` (returns value, derivative) in ``[lo, hi]`` where it changes sign
+        from ``<= 0`` at ``lo`` to ``> 0`` at ``hi``: safeguarded Newton to round-off."""
+        t = min(max(t0, lo), hi)
+        for _ in range(60):
+            g, dg = fun(t)
+            if g > 0.0:
+                hi = t
+            else:
+                lo = t
+            if hi - lo <= 1e-15 * max(1.0, hi):
+                break
+            tn = t - g / dg if dg != 0.0 else 0.5 * (lo + hi)
+            if not (lo < tn < hi):
+                tn = 0.5 * (lo + hi)
+            if abs(tn - t) <= 2e-16 * max(1.0, t):
+                t = tn
+                break
+            t = tn
+        return hi if fun(lo)[0] <= 0.0 and t < lo else t
+
+    def _stick(self, x1: float, x2: float, u: float, h: float) -> tuple[float, float, float]:
+        """Advance in stick for at most ``h``. Returns ``(x1, x2, tau)``; ``tau < h`` means
+        the static level was reached at ``tau`` (breakaway)."""
+        k, tsl = self.k_theta, self.tsl
+        modal = self._stick_modal(x1, x2, u)
+        e1, e2, _ = self._stick_eval(modal, h)
+        # sign of the side on which the threshold is crossed (if any)
+        side = 0.0
+        if abs(k * e1) > tsl:
+            side = 1.0 if e1 > 0.0 else -1.0
+        elif x2 * e2 < 0.0:
+            # x1 has an extremum inside: check it (threshold touched and left again?)
+            def dfun(t: float) -> tuple[float, float]:
+                _, v, a = self._stick_eval(modal, t)
+                return (v if x2 < 0.0 else -v), (a if x2 < 0.0 else -a)
+
+            te = self._newton_time(dfun, 0.0, h, 0.5 * h)
+            xe, _, _ = self._stick_eval(modal, te)
+            if abs(k * xe) > tsl:
+                side = 1.0 if xe > 0.0 else -1.0
+                h = te
+        if side == 0.0:
+            return e1, e2, h
+
+        def gfun(t: float) -> tuple[float, float]:
+            a, v, _ = self._stick_eval(modal, t)
+            return side * k * a - tsl, side * k * v
+
+        # linear interpolation of the threshold crossing as the Newton start
+        g0 = side * k * x1 - tsl
+        gh = side * k * self._stick_eval(modal, h)[0] - tsl
+        t0 = h * (-g0) / (gh - g0) if gh != g0 else 0.0
+        tau = self._newton_time(gfun, 0.0, h, t0)
+        a, v, _ = self._stick_eval(modal, tau)
+        return a, v, tau
+
+    # ------------------------------------------------------------------- slip phase
+    def _rk4(
+        self, x1: float, x2: float, x3: float, u: float, s: float, h: float
+    ) -> tuple[float, float, float, float, float]:
+        """One RK4 step in slip direction ``s``. Returns the new state, ``dx3/dt`` there
+        (from the last stage, used as the Newton derivative for event location) and the
+        increment of the lower-disc angle ``theta_l`` (its derivative is ``x3``)."""
+        a21, a22, bu, a31, ij = self.a21, self.a22, self.b2 * u, self.a31, self.inv_jl
+        tsl, t1, t2, c1, c2, bl = self.tsl, self.t1, self.t2, self.c1, self.c2, self.bl
+        th = math.tanh
+        # (12) with Tfl from (13) on the branch sign(x3) = s
+        k1a = x2 - x3
+        k1b = a21 * x1 + a22 * x2 + bu
+        v = s * x3
+        k1c = a31 * x1 - ij * ((tsl + t1 * th(c1 * v) + t2 * th(c2 * v)) * s + bl * x3)
+        hh = 0.5 * h
+        y1, y2, y3 = x1 + hh * k1a, x2 + hh * k1b, x3 + hh * k1c
+        k2a = y2 - y3
+        k2b = a21 * y1 + a22 * y2 + bu
+        v = s * y3
+        k2c = a31 * y1 - ij * ((tsl + t1 * th(c1 * v) + t2 * th(c2 * v)) * s + bl * y3)
+        y1, y2, y3 = x1 + hh * k2a, x2 + hh * k2b, x3 + hh * k2c
+        k3a = y2 - y3
+        k3b = a21 * y1 + a22 * y2 + bu
+        v = s * y3
+        k3c = a31 * y1 - ij * ((tsl + t1 * th(c1 * v) + t2 * th(c2 * v)) * s + bl * y3)
+        y1, y2, y3 = x1 + h * k3a, x2 + h * k3b, x3 + h * k3c
+        k4a = y2 - y3
+        k4b = a21 * y1 + a22 * y2 + bu
+        v = s * y3
+        k4c = a31 * y1 - ij * ((tsl + t1 * th(c1 * v) + t2 * th(c2 * v)) * s + bl * y3)
+        h6 = h / 6.0
+        return (
+            x1 + h6 * (k1a + 2.0 * (k2a + k3a) + k4a),
+            x2 + h6 * (k1b + 2.0 * (k2b + k3b) + k4b),
+            x3 + h6 * (k1c + 2.0 * (k2c + k3c) + k4c),
+            k4c,
+            h6 * (x3 + 2.0 * (x3 + hh * k1c) + 2.0 * (x3 + hh * k2c) + y3),
+        )
+
+    def _slip(
+        self, x1: float, x2: float, x3: float, u: float, s: float, h: float
+    ) -> tuple[float, float, float, float, float]:
+        """Advance in slip direction ``s`` for at most ``h``. Returns
+        ``(x1, x2, x3, dtheta_l, tau)``; ``tau < h`` means ``x3`` reached zero at ``tau``
+        (then ``x3 == 0.0`` exactly)."""
+        n1, n2, n3, _, dth = self._rk4(x1, x2, x3, u, s, h)
+        if s * n3 > 0.0:
+            return n1, n2, n3, dth, h
+        if x3 == 0.0:
+            # Leaving zero speed, x3 grows like |k_theta x2| t^2/(2 Jl): a non-positive end
+            # value is round-off over a vanishing interval, or grazing of the static level.
+            # Either way the disc is (still) at rest at the end of the interval.
+            return n1, n2, 0.0, dth, h
+
+        # x3 reaches 0 inside (0, h]: Newton on tau -> x3(RK4 step of length tau)
+        def gfun(t: float) -> tuple[float, float]:
+            _, _, z, dz, _ = self._rk4(x1, x2, x3, u, s, t)
+            return -s * z, -s * dz
+
+        t0 = h * x3 / (x3 - n3)  # linear interpolation of x3 between the ends
+        tau = self._newton_time(gfun, 0.0, h, t0)
+        n1, n2, _, _, dth = self._rk4(x1, x2, x3, u, s, tau)
+        return n1, n2, 0.0, dth, tau
+
+    # ---------------------------------------------------------------------- public
+    def mode(self, x1: float, x3: float) -> float:
+        """Mode of a state: ``0.0`` stick, ``+1.0``/``-1.0`` slip direction."""
+        if x3 > 0.0:
+            return 1.0
+        if x3 < 0.0:
+            return -1.0
+        if abs(self.k_theta * x1) <= self.tsl:
+            return 0.0
+        return 1.0 if x1 > 0.0 else -1.0  # breakaway: string torque beyond the static level
+
+    def step(
+        self, x1: float, x2: float, x3: float, u: float, dt: float
+    ) -> tuple[float, float, float, float]:
+        """Advance the exact solution by ``dt`` with the input ``u`` [V] held constant.
+
+        Returns ``(x1, x2, x3, dtheta_l)``: the new state and the change of the lower-disc
+        angle over the period (integrated with the same RK4 stages; 0 while stuck).
+
+        The mode is read off the state at the start; inside the period each switch is an
+        explicit transition (stick -> slip at breakaway, slip -> stick or reversal when
+        ``x3`` reaches zero), so round-off at a switching instant cannot re-trigger it.
+        """
+        n_sub = max(1, math.ceil(dt / self.max_step - 1e-9))
+        h_sub = dt / n_sub
+        mode = self.mode(x1, x3)
+        dtheta = 0.0
+        for _ in range(n_sub):
+            rem = h_sub
+            for _event in range(_MAX_EVENTS):
+                if mode == 0.0:
+                    x1, x2, tau = self._stick(x1, x2, u, rem)
+                    if tau < rem:
+                        mode = 1.0 if x1 > 0.0 else -1.0  # breakaway (13): |k x1| = Tsl
+                else:
+                    x1, x2, x3, dth, tau = self._slip(x1, x2, x3, u, mode, rem)
+                    dtheta += dth
+                    if tau < rem:
+                        # x3 reached zero (exactly 0.0): stick, or reverse through zero
+                        if abs(self.k_theta * x1) <= self.tsl:
+                            mode = 0.0
+                        else:
+                            mode = 1.0 if x1 > 0.0 else -1.0
+                if tau >= rem or rem - tau <= 1e-15:
+                    break
+                rem -= tau
+            else:  # pragma: no cover - Zeno guard
+                raise RuntimeError(f"more than {_MAX_EVENTS} stick/slip switches in one step")
+        return x1, x2, x3, dtheta
+
+
+@lru_cache(maxsize=64)
+def get_stepper(
+    params: RotorParams = DEFAULT_PARAMS, max_step: float = DEFAULT_MAX_STEP
+) -> RotorStepper:
+    """Shared :class:`RotorStepper` per (frozen, hashable) parameter set."""
+    return RotorStepper(params, max_step)
+
+
+def transition(
+    state: ArrayLike,
+    u: float,
+    dt: float,
+    params: RotorParams = DEFAULT_PARAMS,
+    max_step: float = DEFAULT_MAX_STEP,
+) -> NDArray[np.float64]:
+    """Pure transition function: the exact state after ``dt`` with input ``u`` [V] held."""
+    x = np.asarray(state, dtype=np.float64).reshape(3)
+    st = get_stepper(params, max_step)
+    return np.array(st.step(float(x[0]), float(x[1]), float(x[2]), float(u), float(dt))[:3])
+
+
+# --------------------------------------------------------------------------- reference
+def _reference_interval(
+    x: NDArray[np.float64],
+    u: float,
+    t0: float,
+    t1: float,
+    p: RotorParams,
+    rtol: float,
+    atol: float,
+) -> NDArray[np.float64]:
+    """Event-driven high-accuracy integration over ``[t0, t1]`` with constant ``u``.
+
+    The mode is read off the state once, at ``t0``; inside the interval every switch is
+    an explicit transition, so round-off at a switching instant cannot re-trigger it.
+    """
+    x = x.astype(np.float64).copy()
+    t = t0
+    kt, tsl = p.k_theta, p.Tsl
+    if x[2] == 0.0 and abs(kt * x[0]) <= tsl:
+        mode = 0.0
+    elif x[2] != 0.0:
+        mode = math.copysign(1.0, x[2])
+    else:
+        mode = math.copysign(1.0, x[0])
+    lead_in = x[2] == 0.0 and mode != 0.0
+
+    def stick_rhs(_t: float, z: NDArray[np.float64]) -> list[float]:
+        return [z[1], (p.km * u - kt * z[0] - p.bup * z[1]) / p.Ju]
+
+    def stick_event(_t: float, z: NDArray[np.float64]) -> float:
+        return abs(kt * z[0]) - tsl
+
+    stick_event.terminal = True  # type: ignore[attr-defined]
+    stick_event.direction = 1.0  # type: ignore[attr-defined]
+
+    for _ in range(10_000):
+        if t >= t1:
+            break
+        if mode == 0.0:
+            sol = solve_ivp(
+                stick_rhs,
+                (t, t1),
+                x[:2],
+                method="DOP853",
+                rtol=rtol,
+                atol=atol,
+                events=stick_event,
+            )
+            if sol.status == 1 and sol.t_events[0].size:
+                t = float(sol.t_events[0][0])
+                x[:2] = sol.y_events[0][0]
+                mode = math.copysign(1.0, x[0])  # breakaway
+                lead_in = True
+            else:
+                x[:2] = sol.y[:, -1]
+                t = t1
+            continue
+
+        s = mode
+
+        def slip_rhs(_t: float, z: NDArray[np.float64], s: float = s) -> list[float]:
+            v = s * z[2]
+            tf = (p.Tsl + p.T1 * math.tanh(0.5 * p.w1 * v) + p.T2 * math.tanh(0.5 * p.w2 * v)) * s
+            return [
+                z[1] - z[2],
+                (p.km * u - kt * z[0] - p.bup * z[1]) / p.Ju,
+                (kt * z[0] - tf - p.bl * z[2]) / p.Jl,
+            ]
+
+        if lead_in:
+            # Leaving x3 = 0: x3 grows like |k_theta x2| t^2 / (2 Jl), it cannot return to
+            # zero within 1e-6 s; integrate that lead-in without events so that the
+            # round-off of x3'(0) ~ 0 cannot trigger a spurious stop at the start.
+            t_in = min(t + 1e-6, t1)
+            sol = solve_ivp(slip_rhs, (t, t_in), x, method="DOP853", rtol=rtol, atol=atol)
+            x = np.array(sol.y[:, -1], dtype=np.float64)
+            t = t_in
+            lead_in = False
+            if s * x[2] <= 0.0:  # grazing: the static level was touched, not exceeded
+                x[2] = 0.0
+                mode = 0.0
+            continue
+
+        def slip_event(_t: float, z: NDArray[np.float64]) -> float:
+            return z[2]
+
+        slip_event.terminal = True  # type: ignore[attr-defined]
+        slip_event.direction = -s  # type: ignore[attr-defined]
+        sol = solve_ivp(
+            slip_rhs, (t, t1), x, method="DOP853", rtol=rtol, atol=atol, events=slip_event
+        )
+        if sol.status == 1 and sol.t_events[0].size:
+            t = float(sol.t_events[0][0])
+            x = np.array(sol.y_events[0][0], dtype=np.float64)
+            x[2] = 0.0
+            if abs(kt * x[0]) <= tsl:
+                mode = 0.0  # stick
+            else:
+                mode = math.copysign(1.0, x[0])  # reversal through zero speed
+                lead_in = True
+        else:
+            x = np.array(sol.y[:, -1], dtype=np.float64)
+            t = t1
+    return x
+
+
+def simulate_reference(
+    x0: ArrayLike,
+    u: ArrayLike,
+    dt: float,
+    params: RotorParams = DEFAULT_PARAMS,
+    rtol: float = 1e-12,
+    atol: float = 1e-13,
+) -> NDArray[np.float64]:
+    """High-accuracy event-driven reference: ``solve_ivp`` (DOP853) per mode with terminal
+    events for stick -> slip (``|k_theta x1| = Tsl``) and slip -> stop (``x3 = 0``).
+
+    ``u`` holds one input per control period (zero-order hold). Returns the states at the
+    control instants, shape ``(len(u) + 1, 3)``. Slow (milliseconds per period); for
+    validation, and the env's ``integrator="accurate"`` mode.
+    """
+    x = np.asarray(x0, dtype=np.float64).reshape(3)
+    uu = np.asarray(u, dtype=np.float64).reshape(-1)
+    out = np.empty((uu.size + 1, 3))
+    out[0] = x
+    for i, ui in enumerate(uu):
+        x = _reference_interval(x, float(ui), i * dt, (i + 1) * dt, params, rtol, atol)
+        out[i + 1] = x
+    return out
+
+
+def simulate(
+    x0: ArrayLike,
+    u: ArrayLike,
+    dt: float,
+    params: RotorParams = DEFAULT_PARAMS,
+    method: Method = "event",
+    max_step: float = DEFAULT_MAX_STEP,
+) -> NDArray[np.float64]:
+    """Simulate from ``x0`` with inputs ``u[k]`` [V] held over ``[k dt, (k+1) dt)``.
+
+    Returns the states at the control instants, shape ``(len(u) + 1, 3)``.
+    ``method="event"`` is the fast exact event-driven stepper, ``"accurate"`` the
+    :func:`simulate_reference` integrator.
+    """
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+    x = np.asarray(x0, dtype=np.float64)
+    if x.shape != (3,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"x0 must be a finite array of shape (3,), got {x!r}")
+    uu = np.asarray(u, dtype=np.float64).reshape(-1)
+    if not np.all(np.isfinite(uu)):
+        raise ValueError("inputs u must be finite")
+    if method == "accurate":
+        return simulate_reference(x, uu, dt, params)
+    if method != "event":
+        raise ValueError(f"unknown method {method!r}; use 'event' or 'accurate'")
+    st = get_stepper(params, max_step)
+    out = np.empty((uu.size + 1, 3))
+    out[0] = x
+    a, b, c = float(x[0]), float(x[1]), float(x[2])
+    for i, ui in enumerate(uu):
+        a, b, c, _ = st.step(a, b, c, float(ui), dt)
+        out[i + 1] = (a, b, c)
+    return out
