@@ -69,8 +69,8 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     the hardware's observer uses), optionally with Gaussian noise and encoder quantization,
     saturated at the sensor range. With ``observe_encoders=True`` the observation is
     ``Box((3,), float64)``: ``(y, theta_u, theta_l)``, the two encoder angles [rad] beside
-    ``y`` (``theta_l = 0`` at reset; range +-1e5 rad). The true state is never part of the observation; it is
-    in ``info["state"]`` for evaluation.
+    ``y`` (``theta_l = 0`` at reset; range +-1e5 rad). The true state is never part of the
+    observation; it is in ``info["state"]`` for evaluation.
 
     ## Rewards
 
@@ -125,7 +125,7 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
     def __init__(
         self,

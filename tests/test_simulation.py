@@ -1,0 +1,130 @@
+"""The exact event-driven simulator against the independent reference (tests/reference.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from reference import reference_run
+
+from rotor_gym import RotorParams
+from rotor_gym.simulation import get_stepper, simulate, simulate_reference, transition
+
+P = RotorParams()
+PAPER_U = np.full(2000, 2.0)  # 20 s at dt = 0.01 s, u = 2 V, x(0) = 0
+
+
+@pytest.fixture(scope="module")
+def paper_reference() -> np.ndarray:
+    return reference_run(np.zeros(3), PAPER_U, 0.01)
+
+
+def test_paper_run_matches_reference_to_1e6(paper_reference: np.ndarray) -> None:
+    X = simulate(np.zeros(3), PAPER_U, 0.01, P)
+    err = np.abs(X - paper_reference).max()
+    assert err <= 1e-6, err  # goal of the issue; required 1e-3
+    # identical stick pattern at every control instant
+    np.testing.assert_array_equal(X[:, 2] == 0.0, paper_reference[:, 2] == 0.0)
+
+
+def test_packaged_accurate_mode_matches_reference(paper_reference: np.ndarray) -> None:
+    X = simulate(np.zeros(3), PAPER_U[:600], 0.01, P, method="accurate")
+    np.testing.assert_allclose(X, paper_reference[:601], atol=1e-9)
+
+
+@pytest.mark.parametrize("dt", [0.002, 0.05, 0.1])
+def test_accuracy_does_not_depend_on_dt(dt: float) -> None:
+    n = round(8.0 / dt)
+    u = np.full(n, 2.0)
+    X = simulate(np.zeros(3), u, dt, P)
+    R = reference_run(np.zeros(3), u, dt)
+    assert np.abs(X - R).max() <= 2e-6
+
+
+def test_paper_run_stick_slips_with_exact_zero(paper_reference: np.ndarray) -> None:
+    X = simulate(np.zeros(3), PAPER_U, 0.01, P)
+    x3 = X[1000:, 2]  # after the transient
+    stuck = x3 == 0.0
+    assert 0.05 < stuck.mean() < 0.5  # stick phases exist and alternate with slip
+    assert np.all(x3[~stuck] > 0.0)  # slip in the positive direction only
+    switches = np.count_nonzero(np.diff(stuck.astype(int)) != 0)
+    assert switches >= 4  # several stick-slip cycles in 10 s
+    # while stuck, x3 is exactly zero and the string torque is within the static level
+    assert np.all(np.abs(P.k_theta * X[1:, 0][X[1:, 2] == 0.0]) <= P.Tsl)
+
+
+def test_stick_is_exact_over_a_long_hold() -> None:
+    st_ = get_stepper(P)
+    x = (0.5, 0.0, 0.0)
+    u = 0.02  # equilibrium twist km u / k_theta = 1.10 rad < Tsl / k_theta = 2.26 rad
+    for _ in range(500):
+        x = st_.step(*x[:3], u, 0.01)
+        assert x[2] == 0.0 and x[3] == 0.0  # x3 and theta_l stay exactly still
+    # the twist creeps (time constant ~30 s) towards the stuck equilibrium km u / k_theta
+    assert 0.5 < x[0] < P.km * u / P.k_theta
+
+
+def test_breakaway_happens_at_the_static_level() -> None:
+    # stuck, upper disc driven: breakaway exactly when |k x1| reaches Tsl
+    X = simulate(np.array([2.0, 1.0, 0.0]), np.full(100, 2.0), 0.01, P)
+    first_slip = int(np.argmax(X[:, 2] != 0.0))
+    assert first_slip > 1
+    assert P.k_theta * X[first_slip - 1, 0] <= P.Tsl < P.k_theta * X[first_slip, 0]
+
+
+def test_reversal_and_negative_direction() -> None:
+    rng = np.random.default_rng(3)
+    u = np.repeat(rng.uniform(-5, 5, 40), 25)  # 10 s of piecewise-constant voltage
+    X = simulate(np.zeros(3), u, 0.01, P)
+    R = reference_run(np.zeros(3), u, 0.01)
+    assert (X[:, 2] < 0).any() and (X[:, 2] > 0).any()
+    assert np.abs(X - R).max() <= 1e-5
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.floats(-3, 3),
+    st.floats(-5, 5),
+    st.floats(-6, 6),
+    st.floats(-5, 5),
+    st.booleans(),
+)
+def test_random_short_runs_match_reference(
+    x1: float, x2: float, x3: float, u: float, start_stuck: bool
+) -> None:
+    x0 = np.array([x1, x2, 0.0 if start_stuck else x3])
+    uu = np.full(50, u)
+    X = simulate(x0, uu, 0.01, P)
+    R = reference_run(x0, uu, 0.01)
+    assert np.abs(X - R).max() <= 1e-6 * max(1.0, np.abs(R).max())
+    stuck = X[1:, 2] == 0.0  # X[0] may be a breakaway state given by hypothesis
+    assert np.all(np.abs(P.k_theta * X[1:][stuck, 0]) <= P.Tsl * (1 + 1e-12))
+
+
+def test_transition_and_simulate_validate_input() -> None:
+    assert transition([0, 0, 0], 2.0, 0.01).shape == (3,)
+    with pytest.raises(ValueError, match="x0"):
+        simulate(np.array([0.0, np.nan, 0.0]), [1.0], 0.01)
+    with pytest.raises(ValueError, match="x0"):
+        simulate(np.zeros(2), [1.0], 0.01)
+    with pytest.raises(ValueError, match="dt"):
+        simulate(np.zeros(3), [1.0], 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        simulate(np.zeros(3), [np.inf], 0.01)
+    with pytest.raises(ValueError, match="method"):
+        simulate(np.zeros(3), [1.0], 0.01, method="euler")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="max_step"):
+        get_stepper(P, -1.0)
+    assert simulate_reference(np.zeros(3), [2.0], 0.01).shape == (2, 3)
+
+
+def test_perturbed_params_match_reference() -> None:
+    q = P.replace(Jl=0.05, Tsl=0.2, bup=0.0)  # no upper damping: complex stick modes
+    u = np.full(600, 2.5)
+    X = simulate(np.zeros(3), u, 0.01, q)
+    from reference import TABLE_I
+
+    pq = dict(TABLE_I, Jl=0.05, Tsl=0.2, bup=0.0)
+    R = reference_run(np.zeros(3), u, 0.01, pq)
+    assert np.abs(X - R).max() <= 1e-5
