@@ -53,7 +53,7 @@ def reference_run(
         while t < t_end:
             if mode == 0.0:
 
-                def f_stick(_t, z):
+                def f_stick(_t, z, uk=uk):
                     return [
                         z[1],
                         (p["km"] * uk - p["k_theta"] * z[0] - p["bup"] * z[1]) / p["Ju"],
@@ -76,7 +76,7 @@ def reference_run(
                 continue
             d = mode
 
-            def f_slip(_t, z, d=d):
+            def f_slip(_t, z, d=d, uk=uk):
                 return [
                     z[1] - z[2],
                     (p["km"] * uk - p["k_theta"] * z[0] - p["bup"] * z[1]) / p["Ju"],

@@ -128,7 +128,7 @@ def test_resolvent_stick_boundary_and_errors() -> None:
 
 
 def test_lure_matrices() -> None:
-    A, B, C, G, H, m = lure_matrices(P)
+    A, B, C, G, H, _ = lure_matrices(P)
     kt, Ju, Jl = P.k_theta, P.Ju, P.Jl
     np.testing.assert_array_equal(A, [[0, 1, -1], [-kt / Ju, -P.bup / Ju, 0], [kt / Jl, 0, 0]])
     np.testing.assert_array_equal(B.ravel(), [0, P.km / Ju, 0])
