@@ -160,7 +160,7 @@ def printed_bound_8(
     .. math::
 
         \\lambda_{min}(P)\\, e^T e \\le e(0)^T P e(0)
-        \\exp\\left(-\\tfrac12 \\frac{\\lambda_{min}(Q)}{\\lambda_{min}(P)} t\\right).   \\qquad (8)
+        \\exp\\left(-\\tfrac12 \\frac{\\lambda_{min}(Q)}{\\lambda_{min}(P)} t\\right)  \\qquad (8)
 
     Provided only to compare with :func:`error_bound`; see the module docstring.
 

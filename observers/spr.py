@@ -164,7 +164,7 @@ def verify_spr(
     """
     if not (math.isfinite(tol) and tol >= 0.0):
         raise ValueError(f"tol must be finite and >= 0, got {tol!r}")
-    L_, K_, F, M = observer_matrices(A, L, C, H, K)
+    _, _, F, M = observer_matrices(A, L, C, H, K)
     n = F.shape[0]
     G_ = as_matrix(G, "G", (n, M.shape[0]))
     P_ = as_matrix(P, "P", (n, n))

@@ -1,0 +1,432 @@
+"""Chattering-free time discretisation of the observer (5): implicit Euler and midpoint (10).
+
+Exact scalar reduction
+----------------------
+Both the plant (14) and the observer (5) have the form
+
+.. math::
+
+    \\dot x \\in F x + v(t) - G \\rho(M x + d(t)),
+
+plant: ``F = A~, M = H, v = B u, d = 0``; observer: ``F = A~ - LC, M = H - KC,
+v = B u + L y, d = K y``. The one-parameter family of implicit steps (``theta = 1``:
+implicit Euler, ``theta = 1/2``: implicit midpoint rule (10))::
+
+    x_theta = x_k + theta h (F x_theta + v - G w),   w in rho(M x_theta + d),
+    x_{k+1} = x_theta                  (Euler, v and d at t_{k+1})
+    x_{k+1} = 2 x_theta - x_k          (midpoint, v and d at t_k + h/2)
+
+is *linear* in ``x_theta`` once the friction value ``w`` is fixed. With
+``S = (I - theta h F)^-1`` and ``r = x_k + theta h v``::
+
+    x_theta = S r - theta h S G w,
+    z := M x_theta + d = a - b w,   a = M S r + d,   b = theta h M S G,
+
+so the step is the scalar inclusion ``a - z in b rho(z)``, i.e. ``z = (I + b rho)^-1 (a)``,
+the exact resolvent of the monotone map, then ``w = (a - z)/b`` and ``x_theta`` follow.
+Stick (``z == 0.0``) is decided exactly, hence no chattering.
+
+``b > 0`` for every ``h > 0`` when ``(F, G, M)`` is SPR: with ``q = S G``,
+``b = theta h G^T P q = theta h q^T (I - theta h F)^T P q
+= theta h (q^T P q + (theta h/2) q^T Q q) > 0``. For a plant (``M = H``) it holds for
+small ``h`` (``b ~ theta h H G``); it is checked either way.
+
+Exact dissipation
+-----------------
+Run the plant and the observer by the same rule and step, with the observer fed
+``y = C x`` at the plant's evaluation point (for the midpoint rule that is
+``(y_k + y_{k+1})/2``, i.e. linear interpolation with one substep). The error obeys
+``e_{k+1} = e_k + h(F e_theta - G dw)`` with ``dw (M e_theta) >= 0`` (monotone ``rho``), and
+for ``V = e^T P e``::
+
+    Euler:     V_{k+1} - V_k <= -h e_{k+1}^T Q e_{k+1} - (e_{k+1} - e_k)^T P (e_{k+1} - e_k),
+    midpoint:  V_{k+1} - V_k  = -h e_m^T Q e_m - 2 h (M e_m) dw <= -h e_m^T Q e_m,
+
+``e_m = (e_k + e_{k+1})/2``: ``V`` is non-increasing exactly, for every step size (tested).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from observers.lure import LureSystem, as_matrix
+from observers.monotone import MonotoneMap
+from observers.spr import observer_matrices
+
+__all__ = ["ImplicitLureStep", "Interpolation", "Method", "SPRObserver", "lagrange_weights"]
+
+Method = Literal["midpoint", "euler"]
+Interpolation = Literal["linear", "quadratic", "cubic"]
+_DEGREE = {"linear": 1, "quadratic": 2, "cubic": 3}
+
+
+def _theta(method: str) -> float:
+    if method == "midpoint":
+        return 0.5
+    if method == "euler":
+        return 1.0
+    raise ValueError(f"method must be 'midpoint' or 'euler', got {method!r}")
+
+
+class ImplicitLureStep:
+    """One implicit Euler / midpoint step of ``x' in F x + v - G rho(M x + d)``.
+
+    Parameters
+    ----------
+    F : array_like, shape (n, n)
+        Linear part.
+    G : array_like, shape (n, 1)
+        Nonlinearity input (scalar ``rho``).
+    M : array_like, shape (1, n)
+        Nonlinearity argument.
+    rho : MonotoneMap
+        Scalar maximal monotone map with an exact resolvent.
+    h : float
+        Step size ``> 0``.
+    method : {"midpoint", "euler"}
+        Implicit midpoint rule (10) or implicit Euler.
+
+    Raises
+    ------
+    ValueError
+        On bad shapes, ``h <= 0``, an unknown method, ``I - theta h F`` singular, or
+        ``b = theta h M (I - theta h F)^-1 G <= 0`` (the step would not be a resolvent).
+    """
+
+    def __init__(
+        self,
+        F: ArrayLike,
+        G: ArrayLike,
+        M: ArrayLike,
+        rho: MonotoneMap,
+        h: float,
+        method: Method = "midpoint",
+    ) -> None:
+        F_ = as_matrix(F, "F", (None, None))
+        n = F_.shape[0]
+        if F_.shape != (n, n):
+            raise ValueError(f"F must be square, got shape {F_.shape}")
+        G_ = as_matrix(G, "G", (n, 1))
+        M_ = as_matrix(M, "M", (1, n))
+        h = float(h)
+        if not (math.isfinite(h) and h > 0.0):
+            raise ValueError(f"step size h must be finite and > 0, got {h!r}")
+        self.theta = _theta(method)
+        self.method = method
+        self.h = h
+        self.rho = rho
+        th = self.theta * h
+        try:
+            S = np.linalg.inv(np.eye(n) - th * F_)
+        except np.linalg.LinAlgError:
+            raise ValueError(f"I - {self.theta}*h*F is singular for h = {h}") from None
+        self._S_T = np.ascontiguousarray(S.T)
+        self._SG = (S @ G_).ravel()
+        self._MS = (M_ @ S).ravel()
+        self.b = float(th * (M_ @ S @ G_)[0, 0])
+        if not (self.b > 0.0):
+            raise ValueError(
+                f"b = theta*h*M (I - theta*h*F)^-1 G = {self.b:.3g} is not > 0: the implicit "
+                "step is not a resolvent of rho (reduce h or use SPR gains)"
+            )
+        self._th = th
+
+    def __call__(
+        self, x: NDArray[np.float64], v: NDArray[np.float64], d: NDArray[np.float64] | float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Advance ``x`` (shape ``(..., n)``) by one step.
+
+        Parameters
+        ----------
+        x : ndarray, shape (..., n)
+            State at ``t_k``.
+        v : ndarray, shape (..., n)
+            Affine input ``v`` at the evaluation time (``t_{k+1}`` for Euler, ``t_k + h/2``
+            for midpoint).
+        d : ndarray, shape (...,), or float
+            Offset ``d`` of the argument of ``rho`` at the evaluation time.
+
+        Returns
+        -------
+        x_next : ndarray, shape (..., n)
+            State at ``t_{k+1}``.
+        z : ndarray, shape (...,)
+            Argument of ``rho`` at the evaluation point (exactly ``0.0`` in stick).
+        w : ndarray, shape (...,)
+            The element of ``rho(z)`` selected by the step (``a - z = b w``).
+        """
+        r = x + self._th * v
+        a = r @ self._MS + d
+        z = np.asarray(self.rho.resolvent(a, self.b), dtype=np.float64)
+        w = (a - z) / self.b
+        x_th = r @ self._S_T - (self._th * w)[..., None] * self._SG
+        x_next = x_th if self.theta == 1.0 else 2.0 * x_th - x
+        return x_next, z, w
+
+    @classmethod
+    def for_plant(
+        cls, system: LureSystem, h: float, method: Method = "midpoint"
+    ) -> ImplicitLureStep:
+        """The step for the plant ``x' in A x + B u - G rho(H x)`` (``v = B u``, ``d = 0``)."""
+        return cls(system.A, system.G, system.H, system.rho, h, method)
+
+
+def lagrange_weights(nodes: ArrayLike, points: ArrayLike) -> NDArray[np.float64]:
+    """Lagrange interpolation weights: ``W[i, j] = l_j(points[i])`` for the given nodes.
+
+    Parameters
+    ----------
+    nodes : array_like, shape (q,)
+        Distinct interpolation nodes.
+    points : array_like, shape (r,)
+        Evaluation points.
+
+    Returns
+    -------
+    ndarray, shape (r, q)
+        ``sum_j W[i, j] f(nodes[j])`` is the interpolant at ``points[i]``.
+
+    Raises
+    ------
+    ValueError
+        If the nodes are not distinct.
+    """
+    xs = np.asarray(nodes, dtype=np.float64).ravel()
+    ts = np.asarray(points, dtype=np.float64).ravel()
+    if np.unique(xs).size != xs.size:
+        raise ValueError("interpolation nodes must be distinct")
+    W = np.ones((ts.size, xs.size))
+    for j in range(xs.size):
+        for k in range(xs.size):
+            if k != j:
+                W[:, j] *= (ts - xs[k]) / (xs[j] - xs[k])
+    return W
+
+
+class SPRObserver:
+    """Discrete-time SPR observer (5) fed with sampled ``u`` and ``y``.
+
+    Each :meth:`update` covers one sampling period ``dt``: ``u`` is held constant over it
+    (zero-order hold, as applied by the plant) and ``y`` is interpolated between the
+    samples by a polynomial through the new sample and the last ``degree`` ones (fewer
+    right after a reset); the period is integrated with ``substeps`` implicit steps
+    (:class:`ImplicitLureStep`), each reduced exactly to the resolvent of ``rho``.
+
+    The state may carry a batch shape: ``x0_hat`` of shape ``(..., n)`` gives independent
+    observers (one per environment) advanced together; ``u`` and ``y`` then have shapes
+    ``(..., m)`` and ``(..., p)`` (the last axis may be dropped when it is 1).
+
+    Parameters
+    ----------
+    system : LureSystem
+        Plant model (``A~``, ``B``, ``C``, ``G``, ``H``, scalar ``rho``).
+    L : array_like, shape (n, p)
+        Output-injection gain.
+    K : array_like, shape (1, p)
+        Gain inside the nonlinearity.
+    x0_hat : array_like, shape (..., n)
+        Initial estimate.
+    dt : float
+        Sampling period of ``u`` and ``y``.
+    substeps : int
+        Implicit steps per sampling period (``h = dt/substeps``).
+    method : {"midpoint", "euler"}
+        Implicit midpoint rule (10) (second order on smooth pieces) or implicit Euler.
+    y_interp : {"linear", "quadratic", "cubic"}
+        Degree of the interpolation of ``y`` inside a period.
+    y0 : array_like, optional
+        Output sample at the initial time (needed for interpolation over the first
+        period; without it the first period uses the new sample only).
+
+    Raises
+    ------
+    ValueError
+        On bad shapes, non-finite values, ``l != 1``, ``dt <= 0``, ``substeps < 1`` or an
+        unknown method / interpolation.
+    """
+
+    def __init__(
+        self,
+        system: LureSystem,
+        L: ArrayLike,
+        K: ArrayLike,
+        x0_hat: ArrayLike,
+        dt: float,
+        *,
+        substeps: int = 10,
+        method: Method = "midpoint",
+        y_interp: Interpolation = "cubic",
+        y0: ArrayLike | None = None,
+    ) -> None:
+        if not isinstance(system, LureSystem):
+            raise ValueError(f"system must be a LureSystem, got {type(system).__name__}")
+        if system.n_nonlinear != 1:
+            raise ValueError(
+                "SPRObserver needs a scalar rho (l = 1) for the exact resolvent reduction, "
+                f"got l = {system.n_nonlinear}"
+            )
+        dt = float(dt)
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
+            raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        if y_interp not in _DEGREE:
+            raise ValueError(f"y_interp must be one of {sorted(_DEGREE)}, got {y_interp!r}")
+        self.system = system
+        self.L, self.K, F, M = observer_matrices(system.A, L, system.C, system.H, K)
+        self.dt = dt
+        self.substeps = int(substeps)
+        self.method = method
+        self.y_interp = y_interp
+        self.h = dt / self.substeps
+        self._step = ImplicitLureStep(F, system.G, M, system.rho, self.h, method)
+        self._degree = _DEGREE[y_interp]
+        offset = 0.5 if self._step.theta == 0.5 else 1.0
+        self._tau = (np.arange(self.substeps) + offset) / self.substeps
+        self._weights: dict[int, NDArray[np.float64]] = {}
+        self._B_T = np.ascontiguousarray(system.B.T)
+        self._L_T = np.ascontiguousarray(self.L.T)
+        self._K_row = self.K[0].copy()
+        self._x0 = self._state(x0_hat)
+        self.reset(self._x0, y0)
+
+    # -- shapes -----------------------------------------------------------------------
+    def _state(self, x0_hat: ArrayLike) -> NDArray[np.float64]:
+        x = np.array(x0_hat, dtype=np.float64)
+        if x.ndim < 1 or x.shape[-1] != self.system.n:
+            raise ValueError(
+                f"x0_hat must have shape (..., {self.system.n}), got {np.shape(x0_hat)}"
+            )
+        if not np.all(np.isfinite(x)):
+            raise ValueError("x0_hat must be finite")
+        return x
+
+    def _signal(self, value: ArrayLike, name: str, width: int) -> NDArray[np.float64]:
+        try:
+            arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be numeric, got {value!r}") from None
+        batch = self._x.shape[:-1]
+        if arr.shape == (*batch, width):
+            pass
+        elif width == 1 and arr.shape == batch:
+            arr = arr[..., None]
+        else:
+            raise ValueError(
+                f"{name} must have shape {(*batch, width)}"
+                + (f" or {batch}" if width == 1 else "")
+                + f", got {arr.shape}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite")
+        return arr
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """Batch shape of the estimate (``()`` for a single observer)."""
+        return tuple(self._x.shape[:-1])
+
+    @property
+    def x_hat(self) -> NDArray[np.float64]:
+        """Current estimate (a copy), shape ``batch_shape + (n,)``."""
+        return self._x.copy()
+
+    @property
+    def t(self) -> float:
+        """Time since the last reset."""
+        return self._k * self.dt
+
+    @property
+    def friction_argument(self) -> NDArray[np.float64]:
+        """``(H - KC) x^ + K y`` at the last substep's evaluation point (0.0 in stick)."""
+        return self._z.copy()
+
+    # -- operation --------------------------------------------------------------------
+    def reset(self, x0_hat: ArrayLike | None = None, y0: ArrayLike | None = None) -> NDArray:
+        """Restart the observer at ``x0_hat`` (default: the constructor's) and time 0.
+
+        Parameters
+        ----------
+        x0_hat : array_like, optional
+            New initial estimate; may change the batch shape.
+        y0 : array_like, optional
+            Output sample at the new initial time.
+
+        Returns
+        -------
+        ndarray
+            The estimate (a copy).
+
+        Raises
+        ------
+        ValueError
+            On bad shapes or non-finite values (the observer is left unchanged).
+        """
+        x = self._x0.copy() if x0_hat is None else self._state(x0_hat)
+        old = getattr(self, "_x", None)
+        self._x = x
+        try:
+            y_first = None if y0 is None else self._signal(y0, "y0", self.system.n_outputs)
+        except ValueError:
+            if old is not None:
+                self._x = old
+            raise
+        self._hist: deque[NDArray[np.float64]] = deque(maxlen=self._degree)
+        if y_first is not None:
+            self._hist.append(y_first.copy())
+        self._k = 0
+        self._z = np.zeros(x.shape[:-1])
+        return self._x.copy()
+
+    def _interp_weights(self, n_past: int) -> NDArray[np.float64]:
+        W = self._weights.get(n_past)
+        if W is None:
+            nodes = np.arange(-n_past + 1, 2, dtype=np.float64)  # past ..., 0 (=t_k), 1
+            W = lagrange_weights(nodes, self._tau)
+            self._weights[n_past] = W
+        return W
+
+    def update(self, u: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
+        """Advance the estimate over one period ``[t_k, t_k + dt]``.
+
+        Parameters
+        ----------
+        u : array_like, shape (..., m)
+            Input applied (held constant) over the period.
+        y : array_like, shape (..., p)
+            Output sample at the end of the period, ``y(t_k + dt)``.
+
+        Returns
+        -------
+        ndarray
+            The estimate ``x^(t_k + dt)`` (a copy).
+
+        Raises
+        ------
+        ValueError
+            On bad shapes or non-finite values; the state is not changed then.
+        """
+        u_ = self._signal(u, "u", self.system.n_inputs)
+        y_ = self._signal(y, "y", self.system.n_outputs)
+        samples = [*self._hist, y_]
+        W = self._interp_weights(len(samples) - 1)
+        Y = np.stack(np.broadcast_arrays(*samples), axis=0)  # (q, ..., p)
+        Bu = u_ @ self._B_T
+        x = self._x
+        z = self._z
+        for i in range(self.substeps):
+            yi = np.tensordot(W[i], Y, axes=(0, 0))
+            v = Bu + yi @ self._L_T
+            x, z, _ = self._step(x, v, yi @ self._K_row)
+        self._x = x
+        self._z = z
+        self._hist.append(y_.copy())
+        self._k += 1
+        return self._x.copy()
