@@ -24,4 +24,5 @@ def stick_slip_reward(
     """Reward of ``RotorFriction-v0``: tracking of the lower-disc speed minus a small effort
     cost, ``gaussian_tracking - effort_weight * a^2``, bounded in
     ``[-effort_weight, 1]``."""
-    return gaussian_tracking(speed, target, width) - effort_weight * quadratic_effort(action)
+    z = (speed - target) / width  # inlined gaussian_tracking/quadratic_effort: hot path
+    return math.exp(-0.5 * z * z) - effort_weight * action * action

@@ -91,6 +91,13 @@ class RotorStepper:
         self.lam1 = 0.5 * (self.a22 + disc)
         self.lam2 = 0.5 * (self.a22 - disc)
         self.repeated = abs(self.lam1 - self.lam2) <= 1e-9 * max(1.0, abs(self.lam1))
+        self._set_cache(self.max_step)
+
+    def _set_cache(self, t: float) -> None:
+        """Cache ``exp(lam_i t)`` for the usual stick sub-step length ``t``."""
+        self._cache_t = t
+        self._cache_e1 = cmath.exp(self.lam1 * t)
+        self._cache_e2 = cmath.exp(self.lam2 * t)
 
     # ------------------------------------------------------------------ stick phase
     def _stick_modal(self, x1: float, x2: float, u: float) -> tuple[float, complex, complex]:
@@ -110,6 +117,14 @@ class RotorStepper:
     ) -> tuple[float, float, float]:
         """``(x1(t), x2(t), x2'(t))`` of the stick solution."""
         x1eq, c1, c2 = modal
+        if t == self._cache_t and not self.repeated:
+            e1, e2 = self._cache_e1, self._cache_e2
+            l1, l2 = self.lam1, self.lam2
+            return (
+                x1eq + (c1 * e1 + c2 * e2).real,
+                (l1 * c1 * e1 + l2 * c2 * e2).real,
+                (l1 * l1 * c1 * e1 + l2 * l2 * c2 * e2).real,
+            )
         if self.repeated:
             lam = self.lam1
             e = cmath.exp(lam * t)
@@ -126,8 +141,8 @@ class RotorStepper:
             (l1 * l1 * c1 * e1 + l2 * l2 * c2 * e2).real,
         )
 
+    @staticmethod
     def _newton_time(
-        self,
         fun: Callable[[float], tuple[float, float]],
         lo: float,
         hi: float,
@@ -140,18 +155,17 @@ class RotorStepper:
             g, dg = fun(t)
             if g > 0.0:
                 hi = t
-            else:
+            elif g < 0.0:
                 lo = t
-            if hi - lo <= 1e-15 * max(1.0, hi):
-                break
+            else:
+                return t
             tn = t - g / dg if dg != 0.0 else 0.5 * (lo + hi)
             if not (lo < tn < hi):
                 tn = 0.5 * (lo + hi)
-            if abs(tn - t) <= 2e-16 * max(1.0, t):
-                t = tn
-                break
+            if abs(tn - t) <= 2e-16 * max(1.0, t) or hi - lo <= 1e-15 * max(1.0, hi):
+                return tn
             t = tn
-        return hi if fun(lo)[0] <= 0.0 and t < lo else t
+        return t
 
     def _stick(self, x1: float, x2: float, u: float, h: float) -> tuple[float, float, float]:
         """Advance in stick for at most ``h``. Returns ``(x1, x2, tau)``; ``tau < h`` means
@@ -192,9 +206,11 @@ class RotorStepper:
     # ------------------------------------------------------------------- slip phase
     def _rk4(
         self, x1: float, x2: float, x3: float, u: float, s: float, h: float
-    ) -> tuple[float, float, float, float, float]:
-        """One RK4 step in slip direction ``s``. Returns the new state, ``dx3/dt`` there
-        (from the last stage, used as the Newton derivative for event location) and the
+    ) -> tuple[float, float, float, float, float, float, float]:
+        """One RK4 step in slip direction ``s``.
+
+        Returns the new state ``(x1, x2, x3)``, the last-stage derivative estimate
+        ``(x1', x2', x3')`` at the end (for Newton and the event correction) and the
         increment of the lower-disc angle ``theta_l`` (its derivative is ``x3``)."""
         a21, a22, bu, a31, ij = self.a21, self.a22, self.b2 * u, self.a31, self.inv_jl
         tsl, t1, t2, c1, c2, bl = self.tsl, self.t1, self.t2, self.c1, self.c2, self.bl
@@ -225,6 +241,8 @@ class RotorStepper:
             x1 + h6 * (k1a + 2.0 * (k2a + k3a) + k4a),
             x2 + h6 * (k1b + 2.0 * (k2b + k3b) + k4b),
             x3 + h6 * (k1c + 2.0 * (k2c + k3c) + k4c),
+            k4a,
+            k4b,
             k4c,
             h6 * (x3 + 2.0 * (x3 + hh * k1c) + 2.0 * (x3 + hh * k2c) + y3),
         )
@@ -235,7 +253,8 @@ class RotorStepper:
         """Advance in slip direction ``s`` for at most ``h``. Returns
         ``(x1, x2, x3, dtheta_l, tau)``; ``tau < h`` means ``x3`` reached zero at ``tau``
         (then ``x3 == 0.0`` exactly)."""
-        n1, n2, n3, _, dth = self._rk4(x1, x2, x3, u, s, h)
+        rk4 = self._rk4
+        n1, n2, n3, _, _, d3, dth = rk4(x1, x2, x3, u, s, h)
         if s * n3 > 0.0:
             return n1, n2, n3, dth, h
         if x3 == 0.0:
@@ -244,15 +263,35 @@ class RotorStepper:
             # Either way the disc is (still) at rest at the end of the interval.
             return n1, n2, 0.0, dth, h
 
-        # x3 reaches 0 inside (0, h]: Newton on tau -> x3(RK4 step of length tau)
-        def gfun(t: float) -> tuple[float, float]:
-            _, _, z, dz, _ = self._rk4(x1, x2, x3, u, s, t)
-            return -s * z, -s * dz
-
-        t0 = h * x3 / (x3 - n3)  # linear interpolation of x3 between the ends
-        tau = self._newton_time(gfun, 0.0, h, t0)
-        n1, n2, _, _, dth = self._rk4(x1, x2, x3, u, s, tau)
-        return n1, n2, 0.0, dth, tau
+        # x3 reaches 0 inside (0, h]. Start: root of the cubic Hermite interpolant of x3.
+        a31x = self.a31 * x1
+        v = s * x3
+        f0 = a31x - self.inv_jl * (
+            (self.tsl + self.t1 * math.tanh(self.c1 * v) + self.t2 * math.tanh(self.c2 * v)) * s
+            + self.bl * x3
+        )
+        t = h * _hermite_root(x3, f0 * h, n3, d3 * h)
+        lo, hi = 0.0, h
+        # Newton on tau -> x3(RK4 step of length tau), bracketed; once the update is below
+        # 1e-10 h the state is corrected to first order (error ~ update^2, i.e. round-off).
+        for _ in range(60):
+            m1, m2, m3, e1, e2, e3, mth = rk4(x1, x2, x3, u, s, t)
+            if s * m3 > 0.0:
+                lo = t
+            elif m3 != 0.0:
+                hi = t
+            else:
+                return m1, m2, 0.0, mth, t
+            delta = m3 / e3 if e3 != 0.0 else math.inf
+            tn = t - delta
+            if abs(delta) <= 1e-10 * h and lo <= tn <= hi:
+                return m1 - delta * e1, m2 - delta * e2, 0.0, mth - delta * m3, tn
+            if not (lo < tn < hi):
+                tn = 0.5 * (lo + hi)
+                if hi - lo <= 1e-15 * h:
+                    return m1, m2, 0.0, mth, t
+            t = tn
+        return m1, m2, 0.0, mth, t  # pragma: no cover - Newton always converges
 
     # ---------------------------------------------------------------------- public
     def mode(self, x1: float, x3: float) -> float:
@@ -277,8 +316,17 @@ class RotorStepper:
         explicit transition (stick -> slip at breakaway, slip -> stick or reversal when
         ``x3`` reaches zero), so round-off at a switching instant cannot re-trigger it.
         """
+        u = float(u)  # numpy scalars would make the scalar arithmetic below 3x slower
+        if x3 != 0.0 and dt <= self.max_step:
+            # fast path, one sub-step in slip without a switch (the common case)
+            s = 1.0 if x3 > 0.0 else -1.0
+            n1, n2, n3, _, _, _, dth = self._rk4(x1, x2, x3, u, s, dt)
+            if s * n3 > 0.0:
+                return n1, n2, n3, dth
         n_sub = max(1, math.ceil(dt / self.max_step - 1e-9))
         h_sub = dt / n_sub
+        if h_sub != self._cache_t:
+            self._set_cache(h_sub)
         mode = self.mode(x1, x3)
         dtheta = 0.0
         for _ in range(n_sub):
@@ -303,6 +351,39 @@ class RotorStepper:
             else:  # pragma: no cover - Zeno guard
                 raise RuntimeError(f"more than {_MAX_EVENTS} stick/slip switches in one step")
         return x1, x2, x3, dtheta
+
+
+def _hermite_root(p0: float, m0: float, p1: float, m1: float) -> float:
+    """Root in ``[0, 1]`` of the cubic Hermite polynomial with values ``p0, p1`` and
+    (scaled) slopes ``m0, m1`` at 0 and 1, where ``p0`` and ``p1`` differ in sign (or
+    ``p1 == 0``). Newton from the secant guess, safeguarded by bisection."""
+    lo, hi = 0.0, 1.0
+    s = 1.0 if p0 > 0.0 else -1.0
+    t = p0 / (p0 - p1) if p0 != p1 else 1.0
+    for _ in range(12):
+        t2 = t * t
+        t3 = t2 * t
+        h00 = 2.0 * t3 - 3.0 * t2 + 1.0
+        h10 = t3 - 2.0 * t2 + t
+        h01 = 1.0 - h00
+        h11 = t3 - t2
+        g = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
+        dg = (
+            (6.0 * t2 - 6.0 * t) * (p0 - p1)
+            + (3.0 * t2 - 4.0 * t + 1.0) * m0
+            + (3.0 * t2 - 2.0 * t) * m1
+        )
+        if s * g > 0.0:
+            lo = t
+        else:
+            hi = t
+        tn = t - g / dg if dg != 0.0 else 0.5 * (lo + hi)
+        if not (lo < tn < hi):
+            tn = 0.5 * (lo + hi)
+        if abs(tn - t) < 1e-12:
+            return tn
+        t = tn
+    return t
 
 
 @lru_cache(maxsize=64)

@@ -172,6 +172,7 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self.max_steps = max(1, round(self.horizon / self.dt))
 
         self.observe_encoders = bool(observe_encoders)
+        self._plain_y = not (observe_encoders or noise_std > 0.0 or quantization > 0.0)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         if self.observe_encoders:
             high = np.array((Y_MAX, THETA_MAX, THETA_MAX))
@@ -299,6 +300,9 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         return 1.0 if a > 1.0 else (-1.0 if a < -1.0 else a)
 
     def _observe(self) -> NDArray[np.float64]:
+        if self._plain_y:
+            y = self._x1
+            return np.array((Y_MAX if y > Y_MAX else (-Y_MAX if y < -Y_MAX else y),))
         q = self.quantization
         if q > 0.0 or self.observe_encoders:
             # incremental encoders count whole increments of each disc angle

@@ -1,0 +1,80 @@
+"""Single-env throughput of RotorFriction-v0 beside gymnasium's Pendulum-v1, and the
+simulator's accuracy at the same settings.
+
+Both envs are made with ``gym.make`` (same wrapper stack) and stepped in the same process,
+interleaved over several rounds; the ratio of the medians is printed (machines are noisy,
+absolute numbers are not comparable across runs, the ratio is).
+
+    python scripts/bench_env.py [--steps 20000] [--rounds 5] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+import rotor_gym  # noqa: E402, F401
+from rotor_gym.simulation import simulate, simulate_reference  # noqa: E402
+
+
+def steps_per_second(env_id: str, n: int, seed: int = 0, **kwargs: object) -> float:
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(256)]
+    step = env.step
+    t0 = time.perf_counter()
+    for i in range(n):
+        _, _, term, trunc, _ = step(actions[i & 255])
+        if term or trunc:
+            env.reset()
+    return n / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+
+    rotor, pend = [], []
+    for _ in range(args.rounds):
+        rotor.append(steps_per_second("RotorFriction-v0", args.steps))
+        pend.append(steps_per_second("Pendulum-v1", args.steps))
+    r, p = float(np.median(rotor)), float(np.median(pend))
+
+    # accuracy at the default settings: the paper's 20 s stick-slip run, every instant
+    u = np.full(2000, 2.0)
+    X = simulate(np.zeros(3), u, 0.01)
+    R = simulate_reference(np.zeros(3), u, 0.01, rtol=1e-12, atol=1e-13)
+    err = float(np.abs(X - R).max())
+
+    out = {
+        "rotor_steps_per_s": r,
+        "pendulum_steps_per_s": p,
+        "ratio": r / p,
+        "max_state_error_paper_run": err,
+        "rounds": args.rounds,
+        "steps": args.steps,
+    }
+    print("| env (gym.make, 1 env) | steps/s (median) |")
+    print("|---|---|")
+    print(f"| RotorFriction-v0 | {r:,.0f} |")
+    print(f"| Pendulum-v1 | {p:,.0f} |")
+    print(f"\nratio RotorFriction-v0 / Pendulum-v1 = {r / p:.2f}  (required >= 1, goal >= 3)")
+    print(f"max state error vs DOP853 reference, paper run, 2000 instants = {err:.2e}")
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
