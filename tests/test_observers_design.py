@@ -1,0 +1,332 @@
+"""Tests of observers: monotone maps, Lur'e systems, SPR check, LMI design, error bounds."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from observers import (
+    PAPER_K,
+    PAPER_L,
+    PAPER_P,
+    DryFriction,
+    InfeasibleDesignError,
+    LinearMap,
+    LureSystem,
+    RotorFriction,
+    SolverAccuracyError,
+    certify_spr_gains,
+    design_spr_observer,
+    error_bound,
+    paper_consistency,
+    printed_bound_8,
+    rotor_design,
+    rotor_lure_system,
+    verify_spr,
+)
+from rotor_gym import RotorParams, loop_transform, lure_matrices
+
+TABLE_I = RotorParams()
+JL = 0.0326
+
+finite = st.floats(-50.0, 50.0, allow_nan=False)
+steps = st.floats(1e-4, 10.0)
+
+
+@pytest.fixture(scope="module")
+def design():
+    return rotor_design(TABLE_I)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return paper_consistency(TABLE_I)
+
+
+# ----------------------------------------------------------------- monotone maps
+@given(a=finite, b=steps, level=st.floats(0.0, 5.0), visc=st.floats(0.0, 5.0))
+def test_dry_friction_resolvent_solves_inclusion(a, b, level, visc):
+    rho = DryFriction(level, visc)
+    z = float(rho.resolvent(a, b))
+    lo, hi = rho.interval(z)
+    w = (a - z) / b
+    assert lo - 1e-9 * (1 + abs(w)) <= w <= hi + 1e-9 * (1 + abs(w))
+    if abs(a) <= b * level:
+        assert z == 0.0
+
+
+@given(a=finite, b=st.floats(1e-4, 1.0))
+def test_rotor_friction_resolvent_exact(a, b):
+    rho = RotorFriction(TABLE_I)
+    z = float(rho.resolvent(a, b))
+    if abs(a) <= b * TABLE_I.Tsl:
+        assert z == 0.0  # stick decided exactly, not approximately
+    else:
+        assert np.sign(z) == np.sign(a)
+        assert abs(a - z - b * float(rho(z))) <= 1e-12 * (1 + abs(a))
+
+
+def test_rotor_friction_stick_boundary_and_values():
+    rho = RotorFriction(TABLE_I)
+    b = 0.01
+    edge = b * TABLE_I.Tsl
+    assert rho.resolvent(edge, b) == 0.0
+    assert rho.resolvent(-edge, b) == 0.0
+    assert rho.resolvent(np.nextafter(edge, 1.0) * 1.001, b) > 0.0
+    lo, hi = rho.interval(np.array([0.0, 1.0]))
+    assert lo[0] == -TABLE_I.Tsl and hi[0] == TABLE_I.Tsl
+    assert lo[1] == hi[1] == pytest.approx(float(rho(1.0)))
+    assert rho.m == pytest.approx(-0.0208614, abs=1e-7)
+
+
+def test_rotor_friction_is_monotone_with_computed_m_only():
+    rho = RotorFriction(TABLE_I)
+    w = np.linspace(1e-6, 30.0, 200001)
+    assert np.all(np.diff(rho(w)) >= -1e-15)
+    with pytest.raises(ValueError, match="monotone"):
+        RotorFriction(TABLE_I, m=-0.02)  # the paper's value is not monotone
+
+
+def test_monotone_map_bad_inputs():
+    with pytest.raises(ValueError):
+        DryFriction(-1.0)
+    with pytest.raises(ValueError):
+        LinearMap(float("nan"))
+    with pytest.raises(ValueError, match="b must be"):
+        DryFriction().resolvent(1.0, 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        RotorFriction().resolvent(np.nan, 0.1)
+
+
+# ----------------------------------------------------------------- Lur'e system
+def test_rotor_lure_system_matches_model():
+    s = rotor_lure_system(TABLE_I)
+    mats = lure_matrices(TABLE_I, loop_transform(TABLE_I))
+    for name in "ABCGH":
+        np.testing.assert_array_equal(getattr(s, name), getattr(mats, name))
+    assert (s.n, s.n_inputs, s.n_outputs, s.n_nonlinear) == (3, 1, 1, 1)
+    assert s.A[2, 2] == pytest.approx(-loop_transform(TABLE_I) / JL)
+
+
+def test_lure_system_validation():
+    A = -np.eye(2)
+    ok = {"A": A, "B": [1.0, 0.0], "C": [1.0, 0.0], "G": [0.0, 1.0], "H": [0.0, 1.0]}
+    s = LureSystem(**ok, rho=DryFriction())
+    assert s.B.shape == (2, 1) and s.C.shape == (1, 2) and s.G.shape == (2, 1)
+    with pytest.raises(ValueError, match="square"):
+        LureSystem(**{**ok, "A": np.ones((2, 3))}, rho=DryFriction())
+    with pytest.raises(ValueError, match="C must have shape"):
+        LureSystem(**{**ok, "C": [1.0, 0.0, 0.0]}, rho=DryFriction())
+    with pytest.raises(ValueError, match="full column rank"):
+        LureSystem(**{**ok, "G": [0.0, 0.0]}, rho=DryFriction())
+    with pytest.raises(ValueError, match="MonotoneMap"):
+        LureSystem(**ok, rho=np.sign)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="finite"):
+        LureSystem(**{**ok, "H": [0.0, np.inf]}, rho=DryFriction())
+
+
+# ----------------------------------------------------------------- paper consistency
+def test_paper_equality_residual_is_rounding_of_P33(paper):
+    np.testing.assert_allclose(paper.GtP, [0.066 / JL, 0.0, 0.032 / JL])
+    np.testing.assert_allclose(paper.H_minus_KC, [2.025, 0.0, 1.0])
+    assert paper.GtP[0] == pytest.approx(2.025, abs=1e-3)  # P31 = -K Jl holds
+    expected = np.hypot(0.066 / JL - 2.025, 0.032 / JL - 1.0)  # (P31, P33) components
+    assert paper.rounded.equality_residual == pytest.approx(expected, rel=1e-12)
+    assert paper.rounded.equality_residual == pytest.approx(0.01841, abs=1e-5)
+    assert 1.0 - 0.032 / JL == pytest.approx(0.01840, abs=1e-5)  # almost all from P33
+    # with P33 replaced by the value (6b) forces, the residual drops to the 3rd digit
+    P = PAPER_P.copy()
+    P[2, 2] = paper.P33_implied
+    mats = lure_matrices(TABLE_I, -0.02)
+    r = verify_spr(mats.A, PAPER_L, mats.C, mats.G, mats.H, PAPER_K, P)
+    assert r.equality_residual < 6e-4
+    # eigenvalues of P and of the recomputed Q are positive: only the equality fails
+    assert not paper.rounded.is_spr
+    assert paper.rounded.margin_P > 0.026 and paper.rounded.margin_Q > 0.09
+    # printed Q vs Q recomputed from the printed P, L (3-digit rounding amplified by L)
+    assert 0.02 < paper.rounded.lyapunov_residual < 0.04
+
+
+def test_paper_used_m_minus_0_02(paper):
+    # P from the Lyapunov equation with the printed Q satisfies G^T P = H - KC to the
+    # printed digits only with m = -0.02 (the Table I slope gives a 40x larger residual)
+    assert paper.lyapunov_equality_residual < 1e-3
+    assert paper.lyapunov_equality_residual_computed_m > 0.03
+    np.testing.assert_allclose(paper.P_lyapunov, PAPER_P, atol=1.1e-3)
+
+
+def test_paper_gains_with_resolved_P_are_spr(paper):
+    for res in (paper.resolved, paper.resolved_paper_m):
+        assert res is not None
+        assert res.report.is_spr and res.report.relative_residual < 1e-12
+        np.testing.assert_array_equal(res.L, PAPER_L)
+        assert res.decay_rate > 1.2  # far better than the printed certificate
+    assert paper.paper_rate_rounded == pytest.approx(0.5 * 0.6474, rel=1e-3)
+    # lambda_min(Q_printed) = 0.0905 (its 2x2 block), lambda_max(P_printed) = 0.8108
+    assert paper.paper_eigenvalue_rate_rounded == pytest.approx(0.0905 / 0.8108, rel=1e-3)
+
+
+# ----------------------------------------------------------------- LMI design
+def test_design_is_verified_spr(design):
+    s = rotor_lure_system(TABLE_I)
+    r = verify_spr(s.A, design.L, s.C, s.G, s.H, design.K, design.P, tol=1e-12)
+    assert r.is_spr
+    assert r.equality_residual < 1e-14
+    np.testing.assert_allclose(r.Q, design.Q, atol=1e-14)
+    # (6b) fixes the last row of P: P33 = Jl, P32 = 0, P31 = -K Jl
+    assert design.P[2, 2] == pytest.approx(JL, rel=1e-14)
+    assert abs(design.P[2, 1]) < 1e-15
+    assert design.P[2, 0] == pytest.approx(-design.K[0, 0] * JL, rel=1e-13)
+    L, K, P = design
+    assert L.shape == (3, 1) and K.shape == (1, 1) and P.shape == (3, 3)
+    assert not L.flags.writeable
+
+
+def test_design_rate_beats_paper(design, paper):
+    assert design.max_rate is not None
+    assert design.decay_rate >= design.target_rate
+    assert design.target_rate == pytest.approx(0.9 * design.max_rate, rel=2e-3)
+    gen = sla.eigh(design.Q, design.P, eigvals_only=True)[0]
+    assert design.decay_rate == pytest.approx(0.5 * gen)
+    assert design.decay_rate > 10 * paper.paper_rate_rounded
+    assert paper.resolved is not None and design.decay_rate > 3 * paper.resolved.decay_rate
+    assert design.condition_number < 1.2 * 99  # condition-minimised certificate
+    with pytest.raises(InfeasibleDesignError, match="not achievable"):
+        design_spr_observer(rotor_lure_system(TABLE_I), decay_rate=1.1 * design.max_rate)
+
+
+def test_certify_designed_gains(design):
+    c = certify_spr_gains(rotor_lure_system(TABLE_I), design.L, design.K)
+    assert c.report.is_spr and c.decay_rate >= design.decay_rate * (1 - 1e-6)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [RotorParams(Jl=0.05), RotorParams(Tsl=0.3, T2=-0.3), RotorParams(k_theta=0.1, bup=1.0)],
+)
+def test_design_perturbed_params(params):
+    d = design_spr_observer(rotor_lure_system(params), decay_rate=1.0)
+    assert d.report.is_spr and d.decay_rate >= 1.0
+    assert d.P[2, 2] == pytest.approx(params.Jl, rel=1e-14)
+
+
+def test_infeasible_speed_output():
+    # y = x2: Re 1/T(jw) -> m < 0 as w -> infinity for EVERY L, K, so no SPR gains exist
+    s = rotor_lure_system(TABLE_I, C=[[0.0, 1.0, 0.0]])
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        L = rng.normal(scale=20.0, size=(3, 1))
+        K = rng.normal(scale=5.0, size=(1, 1))
+        F = s.A - L @ s.C
+        T = ((s.H - K @ s.C) @ np.linalg.solve(1e5j * np.eye(3) - F, s.G))[0, 0]
+        assert (1 / T).real == pytest.approx(loop_transform(TABLE_I), rel=1e-3)
+    with pytest.raises(InfeasibleDesignError, match="no SPR observer gains"):
+        design_spr_observer(s)
+
+
+def test_infeasible_undetectable():
+    s = LureSystem(
+        np.diag([1.0, -1.0]), [0.0, 1.0], [0.0, 1.0], [0.0, 1.0], [0.0, 1.0], DryFriction()
+    )
+    with pytest.raises(InfeasibleDesignError):
+        design_spr_observer(s)
+
+
+def test_inaccurate_solver_raises():
+    s = rotor_lure_system(TABLE_I)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(SolverAccuracyError, match="verification failed"):
+            design_spr_observer(s, solver="SCS", solver_options={"max_iters": 5})
+        # SCS claims "optimal" for a point that is not a certificate at this rate
+        with pytest.raises(SolverAccuracyError, match="'optimal \\(verification failed\\)'"):
+            design_spr_observer(
+                s,
+                decay_rate=4.0,
+                solver="SCS",
+                solver_options={"eps_abs": 1e-1, "eps_rel": 1e-1},
+                minimize_condition=False,
+            )
+
+
+def test_design_bad_inputs():
+    s = rotor_lure_system(TABLE_I)
+    with pytest.raises(ValueError, match="decay_rate"):
+        design_spr_observer(s, decay_rate=-1.0)
+    with pytest.raises(ValueError, match="backoff"):
+        design_spr_observer(s, backoff=1.0)
+    with pytest.raises(ValueError, match="not installed"):
+        design_spr_observer(s, solver="NOPE")
+    with pytest.raises(ValueError, match="LureSystem"):
+        design_spr_observer("rotor")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="L must have shape"):
+        certify_spr_gains(s, np.ones((2, 1)), [[1.0]])
+    with pytest.raises(ValueError, match="symmetric"):
+        verify_spr(s.A, PAPER_L, s.C, s.G, s.H, PAPER_K, np.triu(np.ones((3, 3))))
+    with pytest.raises(ValueError, match="tol"):
+        verify_spr(s.A, PAPER_L, s.C, s.G, s.H, PAPER_K, PAPER_P, tol=-1.0)
+
+
+# ----------------------------------------------------------------- error bound
+@settings(max_examples=50, deadline=None)
+@given(
+    e0=st.lists(st.floats(-10, 10), min_size=3, max_size=3).filter(
+        lambda v: np.linalg.norm(v) > 1e-3
+    )
+)
+def test_error_bound_holds_on_linear_error_dynamics(design, e0):
+    # rho = 0 (monotone): e' = (A - LC) e exactly, V' = -e^T Q e, the worst case of (7)
+    s = rotor_lure_system(TABLE_I)
+    F = s.A - design.L @ s.C
+    t = np.linspace(0.0, 5.0, 51)
+    e = np.array([sla.expm(F * tk) @ np.asarray(e0) for tk in t])
+    norm = np.linalg.norm(e, axis=1)
+    for rate in ("eigenvalue", "generalized"):
+        bound = error_bound(t, e0, design.P, design.Q, rate=rate)
+        assert np.all(norm <= bound * (1 + 1e-9))
+    assert error_bound(0.0, e0, design.P, design.Q) >= np.linalg.norm(e0)
+
+
+def test_error_bound_formula():
+    P = np.diag([1.0, 4.0])
+    Q = np.diag([1.0, 8.0])
+    e0 = np.array([1.0, 1.0])
+    V0 = 5.0  # e0^T P e0; lambda_min(P) = 1
+    t = np.array([0.0, 2.0])
+    # eigenvalue rate lambda_min(Q)/lambda_max(P) = 1/4
+    np.testing.assert_allclose(error_bound(t, e0, P, Q, squared=True), V0 * np.exp(-t / 4))
+    # generalized rate lambda_min(Q, P) = min(1/1, 8/4) = 1
+    np.testing.assert_allclose(
+        error_bound(t, e0, P, Q, rate="generalized"), np.sqrt(V0 * np.exp(-t))
+    )
+    with pytest.raises(ValueError, match="t must"):
+        error_bound(-1.0, e0, P, Q)
+    with pytest.raises(ValueError, match="e0"):
+        error_bound(1.0, [1.0], P, Q)
+    with pytest.raises(ValueError, match="positive definite"):
+        error_bound(1.0, e0, -P, Q)
+    with pytest.raises(ValueError, match="rate"):
+        error_bound(1.0, e0, P, Q, rate="paper")  # type: ignore[arg-type]
+
+
+def test_printed_bound_8_is_not_implied():
+    # SPR triple (F, G, M) with rho any single-valued monotone map: e = (e1, 0) keeps
+    # M e = 0, so w = w^ and e1(t) = exp(-0.1 t): (8) as printed is violated.
+    F = -np.diag([0.1, 1.0])
+    P = np.diag([1.0, 0.01])
+    G = np.array([[0.0], [1.0]])
+    M = G.T @ P
+    r = verify_spr(F, np.zeros((2, 1)), [[1.0, 0.0]], G, M, [[0.0]], P)
+    assert r.is_spr
+    np.testing.assert_allclose(r.Q, np.diag([0.2, 0.02]))
+    e0 = np.array([1.0, 0.0])
+    t = 10.0
+    true = np.exp(-0.1 * t)
+    assert true <= error_bound(t, e0, P, r.Q)
+    assert true <= error_bound(t, e0, P, r.Q, rate="generalized")
+    assert true > 5 * printed_bound_8(t, e0, P, r.Q)
