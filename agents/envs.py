@@ -1,0 +1,293 @@
+"""Environment variants for the agents: what a policy observes, as wrappers over
+``RotorFriction-v0``.
+
+Variants (the suffix of the env key used in ``agents/hyperparams/*.yml``):
+
+``observer`` (``RotorFriction-v0-observer``)
+    The SPR observer's estimate ``x_hat`` (:class:`observers.ObserverWrapper`), plus the
+    set-point. The realistic case: only ``y = x1`` is measured.
+``framestack`` (``RotorFriction-v0-framestack``)
+    The last ``n_frames`` raw measurements ``y`` and the previous actions, plus the
+    set-point: no observer; the policy must infer the speeds itself.
+``state`` (``RotorFriction-v0-state``)
+    The true state from ``info["state"]`` plus the set-point: an upper bound, not
+    implementable on the hardware.
+
+Every policy observation ends with the set-point features ``(omega_ref, s - omega_ref)``
+(``s`` = estimated/true lower-disc speed; for ``framestack`` only ``omega_ref``), and all
+entries are scaled to order one by :class:`ObservationScale`, whose scales are computed
+from :class:`RotorParams` (breakaway twist ``Tsl/k_theta`` and top steady speed at
+``u_max``), not hand-picked.
+
+Model-based controllers (:mod:`agents.baselines`) use the unscaled base observation
+(``x_hat``, ``y`` or ``state``) via :func:`make_base_env`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+
+import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
+from rotor_gym import RotorParams, friction_torque
+
+__all__ = [
+    "BASE_ENV_ID",
+    "VARIANTS",
+    "FrameStackFeatures",
+    "ObservationScale",
+    "SetpointFeatures",
+    "SetpointRandomizer",
+    "TrueStateObservation",
+    "env_key",
+    "make_base_env",
+    "make_policy_env",
+    "observer_wrapper_class",
+    "split_env_key",
+]
+
+BASE_ENV_ID = "RotorFriction-v0"
+VARIANTS = ("observer", "framestack", "state")
+_BASE_OF_VARIANT = {"observer": "x_hat", "framestack": "y", "state": "state"}
+
+
+def env_key(variant: str) -> str:
+    """``"RotorFriction-v0-<variant>"``, the key of the hyperparameter files."""
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant {variant!r}; choose one of {VARIANTS}")
+    return f"{BASE_ENV_ID}-{variant}"
+
+
+def split_env_key(key: str) -> str:
+    """Variant of an env key (``"RotorFriction-v0-observer"`` -> ``"observer"``); a bare
+    variant name is accepted too."""
+    if key in VARIANTS:
+        return key
+    prefix = BASE_ENV_ID + "-"
+    if key.startswith(prefix) and key[len(prefix) :] in VARIANTS:
+        return key[len(prefix) :]
+    raise ValueError(f"unknown env key {key!r}; expected one of {[env_key(v) for v in VARIANTS]}")
+
+
+def observer_wrapper_class() -> type[gym.Wrapper]:
+    """The SPR observer wrapper (:class:`observers.ObserverWrapper`), imported lazily."""
+    try:
+        from observers import ObserverWrapper  # type: ignore[attr-defined]
+    except ImportError:
+        try:
+            from observers.wrapper import ObserverWrapper  # type: ignore[no-redef]
+        except ImportError as exc:  # pragma: no cover - depends on the observers package
+            raise ValueError(
+                "the observer variant needs observers.ObserverWrapper, which is not "
+                f"available: {exc}"
+            ) from None
+    return ObserverWrapper  # type: ignore[no-any-return]
+
+
+class ObservationScale:
+    """Scales that make the observation entries of order one, computed from the model.
+
+    Attributes
+    ----------
+    twist : float
+        ``Tsl / k_theta`` [rad]: the string twist at which the lower disc breaks away.
+    speed : float
+        The steady slip speed at ``u = u_max`` [rad/s] (root of
+        ``km u_max = bup w + Tfl(w)``), the largest speed a constant input sustains.
+    """
+
+    def __init__(self, params: RotorParams) -> None:
+        p = params
+        self.twist = p.Tsl / p.k_theta if p.Tsl > 0.0 else 1.0
+
+        def residual(w: float) -> float:
+            return p.bup * w + float(friction_torque(w, p)) - p.km * p.u_max
+
+        hi = 1.0
+        while residual(hi) < 0.0 and hi < 1e6:
+            hi *= 2.0
+        self.speed = float(brentq(residual, 1e-9, hi)) if residual(1e-9) < 0.0 else 1.0
+
+    def state(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Scale a state-like vector ``(x1, x2, x3)``."""
+        return np.array((x[0] / self.twist, x[1] / self.speed, x[2] / self.speed))
+
+
+class SetpointRandomizer(gym.Wrapper[Any, Any, Any, Any]):
+    """Draw a new set-point ``omega_ref`` at each reset (training over the whole range).
+
+    ``omega_ref ~ U(low, high)`` from the env's seeded RNG, or ``options["omega_ref"]``
+    if given; the initial state is the paper's ``x(0) = 0`` with probability
+    ``p_rest`` and the env's random pre-twisted rest otherwise. The set-point is written
+    to the base env's ``omega_ref`` attribute, which its reward uses.
+    """
+
+    def __init__(
+        self, env: gym.Env[Any, Any], low: float, high: float, p_rest: float = 0.5
+    ) -> None:
+        super().__init__(env)
+        if not (math.isfinite(low) and math.isfinite(high) and 0.0 < low <= high):
+            raise ValueError(f"need 0 < low <= high (finite), got low={low}, high={high}")
+        if not 0.0 <= p_rest <= 1.0:
+            raise ValueError(f"p_rest must be in [0, 1], got {p_rest}")
+        self.low, self.high, self.p_rest = float(low), float(high), float(p_rest)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        if seed is not None:
+            self.env.reset(seed=seed)  # seed the base RNG before drawing from it
+        rng = self.env.unwrapped.np_random
+        opts = dict(options or {})
+        omega = opts.pop("omega_ref", None)
+        self.env.unwrapped.omega_ref = (
+            float(omega) if omega is not None else float(rng.uniform(self.low, self.high))
+        )
+        if "state" not in opts and rng.uniform() < self.p_rest:
+            opts["state"] = [0.0, 0.0, 0.0]
+        return self.env.reset(options=opts)
+
+
+class TrueStateObservation(gym.ObservationWrapper[NDArray[np.float64], Any, Any]):
+    """Observation = the true state ``info["state"]`` (upper-bound variant only)."""
+
+    def __init__(self, env: gym.Env[Any, Any]) -> None:
+        super().__init__(env)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64)
+
+    def observation(self, observation: Any) -> NDArray[np.float64]:
+        return self.env.unwrapped.state  # type: ignore[no-any-return]
+
+
+class SetpointFeatures(gym.ObservationWrapper[NDArray[np.float32], Any, Any]):
+    """Scaled ``(x1, x2, x3)``-like observation plus ``(omega_ref, x3 - omega_ref)``.
+
+    For the ``observer`` and ``state`` variants: the inner observation is a 3-vector
+    ``(x1, x2, x3)`` (estimate or true), output is 5 float32 entries, all scaled by
+    :class:`ObservationScale`.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], params: RotorParams) -> None:
+        super().__init__(env)
+        self.scale = ObservationScale(params)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(5,), dtype=np.float32)
+
+    def observation(self, observation: Any) -> NDArray[np.float32]:
+        x = np.asarray(observation, dtype=np.float64).reshape(-1)
+        w = float(self.env.unwrapped.omega_ref)
+        s = self.scale
+        return np.concatenate((s.state(x), (w / s.speed, (x[2] - w) / s.speed))).astype(np.float32)
+
+
+class FrameStackFeatures(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
+    """Last ``n_frames`` pairs ``(y/twist, previous action)`` plus ``omega_ref/speed``.
+
+    Output: ``2 n_frames + 1`` float32 entries, oldest first; at reset the history is
+    filled with the first measurement and zero actions.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], params: RotorParams, n_frames: int = 8) -> None:
+        super().__init__(env)
+        if int(n_frames) != n_frames or n_frames < 1:
+            raise ValueError(f"n_frames must be a positive integer, got {n_frames!r}")
+        self.n_frames = int(n_frames)
+        self.scale = ObservationScale(params)
+        self._frames: deque[tuple[float, float]] = deque(maxlen=self.n_frames)
+        self.observation_space = spaces.Box(
+            -np.inf, np.inf, shape=(2 * self.n_frames + 1,), dtype=np.float32
+        )
+
+    def _obs(self) -> NDArray[np.float32]:
+        flat = [v for frame in self._frames for v in frame]
+        flat.append(float(self.env.unwrapped.omega_ref) / self.scale.speed)
+        return np.asarray(flat, dtype=np.float32)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        y = float(np.asarray(obs).reshape(-1)[0]) / self.scale.twist
+        self._frames.clear()
+        self._frames.extend([(y, 0.0)] * self.n_frames)
+        return self._obs(), info
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+        self._frames.append((float(np.asarray(obs).reshape(-1)[0]) / self.scale.twist, a))
+        return self._obs(), reward, terminated, truncated, info
+
+
+def make_base_env(
+    observation: str,
+    *,
+    env_kwargs: dict[str, Any] | None = None,
+    nominal_params: RotorParams | None = None,
+    observer_kwargs: dict[str, Any] | None = None,
+    randomize: tuple[float, float, float] | None = None,
+) -> gym.Env[Any, Any]:
+    """``RotorFriction-v0`` with the base observation ``"x_hat"``, ``"y"`` or ``"state"``.
+
+    Parameters
+    ----------
+    observation : str
+        ``"x_hat"``: wrapped in the SPR observer (designed on ``nominal_params``);
+        ``"y"``: the raw measurement; ``"state"``: the true state.
+    env_kwargs : dict, optional
+        Passed to ``gym.make`` (``params`` is the *plant*).
+    nominal_params : RotorParams, optional
+        The model the observer is built on (default: the plant's parameters).
+    observer_kwargs : dict, optional
+        Extra arguments of ``ObserverWrapper`` (e.g. ``x0_hat``).
+    randomize : (low, high, p_rest), optional
+        Wrap in :class:`SetpointRandomizer` (training).
+    """
+    if observation not in ("x_hat", "y", "state"):
+        raise ValueError(f"observation must be 'x_hat', 'y' or 'state', got {observation!r}")
+    kwargs = dict(env_kwargs or {})
+    env: gym.Env[Any, Any] = gym.make(BASE_ENV_ID, **kwargs)
+    if randomize is not None:
+        env = SetpointRandomizer(env, *randomize)
+    if observation == "x_hat":
+        plant = env.unwrapped.params
+        nominal = nominal_params if nominal_params is not None else plant
+        cls = observer_wrapper_class()
+        env = cls(env, nominal_params=nominal, **dict(observer_kwargs or {}))
+    elif observation == "state":
+        env = TrueStateObservation(env)
+    return env
+
+
+def make_policy_env(
+    variant: str,
+    *,
+    env_kwargs: dict[str, Any] | None = None,
+    nominal_params: RotorParams | None = None,
+    observer_kwargs: dict[str, Any] | None = None,
+    randomize: tuple[float, float, float] | None = None,
+    n_frames: int = 8,
+) -> gym.Env[Any, Any]:
+    """The env an RL policy of ``variant`` sees (see the module docstring).
+
+    Parameters are those of :func:`make_base_env`, plus ``n_frames`` for ``framestack``.
+    The observation scales are computed from ``nominal_params`` (what the designer knows).
+    """
+    variant = split_env_key(variant)
+    env = make_base_env(
+        _BASE_OF_VARIANT[variant],
+        env_kwargs=env_kwargs,
+        nominal_params=nominal_params,
+        observer_kwargs=observer_kwargs,
+        randomize=randomize,
+    )
+    nominal = nominal_params if nominal_params is not None else env.unwrapped.params
+    if variant == "framestack":
+        return FrameStackFeatures(env, nominal, n_frames)
+    return SetpointFeatures(env, nominal)

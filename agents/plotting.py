@@ -1,0 +1,83 @@
+"""Figures of evaluation results (matplotlib, Agg canvas: no display, no pyplot state)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from agents.io import atomic_path
+
+if TYPE_CHECKING:
+    from agents.evaluation import EvaluationResult, ScenarioResult
+
+__all__ = ["plot_overview", "plot_scenario", "save_figure"]
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
+    """Render ``fig`` to PNG at ``path`` atomically."""
+    FigureCanvasAgg(fig)
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi)
+    return Path(path)
+
+
+def plot_scenario(result: ScenarioResult, policy: str = "") -> Figure:
+    """Speeds (``x3``, its estimate, the set-point), voltage and estimation error."""
+    tr = result.trajectory
+    if tr is None:
+        raise ValueError("the result has no trajectory (evaluate with record=True)")
+    sc = result.scenario
+    rows = 3 if tr.x_hat is not None else 2
+    fig = Figure(figsize=(8, 2.2 * rows + 0.6), layout="constrained")
+    axs = fig.subplots(rows, 1, sharex=True)
+    ax = axs[0]
+    ax.plot(tr.t, tr.x[:, 2], label="x3 (lower disc)", lw=1.2)
+    ax.plot(tr.t, tr.x[:, 1], label="x2 (upper disc)", lw=0.8, alpha=0.7)
+    if tr.x_hat is not None:
+        ax.plot(tr.t, tr.x_hat[:, 2], "--", label="x̂3 (estimate)", lw=1.0)
+    ax.axhline(sc.omega_ref, color="k", lw=0.8, ls=":", label="omega_ref")
+    ax.axvspan(sc.t_transient, tr.t[-1], color="0.9", zorder=-1)
+    ax.set_ylabel("speed [rad/s]")
+    ax.legend(loc="upper right", fontsize=7, ncol=2)
+    m = result.metrics
+    ax.set_title(
+        f"{policy} — {sc.name}: stuck {100 * m['stuck_fraction']:.1f}%, "
+        f"RMS {m['tracking_rms']:.3g} rad/s, p2p {m['peak_to_peak']:.3g} rad/s",
+        fontsize=9,
+    )
+    axs[1].step(tr.t[:-1], tr.u, where="post", lw=1.0)
+    axs[1].set_ylabel("u [V]")
+    if tr.x_hat is not None:
+        err = np.linalg.norm(tr.x - tr.x_hat, axis=1)
+        axs[2].semilogy(tr.t, np.maximum(err, 1e-16), lw=1.0)
+        axs[2].set_ylabel("|x - x̂|")
+    axs[-1].set_xlabel("t [s]")
+    return fig
+
+
+def plot_overview(result: EvaluationResult) -> Figure:
+    """Grid of ``x3(t)`` against the set-point for every recorded scenario."""
+    recs = [r for r in result.results if r.trajectory is not None]
+    if not recs:
+        raise ValueError("no recorded trajectories to plot")
+    cols = min(3, len(recs))
+    rows = math.ceil(len(recs) / cols)
+    fig = Figure(figsize=(4.2 * cols, 2.4 * rows + 0.5), layout="constrained")
+    axs = np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).ravel()
+    for ax, r in zip(axs, recs, strict=False):
+        tr = r.trajectory
+        assert tr is not None
+        ax.plot(tr.t, tr.x[:, 2], lw=1.0)
+        ax.axhline(r.scenario.omega_ref, color="k", lw=0.8, ls=":")
+        ax.set_title(
+            f"{r.scenario.name} (stuck {100 * r.metrics['stuck_fraction']:.0f}%)", fontsize=8
+        )
+    for ax in axs[len(recs) :]:
+        ax.set_visible(False)
+    fig.suptitle(f"{result.policy} on {result.suite}: lower-disc speed x3 [rad/s]", fontsize=10)
+    return fig
