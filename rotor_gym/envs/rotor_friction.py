@@ -302,7 +302,7 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     def _observe(self) -> NDArray[np.float64]:
         if self._plain_y:
             y = self._x1
-            return np.array((Y_MAX if y > Y_MAX else (-Y_MAX if y < -Y_MAX else y),))
+            return np.array([Y_MAX if y > Y_MAX else (-Y_MAX if y < -Y_MAX else y)])
         q = self.quantization
         if q > 0.0 or self.observe_encoders:
             # incremental encoders count whole increments of each disc angle
@@ -327,7 +327,7 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
 
     def _info(self) -> dict[str, Any]:
         return {
-            "state": np.array((self._x1, self._x2, self._x3)),
+            "state": np.array([self._x1, self._x2, self._x3]),  # list: faster than a tuple
             "stuck": self._x3 == 0.0,
             "u": self._u,
             "time": self._steps * self.dt,
