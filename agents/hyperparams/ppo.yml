@@ -1,0 +1,40 @@
+# PPO hyperparameters for RotorFriction-v0, keyed by env variant (RL Zoo layout).
+# Keys understood by agents.training (everything else goes to the PPO constructor):
+#   n_timesteps, n_envs, policy, env_kwargs (gym.make), randomize (set-point range and
+#   probability of the paper's start x(0) = 0), n_frames (framestack only),
+#   eval_freq / checkpoint_freq (in env steps), eval_suite.
+# policy_kwargs: net_arch, log_std_init, ortho_init, activation_fn (name in torch.nn).
+RotorFriction-v0-observer: &observer
+  n_timesteps: 200000
+  policy: MlpPolicy
+  n_envs: 4
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: [64, 64]
+    log_std_init: -1.0
+    activation_fn: Tanh
+  env_kwargs:
+    horizon: 10.0
+    reward_width: 0.5
+  randomize:
+    low: 1.5
+    high: 6.5
+    p_rest: 0.5
+  eval_freq: 50000
+  checkpoint_freq: 20000
+  eval_suite: smoke-v1
+
+RotorFriction-v0-framestack:
+  <<: *observer
+  n_frames: 16
+
+RotorFriction-v0-state:
+  <<: *observer
