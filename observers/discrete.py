@@ -217,6 +217,24 @@ class SPRObserver:
     right after a reset); the period is integrated with ``substeps`` implicit steps
     (:class:`ImplicitLureStep`), each reduced exactly to the resolvent of ``rho``.
 
+    Two refinements of the midpoint rule (10), both on by default, both switchable off to
+    get the plain rule (for which the exact dissipation property of the module docstring
+    is tested):
+
+    * ``transition_damping``: the midpoint rule is A- but not L-stable. When a step's
+      evaluation point catches the stick (``z_mid == 0`` with ``z != 0`` before),
+      ``z_{k+1} = 2 z_mid - z_k = -z_k``: the endpoint overshoots the constraint and the
+      overshoot alternates in sign, undamped, for the whole stick phase (an estimation
+      error of about ``h |d x3/dt|``, ~1.8e-3 for the paper's run). A substep whose
+      stick/slip status differs from the previous one is therefore replaced by two
+      implicit Euler half-steps (L-stable: the endpoint satisfies the inclusion itself),
+      in the spirit of Rannacher's damping steps after nonsmooth events.
+    * ``stiff_output``: the estimate returned at the sample time is an implicit Euler
+      half-step from the last midpoint value ``x_bar = (x_{k+1} + x_k)/2`` (the
+      second-order accurate point of the rule) to ``t_{k+1}`` with the new sample ``y``.
+      This only changes what is reported, not the recursion; in stick the reported estimate
+      satisfies the constraint exactly.
+
     The state may carry a batch shape: ``x0_hat`` of shape ``(..., n)`` gives independent
     observers (one per environment) advanced together; ``u`` and ``y`` then have shapes
     ``(..., m)`` and ``(..., p)`` (the last axis may be dropped when it is 1).
@@ -242,6 +260,10 @@ class SPRObserver:
     y0 : array_like, optional
         Output sample at the initial time (needed for interpolation over the first
         period; without it the first period uses the new sample only).
+    transition_damping : bool
+        Damp stick/slip transitions of the midpoint rule (see above).
+    stiff_output : bool
+        Report the implicit-Euler end value of the last midpoint step (see above).
 
     Raises
     ------
@@ -262,6 +284,8 @@ class SPRObserver:
         method: Method = "midpoint",
         y_interp: Interpolation = "cubic",
         y0: ArrayLike | None = None,
+        transition_damping: bool = True,
+        stiff_output: bool = True,
     ) -> None:
         if not isinstance(system, LureSystem):
             raise ValueError(f"system must be a LureSystem, got {type(system).__name__}")
@@ -287,10 +311,15 @@ class SPRObserver:
         self.y_interp = y_interp
         self.h = dt / self.substeps
         self._step = ImplicitLureStep(F, system.G, M, system.rho, self.h, method)
+        midpoint = self._step.theta == 0.5
+        self.transition_damping = bool(transition_damping) and midpoint
+        self.stiff_output = bool(stiff_output) and midpoint
+        self._half = ImplicitLureStep(F, system.G, M, system.rho, 0.5 * self.h, "euler")
         self._degree = _DEGREE[y_interp]
-        offset = 0.5 if self._step.theta == 0.5 else 1.0
+        offset = 0.5 if midpoint else 1.0
         self._tau = (np.arange(self.substeps) + offset) / self.substeps
-        self._weights: dict[int, NDArray[np.float64]] = {}
+        self._tau_end = (np.arange(self.substeps) + 1.0) / self.substeps
+        self._weights: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self._B_T = np.ascontiguousarray(system.B.T)
         self._L_T = np.ascontiguousarray(self.L.T)
         self._K_row = self.K[0].copy()
@@ -336,7 +365,7 @@ class SPRObserver:
     @property
     def x_hat(self) -> NDArray[np.float64]:
         """Current estimate (a copy), shape ``batch_shape + (n,)``."""
-        return self._x.copy()
+        return self._out.copy()
 
     @property
     def t(self) -> float:
@@ -383,13 +412,15 @@ class SPRObserver:
             self._hist.append(y_first.copy())
         self._k = 0
         self._z = np.zeros(x.shape[:-1])
-        return self._x.copy()
+        self._z_prev: NDArray[np.float64] | None = None
+        self._out = x.copy()
+        return self._out.copy()
 
-    def _interp_weights(self, n_past: int) -> NDArray[np.float64]:
+    def _interp_weights(self, n_past: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         W = self._weights.get(n_past)
         if W is None:
             nodes = np.arange(-n_past + 1, 2, dtype=np.float64)  # past ..., 0 (=t_k), 1
-            W = lagrange_weights(nodes, self._tau)
+            W = (lagrange_weights(nodes, self._tau), lagrange_weights(nodes, self._tau_end))
             self._weights[n_past] = W
         return W
 
@@ -416,17 +447,33 @@ class SPRObserver:
         u_ = self._signal(u, "u", self.system.n_inputs)
         y_ = self._signal(y, "y", self.system.n_outputs)
         samples = [*self._hist, y_]
-        W = self._interp_weights(len(samples) - 1)
+        W, W_end = self._interp_weights(len(samples) - 1)
         Y = np.stack(np.broadcast_arrays(*samples), axis=0)  # (q, ..., p)
         Bu = u_ @ self._B_T
         x = self._x
         z = self._z
+        z_prev = self._z_prev
+        x_bar = x
         for i in range(self.substeps):
             yi = np.tensordot(W[i], Y, axes=(0, 0))
             v = Bu + yi @ self._L_T
-            x, z, _ = self._step(x, v, yi @ self._K_row)
-        self._x = x
-        self._z = z
+            d = yi @ self._K_row
+            x_new, z, _ = self._step(x, v, d)
+            if self.transition_damping and z_prev is not None:
+                switched = (z == 0.0) != (z_prev == 0.0)
+                if np.any(switched):
+                    ye = np.tensordot(W_end[i], Y, axes=(0, 0))
+                    x_half, _, _ = self._half(x, v, d)
+                    x_eul, z_eul, _ = self._half(x_half, Bu + ye @ self._L_T, ye @ self._K_row)
+                    x_new = np.where(switched[..., None], x_eul, x_new)
+                    z = np.where(switched, z_eul, z)
+            x_bar = 0.5 * (x + x_new)
+            x, z_prev = x_new, z
+        if self.stiff_output:
+            out, _, _ = self._half(x_bar, Bu + y_ @ self._L_T, y_ @ self._K_row)
+        else:
+            out = x
+        self._x, self._z, self._z_prev, self._out = x, z, z_prev, out
         self._hist.append(y_.copy())
         self._k += 1
-        return self._x.copy()
+        return out.copy()
