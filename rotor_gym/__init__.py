@@ -45,5 +45,6 @@ if ENV_ID not in registry:
     register(
         id=ENV_ID,
         entry_point="rotor_gym.envs.rotor_friction:RotorFrictionEnv",
+        vector_entry_point="rotor_gym.envs.vector:RotorFrictionVectorEnv",
         max_episode_steps=None,  # the env truncates itself at its horizon (20 s default)
     )

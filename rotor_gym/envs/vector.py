@@ -1,0 +1,554 @@
+"""``RotorFriction-v0`` as a native Gymnasium vector environment (N rotors in numpy arrays).
+
+``gym.make_vec("RotorFriction-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+creates :class:`RotorFrictionVectorEnv`: N independent copies of
+:class:`rotor_gym.envs.rotor_friction.RotorFrictionEnv` simulated together by
+:class:`rotor_gym.batched.BatchedRotorStepper`. Sub-env ``i`` behaves like a single env
+(same physics to round-off, same random streams), see ``docs/vector.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from rotor_gym.batched import BatchedRotorStepper
+from rotor_gym.envs.rotor_friction import THETA_MAX, Y_MAX
+from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.simulation import DEFAULT_MAX_STEP
+
+__all__ = ["RotorFrictionVectorEnv"]
+
+F64 = NDArray[np.float64]
+_OMEGA_REF_DEFAULT = 3.5  # as RotorFrictionEnv (a test checks the defaults agree)
+_RESET_LOW = np.array((-1.0, -0.5))  # x1 ~ U(-1, 1), x2 ~ U(-0.5, 0.5), as the single env
+_RESET_HIGH = np.array((1.0, 0.5))
+_NOISE_BUDGET = 1 << 22  # doubles in the pre-drawn noise blocks of all sub-envs (32 MiB)
+
+
+def _real(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
+    """Validated finite float (``positive``: > 0, ``nonneg``: >= 0)."""
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and v <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if nonneg and v < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return v
+
+
+class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
+    """N rotors with set-valued Stribeck friction, stepped together (Gymnasium ``VectorEnv``).
+
+    Each sub-environment is the task of ``RotorFriction-v0`` (see
+    :class:`~rotor_gym.envs.rotor_friction.RotorFrictionEnv`): exact nonsmooth physics
+    (stick is exact, ``x3 == 0.0`` while ``|k_theta x1| <= Tsl``), observation
+    ``y = x1`` (optionally noisy, encoder-quantized, with the encoder angles), reward
+    ``exp(-0.5 ((x3 - omega_ref)/reward_width)^2) - effort_weight a^2``, no termination,
+    truncation after ``horizon`` seconds.
+
+    Parameters
+    ----------
+    num_envs : int, optional
+        Number of sub-environments N (>= 1).
+    params, dt, omega_ref, horizon, noise_std, quantization, reward_width, effort_weight,
+    max_step, observe_encoders
+        As for ``RotorFrictionEnv`` (shared by all sub-envs).
+    integrator : str, optional
+        Only ``"event"`` (the exact event-driven RK4 stepper) is supported.
+    render_mode : str or None, optional
+        ``None`` or ``"rgb_array"``: :meth:`render` returns a one-tuple with the frame of
+        sub-env 0.
+    autoreset_mode : AutoresetMode or str, optional
+        ``NEXT_STEP`` (default, as Gymnasium's vector envs), ``SAME_STEP`` or ``DISABLED``.
+    max_episode_steps : int or None, optional
+        Optional extra step limit (``make_vec`` passes one when the spec has it); the
+        episode is truncated at ``min(round(horizon/dt), max_episode_steps)`` steps.
+
+    Notes
+    -----
+    * Spaces: ``single_action_space = Box(-1, 1, (1,), float32)``,
+      ``action_space = Box(-1, 1, (N, 1), float32)``; the observation spaces are the
+      single env's ``Box((1,))`` (or ``(3,)`` with ``observe_encoders``) and its
+      ``(N, ...)`` batch.
+    * Actions of shape ``(N, 1)`` or ``(N,)``; values outside ``[-1, 1]`` are clipped;
+      NaN/inf (in any slot) or a wrong shape raise ``ValueError`` before anything changes.
+    * Seeding: ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i``, ``reset(seed=[...])``
+      with the given list (``None`` entries: not reseeded). Each sub-env owns a
+      ``np.random.Generator`` used exactly as the single env uses its ``np_random`` (reset
+      draws, then one normal per observation when ``noise_std > 0``), so sub-env ``i``
+      seeded with ``s`` reproduces ``RotorFrictionEnv`` reset with seed ``s``: initial
+      states and noise. Noise is pre-drawn in per-env blocks (the stream is rewound on a
+      reset that leaves part of a block unused), so the stream stays identical.
+    * ``reset(options=...)``: ``"state"`` an array ``(N, 3)`` or ``(3,)`` (all sub-envs);
+      ``"reset_mask"`` a bool array ``(N,)`` resetting only those sub-envs (the others keep
+      their state and last observation).
+    * ``info`` (``reset`` and ``step``): dict of arrays ``"state"`` ``(N, 3)``, ``"stuck"``
+      ``(N,)`` bool, ``"u"`` ``(N,)`` applied voltage [V], ``"time"`` ``(N,)`` [s], each with a
+      Gymnasium ``"_key"`` mask (all True after ``step``; the reset sub-envs after a
+      masked ``reset``). ``SAME_STEP`` adds ``"final_obs"`` / ``"final_info"``.
+    * For batched observers: ``obs[:, 0]`` is ``y`` and ``info["u"]`` (or
+      :attr:`applied_voltage`) the input that produced it; :attr:`states` and
+      :attr:`angles` give the true state for evaluation.
+    """
+
+    metadata: dict[str, Any] = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 50,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        params: RotorParams | None = None,
+        dt: float = 0.01,
+        omega_ref: float = _OMEGA_REF_DEFAULT,
+        horizon: float = 20.0,
+        noise_std: float = 0.0,
+        quantization: float = 0.0,
+        reward_width: float = 1.0,
+        effort_weight: float = 0.01,
+        integrator: str = "event",
+        max_step: float = DEFAULT_MAX_STEP,
+        observe_encoders: bool = False,
+        render_mode: str | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        max_episode_steps: int | None = None,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        n = int(num_envs)
+        if params is None:
+            params = DEFAULT_PARAMS
+        if not isinstance(params, RotorParams):
+            raise ValueError(f"params must be a RotorParams, got {type(params).__name__}")
+        self.num_envs = n
+        self.params = params
+        self.dt = _real("dt", dt, positive=True)
+        self.omega_ref = _real("omega_ref", omega_ref)
+        self.horizon = _real("horizon", horizon, positive=True)
+        self.noise_std = _real("noise_std", noise_std, nonneg=True)
+        self.quantization = _real("quantization", quantization, nonneg=True)
+        self.reward_width = _real("reward_width", reward_width, positive=True)
+        self.effort_weight = _real("effort_weight", effort_weight, nonneg=True)
+        self.max_step = _real("max_step", max_step, positive=True)
+        if integrator != "event":
+            raise ValueError(
+                f"integrator must be 'event' for the vector env (the 'accurate' reference "
+                f"integrator is single-env only), got {integrator!r}"
+            )
+        self.integrator = integrator
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(
+                f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, "
+                f"got {autoreset_mode!r}"
+            ) from None
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        self.max_steps = max(1, round(self.horizon / self.dt))
+        if max_episode_steps is not None:
+            if isinstance(max_episode_steps, bool) or not isinstance(
+                max_episode_steps, (int, np.integer)
+            ):
+                raise ValueError(f"max_episode_steps must be an int, got {max_episode_steps!r}")
+            if max_episode_steps < 1:
+                raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
+            self.max_steps = min(self.max_steps, int(max_episode_steps))
+        self.u_max = params.u_max
+        self.observe_encoders = bool(observe_encoders)
+
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        if self.observe_encoders:
+            high = np.array((Y_MAX, THETA_MAX, THETA_MAX))
+            self.single_observation_space = spaces.Box(-high, high, shape=(3,), dtype=np.float64)
+        else:
+            self.single_observation_space = spaces.Box(
+                -Y_MAX, Y_MAX, shape=(1,), dtype=np.float64
+            )
+        self.action_space = batch_space(self.single_action_space, n)
+        self.observation_space = batch_space(self.single_observation_space, n)
+
+        self._stepper = BatchedRotorStepper(params, self.max_step)
+        # (4, N): x1, x2, x3 and the period's lower-disc angle increment
+        self._X = np.zeros((4, n))
+        self._theta_l = np.zeros(n)
+        self._u = np.zeros(n)
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._obs = np.zeros((n, self.single_observation_space.shape[0]))
+        self._done = np.zeros(n, dtype=np.bool_)  # finished last step (autoreset pending)
+        self._unset = np.ones(n, dtype=np.bool_)  # never reset
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._seeds: list[int | None] = [None] * n
+        self._ones = np.ones(n, dtype=np.bool_)
+        self._arange = np.arange(n)
+        if self.noise_std > 0.0:
+            # per sub-env: pre-drawn standard normals, aligned to the episode's draws
+            self._nblock = max(16, min(self.max_steps + 1, _NOISE_BUDGET // n))
+            self._nbuf = np.zeros((n, self._nblock))
+            self._nlen = np.zeros(n, dtype=np.int64)  # valid entries of the block
+            self._npos = np.zeros(n, dtype=np.int64)  # entries used
+            self._nleft = np.zeros(n, dtype=np.int64)  # draws of the episode not yet in a block
+            self._nstate: list[dict[str, Any] | None] = [None] * n  # RNG state before block
+        self._renderer: Any = None
+        self._trace: deque[tuple[float, float, float, float]] = deque(maxlen=400)
+
+    # ----------------------------------------------------------------- accessors
+    @property
+    def states(self) -> F64:
+        """Copy of the true states, shape ``(N, 3)``: ``(x1, x2, x3)`` per sub-env."""
+        return np.ascontiguousarray(self._X[:3].T)
+
+    @property
+    def angles(self) -> tuple[F64, F64]:
+        """Disc angles ``(theta_u, theta_l)`` [rad], each ``(N,)``; ``theta_l = 0`` at reset."""
+        return self._X[0] + self._theta_l, self._theta_l.copy()
+
+    @property
+    def applied_voltage(self) -> F64:
+        """Voltage ``u`` [V] applied over the last step, ``(N,)`` (0 after a reset)."""
+        return self._u.copy()
+
+    @property
+    def time(self) -> F64:
+        """Episode time of each sub-env [s], ``(N,)``."""
+        return self._steps * self.dt
+
+    @property
+    def np_random_seed(self) -> tuple[int | None, ...]:  # type: ignore[override]
+        """Seeds of the sub-envs' generators (as ``SyncVectorEnv``); ``None`` if not reset."""
+        return tuple(self._seeds)
+
+    # ----------------------------------------------------------------- gym API
+    def reset(
+        self,
+        *,
+        seed: int | list[int | None] | tuple[int | None, ...] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[F64, dict[str, Any]]:
+        """Reset all sub-envs (or those of ``options["reset_mask"]``).
+
+        Parameters
+        ----------
+        seed : int, list of (int or None), or None
+            ``s`` seeds sub-env ``i`` with ``s + i``; a list gives one seed per sub-env.
+        options : dict, optional
+            ``"state"``: initial states ``(N, 3)`` or ``(3,)``; ``"reset_mask"``: bool
+            ``(N,)`` array of the sub-envs to reset.
+
+        Returns
+        -------
+        obs : ndarray, shape (N, obs_dim)
+        info : dict of arrays
+        """
+        n = self.num_envs
+        seeds = self._parse_seed(seed)
+        opts = dict(options) if options is not None else {}
+        mask = opts.pop("reset_mask", None)
+        if mask is not None:
+            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (n,):
+                raise ValueError(
+                    f"options['reset_mask'] must be a bool numpy array of shape ({n},), "
+                    f"got {mask!r}"
+                )
+            if not mask.any():
+                raise ValueError("options['reset_mask'] must contain at least one True")
+            idx = np.flatnonzero(mask)
+        else:
+            idx = np.arange(n)
+        states = None
+        if opts.get("state") is not None:
+            x = np.asarray(opts["state"], dtype=np.float64)
+            if x.shape == (3,):
+                x = np.broadcast_to(x, (n, 3))
+            if x.shape != (n, 3) or not np.all(np.isfinite(x)):
+                raise ValueError(
+                    f"options['state'] must be a finite array of shape ({n}, 3) or (3,), "
+                    f"got {opts['state']!r}"
+                )
+            states = x[idx]
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))  # the vector env's own np_random
+        self._reset_envs(idx, [seeds[i] for i in idx], states)
+        self._observe(None if mask is None else idx)
+        if mask is None:
+            info = self._info()
+        else:
+            info = self._info(mask.copy())
+        return self._obs.copy(), info
+
+    def step(
+        self, actions: NDArray[np.float32]
+    ) -> tuple[F64, F64, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        """Step all sub-envs with ``actions`` ``(N, 1)`` (or ``(N,)``); see the class notes
+        for the autoreset semantics."""
+        a = self._action_values(actions)
+        if self._unset.any():
+            raise ResetNeeded("Cannot call step() before reset() of every sub-environment")
+        mode = self.autoreset_mode
+        if mode is AutoresetMode.DISABLED and self._done.any():
+            raise RuntimeError(
+                "autoreset_mode=DISABLED: sub-envs "
+                f"{np.flatnonzero(self._done).tolist()} are done; reset them with "
+                "reset(options={'reset_mask': ...}) before stepping"
+            )
+        resetting = np.flatnonzero(self._done) if mode is AutoresetMode.NEXT_STEP else None
+        X = self._X
+        u = self._u
+        np.multiply(a, self.u_max, out=u)
+        self._stepper.advance(X, u, self.dt)
+        self._theta_l += X[3]
+        self._steps += 1
+        z = X[2] - self.omega_ref
+        z /= self.reward_width
+        w = -0.5 * z
+        w *= z
+        reward = np.exp(w, out=w)
+        if self.effort_weight:
+            reward -= self.effort_weight * (a * a)
+        truncated = self._steps >= self.max_steps
+        terminated = np.zeros(self.num_envs, dtype=np.bool_)
+        extra: dict[str, Any] = {}
+        if resetting is not None and resetting.size:
+            self._reset_envs(resetting, [None] * resetting.size, None)
+            reward[resetting] = 0.0
+            truncated[resetting] = False
+        self._observe()
+        if mode is AutoresetMode.SAME_STEP and truncated.any():
+            done = np.flatnonzero(truncated)
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in done:
+                final_obs[i] = self._obs[i].copy()
+            dmask = truncated.copy()
+            extra = {
+                "final_obs": final_obs,
+                "_final_obs": dmask,
+                "final_info": self._info(dmask.copy()),
+                "_final_info": dmask.copy(),
+            }
+            self._reset_envs(done, [None] * done.size, None)
+            self._observe(done)
+            self._done[:] = False
+        else:
+            self._done = truncated | terminated
+        if self.render_mode is not None and self._steps[0] > 0:  # (a reset adds its point)
+            self._trace.append((self._steps[0] * self.dt, X[1, 0], X[2, 0], u[0]))
+        info = self._info()
+        info.update(extra)
+        return self._obs.copy(), reward, terminated, truncated, info
+
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        """Frame of sub-env 0 as a one-tuple (``render_mode="rgb_array"``), else ``None``."""
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                'Set render_mode="rgb_array" at construction.'
+            )
+            return None
+        if self._renderer is None:
+            from rotor_gym.render import RotorRenderer
+
+            self._renderer = RotorRenderer(self.render_mode, fps=self.metadata["render_fps"])
+        theta_l = float(self._theta_l[0])
+        x1, x2, x3 = (float(v) for v in self._X[:3, 0])
+        frame = self._renderer.draw(
+            theta_u=x1 + theta_l,
+            theta_l=theta_l,
+            state=(x1, x2, x3),
+            u=float(self._u[0]),
+            u_max=self.u_max,
+            omega_ref=self.omega_ref,
+            t=float(self._steps[0] * self.dt),
+            history=self._trace,
+        )
+        return (frame,)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ----------------------------------------------------------------- helpers
+    def _parse_seed(self, seed: Any) -> list[int | None]:
+        n = self.num_envs
+        if seed is None:
+            return [None] * n
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(n)]
+        if isinstance(seed, (list, tuple)):
+            if len(seed) != n:
+                raise ValueError(
+                    f"a list of seeds must have length num_envs={n}, got {len(seed)}"
+                )
+            out: list[int | None] = []
+            for s in seed:
+                if s is None:
+                    out.append(None)
+                elif isinstance(s, (int, np.integer)) and not isinstance(s, bool):
+                    out.append(int(s))
+                else:
+                    raise ValueError(f"seeds must be int or None, got {s!r}")
+            return out
+        raise ValueError(f"seed must be None, an int or a list of num_envs seeds, got {seed!r}")
+
+    def _action_values(self, actions: Any) -> F64:
+        """Validated, clipped ``(N,)`` float64 actions; raises before any state changes."""
+        n = self.num_envs
+        try:
+            arr = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"actions must be numeric, got {actions!r}") from None
+        if arr.shape == (n, 1):
+            arr = arr.reshape(n)
+        elif arr.shape != (n,):
+            raise ValueError(
+                f"actions must have shape ({n}, 1) (the normalised voltages), got {arr.shape}"
+            )
+        if not np.all(np.isfinite(arr)):
+            bad = np.flatnonzero(~np.isfinite(arr)).tolist()
+            raise ValueError(f"actions must be finite; non-finite in sub-envs {bad}")
+        return np.clip(arr, -1.0, 1.0)
+
+    def _rng(self, i: int) -> np.random.Generator:
+        rng = self._rngs[i]
+        if rng is None:  # first reset without seed: fresh entropy, as the single env
+            rng, self._seeds[i] = seeding.np_random()
+            self._rngs[i] = rng
+        return rng
+
+    def _reset_envs(
+        self, idx: NDArray[np.intp], seeds: list[int | None], states: F64 | None
+    ) -> None:
+        """Reset sub-envs ``idx`` (seeds per entry; ``states (len(idx), 3)`` or draw)."""
+        noise = self.noise_std > 0.0
+        x = np.empty((idx.size, 2)) if states is None else None
+        for j, i in enumerate(idx.tolist()):
+            s = seeds[j]
+            if s is not None:
+                rng, self._seeds[i] = seeding.np_random(s)
+                self._rngs[i] = rng
+            else:
+                rng = self._rngs[i]
+                if rng is None:
+                    rng = self._rng(i)
+                elif noise and self._npos[i] < self._nlen[i]:
+                    # part of the pre-drawn block is unused: rewind the stream to the
+                    # position the single env would have (after the used draws)
+                    rng.bit_generator.state = self._nstate[i]
+                    rng.standard_normal(int(self._npos[i]))
+            if x is not None:
+                x[j] = rng.uniform(_RESET_LOW, _RESET_HIGH)
+            if noise:
+                self._nleft[i] = self.max_steps + 1  # one normal at reset, one per step
+                self._refill(i)
+        X = self._X
+        if states is None:
+            assert x is not None
+            X[0, idx] = x[:, 0]
+            X[1, idx] = x[:, 1]
+            X[2, idx] = 0.0
+        else:
+            X[:3, idx] = states.T
+        X[3, idx] = 0.0
+        self._theta_l[idx] = 0.0
+        self._u[idx] = 0.0
+        self._steps[idx] = 0
+        self._done[idx] = False
+        self._unset[idx] = False
+        if self.render_mode is not None and idx.size and idx[0] == 0:
+            self._trace.clear()
+            self._trace.append((0.0, X[1, 0], X[2, 0], 0.0))
+
+    def _refill(self, i: int) -> None:
+        """Draw the next block of standard normals of sub-env ``i``."""
+        rng = self._rng(i)
+        k = int(self._nleft[i])
+        k = self._nblock if k <= 0 else min(k, self._nblock)
+        self._nleft[i] -= k
+        self._nstate[i] = rng.bit_generator.state
+        self._nbuf[i, :k] = rng.standard_normal(k)
+        self._nlen[i] = k
+        self._npos[i] = 0
+
+    def _normals(self, idx: NDArray[np.intp] | None) -> F64:
+        """Next standard normal of each sub-env in ``idx`` (``None``: all)."""
+        pos, ln = self._npos, self._nlen
+        if idx is None:
+            empty = np.flatnonzero(pos >= ln)
+            for i in empty.tolist():
+                self._refill(i)
+            vals = self._nbuf[self._arange, pos]
+            pos += 1
+        else:
+            for i in idx[pos[idx] >= ln[idx]].tolist():
+                self._refill(i)
+            vals = self._nbuf[idx, pos[idx]]
+            pos[idx] += 1
+        return vals
+
+    def _observe(self, idx: NDArray[np.intp] | None = None) -> None:
+        """Write the observations of sub-envs ``idx`` (``None``: all) into ``self._obs``."""
+        x1 = self._X[0] if idx is None else self._X[0, idx]
+        q = self.quantization
+        enc = self.observe_encoders
+        if q > 0.0 or enc:
+            th_l = self._theta_l if idx is None else self._theta_l[idx]
+            th_u = x1 + th_l
+            if q > 0.0:
+                th_u = q * np.floor(th_u / q)
+                th_l = q * np.floor(th_l / q)
+            y = th_u - th_l
+        else:
+            y = x1.copy()
+        if self.noise_std > 0.0:
+            y += self.noise_std * self._normals(idx)
+        np.clip(y, -Y_MAX, Y_MAX, out=y)
+        rows = slice(None) if idx is None else idx
+        self._obs[rows, 0] = y
+        if enc:
+            self._obs[rows, 1] = np.clip(th_u, -THETA_MAX, THETA_MAX)
+            self._obs[rows, 2] = np.clip(th_l, -THETA_MAX, THETA_MAX)
+
+    def _info(self, mask: NDArray[np.bool_] | None = None) -> dict[str, Any]:
+        X = self._X
+        m = self._ones.copy() if mask is None else mask
+        return {
+            "state": np.ascontiguousarray(X[:3].T),
+            "_state": m,
+            "stuck": X[2] == 0.0,
+            "_stuck": m.copy(),
+            "u": self._u.copy(),
+            "_u": m.copy(),
+            "time": self._steps * self.dt,
+            "_time": m.copy(),
+        }
+
+    def __getstate__(self) -> dict[str, Any]:
+        d = self.__dict__.copy()
+        d["_renderer"] = None  # pygame surfaces do not pickle
+        return d
