@@ -136,6 +136,12 @@ def rotor_lure_system(
 
 
 @functools.lru_cache(maxsize=32)
+def _rotor_design_cached(
+    params: RotorParams, m: float, decay_rate: float | None, solver: str
+) -> SPRDesign:
+    return design_spr_observer(rotor_lure_system(params, m), decay_rate=decay_rate, solver=solver)
+
+
 def rotor_design(
     params: RotorParams = DEFAULT_PARAMS,
     m: float | None = None,
@@ -145,8 +151,10 @@ def rotor_design(
 ) -> SPRDesign:
     """Cached :func:`~observers.lmi.design_spr_observer` for the rotor with ``y = x1``.
 
-    ``RotorParams`` is frozen and hashable, so making many environments with the same
-    parameters solves the SDPs once. The returned arrays are read-only.
+    ``RotorParams`` is frozen and hashable: results are cached (``functools.lru_cache``)
+    on ``(params, m, decay_rate, solver)`` with ``m`` resolved first, so making many
+    environments with the same parameters solves the SDPs once. The returned object is
+    shared between callers; its arrays are read-only.
 
     Parameters
     ----------
@@ -169,7 +177,11 @@ def rotor_design(
     InfeasibleDesignError, SolverAccuracyError, ValueError
         As :func:`~observers.lmi.design_spr_observer`.
     """
-    return design_spr_observer(rotor_lure_system(params, m), decay_rate=decay_rate, solver=solver)
+    if not isinstance(params, RotorParams):
+        raise ValueError(f"params must be RotorParams, got {type(params).__name__}")
+    m_value = loop_transform(params, m)  # normalise the cache key (None -> computed slope)
+    rate = None if decay_rate is None else float(decay_rate)
+    return _rotor_design_cached(params, m_value, rate, str(solver))
 
 
 @dataclass(frozen=True, eq=False)

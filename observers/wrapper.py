@@ -1,0 +1,185 @@
+"""Gymnasium wrapper: replace the measured output of ``RotorFriction-v0`` by the SPR estimate.
+
+The wrapped environment observes ``x^ = (x1^, x2^, x3^)``, the estimate of the SPR observer
+(5) fed only with the applied input ``u`` and the measured output ``y = x1`` at the control
+rate (discretised by :class:`~observers.discrete.SPRObserver`). This is the only module of
+:mod:`observers` that touches the environment.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import ArrayLike, NDArray
+
+from observers.discrete import Interpolation, Method, SPRObserver
+from observers.lmi import SPRDesign
+from observers.rotor import rotor_design, rotor_lure_system
+from rotor_gym.params import RotorParams
+
+__all__ = ["ESTIMATE_BOUND", "ObserverWrapper"]
+
+#: Bound of the observation space of the estimate (wide: a sane estimate is far inside).
+ESTIMATE_BOUND = 1e6
+
+
+def _x0(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    try:
+        x = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite [x1, x2, x3], got {value!r}") from None
+    if x.shape != (3,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} must be a finite [x1, x2, x3], got {value!r}")
+    return x
+
+
+class ObserverWrapper(
+    gym.Wrapper[NDArray[np.float64], Any, Any, Any], gym.utils.RecordConstructorArgs
+):
+    """Observe the SPR-observer estimate ``x^`` instead of ``y``.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A ``RotorFriction-v0`` environment (possibly wrapped); ``env.unwrapped`` must
+        have ``params`` and ``dt``. Its observation's first entry is taken as ``y``.
+    gains : tuple (L, K), optional
+        Observer gains; default: the LMI design (6) for ``nominal_params``
+        (:func:`observers.rotor.rotor_design`, cached per parameter set).
+    nominal_params : RotorParams, optional
+        Model used by the observer; default: the environment's parameters. A different
+        value simulates model mismatch.
+    x0_hat : array_like, shape (3,)
+        Initial estimate at every reset (the paper's ``(3, 3, 3)``); overridable per reset
+        via ``options={"x0_hat": [...]}``.
+    substeps : int
+        Implicit steps per control period.
+    method : {"midpoint", "euler"}
+        Implicit rule (:class:`~observers.discrete.SPRObserver`).
+    y_interp : {"linear", "quadratic", "cubic"}
+        Interpolation of ``y`` between samples.
+    decay_rate : float, optional
+        Certified rate for the default design (``None``: maximised).
+
+    Attributes
+    ----------
+    observer : SPRObserver
+        The discrete observer.
+    design : SPRDesign or None
+        The LMI design when the default gains are used.
+
+    Notes
+    -----
+    ``info`` gains ``"x_hat"`` (the estimate, also the observation) and, when the
+    environment reports ``info["state"]``, ``"estimation_error" = state - x_hat`` (for
+    evaluation only; the observer never sees the state). The input fed to the observer is
+    ``info["u"]`` (the voltage actually applied, after clipping) when available, else
+    ``u_max * clip(action, -1, 1)``. An invalid action raises in the environment before
+    either the plant or the observer changes.
+
+    Raises
+    ------
+    ValueError
+        On invalid gains, parameters or options.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        *,
+        gains: tuple[ArrayLike, ArrayLike] | None = None,
+        nominal_params: RotorParams | None = None,
+        x0_hat: Sequence[float] | ArrayLike = (3.0, 3.0, 3.0),
+        substeps: int = 10,
+        method: Method = "midpoint",
+        y_interp: Interpolation = "cubic",
+        decay_rate: float | None = None,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            gains=gains,
+            nominal_params=nominal_params,
+            x0_hat=x0_hat,
+            substeps=substeps,
+            method=method,
+            y_interp=y_interp,
+            decay_rate=decay_rate,
+        )
+        gym.Wrapper.__init__(self, env)
+        base = env.unwrapped
+        params = getattr(base, "params", None)
+        dt = getattr(base, "dt", None)
+        if not isinstance(params, RotorParams) or dt is None:
+            raise ValueError("env.unwrapped must provide `params` (RotorParams) and `dt`")
+        if nominal_params is None:
+            nominal_params = params
+        if not isinstance(nominal_params, RotorParams):
+            raise ValueError(
+                f"nominal_params must be RotorParams, got {type(nominal_params).__name__}"
+            )
+        self.nominal_params = nominal_params
+        self.x0_hat = _x0(x0_hat, "x0_hat")
+        system = rotor_lure_system(nominal_params)
+        self.design: SPRDesign | None
+        if gains is None:
+            self.design = rotor_design(nominal_params, decay_rate=decay_rate)
+            L, K = self.design.L, self.design.K
+        else:
+            try:
+                L, K = gains
+            except (TypeError, ValueError):
+                raise ValueError("gains must be a pair (L, K)") from None
+            self.design = None
+        self.observer = SPRObserver(
+            system, L, K, self.x0_hat, float(dt), substeps=substeps, method=method,
+            y_interp=y_interp,
+        )  # fmt: skip
+        self._u_max = float(getattr(base, "u_max", params.u_max))
+        self.observation_space = spaces.Box(
+            -ESTIMATE_BOUND, ESTIMATE_BOUND, shape=(3,), dtype=np.float64
+        )
+
+    @staticmethod
+    def _y(obs: Any) -> NDArray[np.float64]:
+        return np.asarray(obs, dtype=np.float64).reshape(-1)[:1].copy()
+
+    def _augment(self, info: dict[str, Any], x_hat: NDArray[np.float64]) -> dict[str, Any]:
+        info = dict(info)
+        info["x_hat"] = x_hat.copy()
+        if "state" in info:
+            info["estimation_error"] = np.asarray(info["state"], dtype=np.float64) - x_hat
+        return info
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        """Reset the environment and restart the observer at ``x0_hat``.
+
+        ``options["x0_hat"]`` overrides the initial estimate for this episode; the other
+        options go to the environment.
+        """
+        env_options = None if options is None else dict(options)
+        x0 = self.x0_hat
+        if env_options is not None and "x0_hat" in env_options:
+            x0 = _x0(env_options.pop("x0_hat"), 'options["x0_hat"]')
+        obs, info = self.env.reset(seed=seed, options=env_options)
+        x_hat = self.observer.reset(x0, self._y(obs))
+        return x_hat.copy(), self._augment(info, x_hat)
+
+    def step(
+        self, action: Any
+    ) -> tuple[NDArray[np.float64], SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the environment, then advance the observer with the applied ``u`` and the
+        new ``y``."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if "u" in info:
+            u = float(info["u"])
+        else:
+            a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+            u = self._u_max * a
+        x_hat = self.observer.update([u], self._y(obs))
+        return x_hat.copy(), reward, terminated, truncated, self._augment(info, x_hat)

@@ -1,0 +1,110 @@
+"""Tests of observers.wrapper.ObserverWrapper on RotorFriction-v0."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
+from observers import PAPER_K, PAPER_L, rotor_design
+from observers.wrapper import ObserverWrapper
+from rotor_gym import RotorParams
+
+PAPER_ACTION = np.array([0.4], dtype=np.float32)  # u = 2 V
+
+
+def _make(**kwargs):
+    return ObserverWrapper(gym.make("RotorFriction-v0", dt=0.01), **kwargs)
+
+
+def _run(env, n=2000):
+    env.reset(options={"state": [0.0, 0.0, 0.0]})
+    err = [np.linalg.norm(env.step(PAPER_ACTION)[4]["estimation_error"]) for _ in range(n)]
+    return np.array(err)
+
+
+def test_check_env_passes_without_warnings():
+    env = _make()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env)
+    # gymnasium always notes that a wrapped env differs from env.unwrapped; nothing else
+    others = [w for w in caught if "different from the unwrapped" not in str(w.message)]
+    assert others == [], [str(w.message) for w in others]
+    assert len(caught) <= 1
+
+
+def test_spaces_reset_and_info():
+    env = _make()
+    assert env.observation_space == gym.spaces.Box(-1e6, 1e6, (3,), np.float64)
+    obs, info = env.reset(seed=0, options={"state": [0.1, 0.0, 0.0]})
+    np.testing.assert_array_equal(obs, [3.0, 3.0, 3.0])
+    assert obs.dtype == np.float64 and obs in env.observation_space
+    np.testing.assert_array_equal(info["estimation_error"], info["state"] - obs)
+    obs, info = env.reset(options={"x0_hat": [1.0, 2.0, -1.0], "state": [0.0, 0.0, 0.0]})
+    np.testing.assert_array_equal(obs, [1.0, 2.0, -1.0])
+    np.testing.assert_array_equal(info["state"], [0.0, 0.0, 0.0])  # env options still used
+    obs, _, _, _, info = env.step(PAPER_ACTION)
+    np.testing.assert_array_equal(info["x_hat"], obs)
+    np.testing.assert_array_equal(info["estimation_error"], info["state"] - obs)
+    assert info["u"] == pytest.approx(2.0)
+    with pytest.raises(ValueError, match="x0_hat"):
+        env.reset(options={"x0_hat": [1.0, np.nan, 0.0]})
+
+
+def test_bad_action_raises_before_any_state_change():
+    env = _make()
+    env.reset(options={"state": [0.0, 0.0, 0.0]})
+    env.step(PAPER_ACTION)
+    x_hat = env.observer.x_hat
+    state = env.unwrapped.state
+    for bad in (np.array([np.nan], np.float32), np.zeros(2, np.float32)):
+        with pytest.raises(ValueError):
+            env.step(bad)
+        np.testing.assert_array_equal(env.observer.x_hat, x_hat)
+        np.testing.assert_array_equal(env.unwrapped.state, state)
+
+
+def test_default_design_is_cached():
+    a, b = _make(), _make()
+    assert a.design is not None and a.design is b.design
+    assert a.design is rotor_design(RotorParams())
+    c = _make(nominal_params=RotorParams(Jl=0.04))
+    assert c.design is not a.design and c.design.P[2, 2] == pytest.approx(0.04)
+
+
+def test_paper_experiment_through_wrapper():
+    err = _run(_make())
+    late = err[999:]  # samples at t = 10 ... 20 s
+    assert np.median(late) <= 1e-6  # measured 7.5e-7
+    assert np.max(late) <= 5e-5  # measured 1.0e-5
+    assert err[0] > 1.0  # starts from |e(0)| = sqrt(27)
+
+
+def test_user_gains_paper():
+    env = _make(gains=(PAPER_L, PAPER_K))
+    assert env.design is None
+    np.testing.assert_array_equal(env.observer.L, PAPER_L)
+    err = _run(env, n=1500)
+    assert np.median(err[999:]) < 1e-5
+
+
+def test_model_mismatch_bounded_not_zero():
+    env = _make(nominal_params=RotorParams(Jl=0.0326 * 1.1))
+    err = _run(env, n=1500)
+    assert 1e-3 < np.median(err[999:]) < 0.5  # biased by the 10% inertia error, bounded
+
+
+def test_wrapper_bad_arguments():
+    with pytest.raises(ValueError, match="x0_hat"):
+        _make(x0_hat=[0.0, 0.0])
+    with pytest.raises(ValueError, match="gains"):
+        _make(gains=PAPER_L)
+    with pytest.raises(ValueError, match="nominal_params"):
+        _make(nominal_params={"Jl": 1.0})
+    with pytest.raises(ValueError, match="params"):
+        ObserverWrapper(gym.make("CartPole-v1"))
