@@ -45,6 +45,7 @@ __all__ = [
     "ObservationScale",
     "SetpointFeatures",
     "SetpointRandomizer",
+    "TrackingShaping",
     "TrueStateObservation",
     "env_key",
     "make_base_env",
@@ -153,6 +154,29 @@ class SetpointRandomizer(gym.Wrapper[Any, Any, Any, Any]):
         if "state" not in opts and rng.uniform() < self.p_rest:
             opts["state"] = [0.0, 0.0, 0.0]
         return self.env.reset(options=opts)
+
+
+class TrackingShaping(gym.Wrapper[Any, Any, Any, Any]):
+    """Training-only dense reward: ``r_env - weight * |x3 - omega_ref| / speed_scale``.
+
+    The env's Gaussian tracking reward is nearly flat far from the set-point (a stuck
+    disc earns about 0 whatever the voltage), which starves exploration from rest. The
+    shaping term gives a gradient everywhere; it is zero on target, so the optimum is
+    unchanged. Evaluation always reports the env's own reward.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], params: RotorParams, weight: float) -> None:
+        super().__init__(env)
+        if not (math.isfinite(weight) and weight >= 0.0):
+            raise ValueError(f"shaping weight must be finite and >= 0, got {weight!r}")
+        self.weight = float(weight)
+        self.speed = ObservationScale(params).speed
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        err = abs(float(info["state"][2]) - float(self.env.unwrapped.omega_ref))
+        info["env_reward"] = float(reward)
+        return obs, float(reward) - self.weight * err / self.speed, terminated, truncated, info
 
 
 class TrueStateObservation(gym.ObservationWrapper[NDArray[np.float64], Any, Any]):
@@ -273,11 +297,14 @@ def make_policy_env(
     observer_kwargs: dict[str, Any] | None = None,
     randomize: tuple[float, float, float] | None = None,
     n_frames: int = 8,
+    shaping: float = 0.0,
 ) -> gym.Env[Any, Any]:
     """The env an RL policy of ``variant`` sees (see the module docstring).
 
-    Parameters are those of :func:`make_base_env`, plus ``n_frames`` for ``framestack``.
-    The observation scales are computed from ``nominal_params`` (what the designer knows).
+    Parameters are those of :func:`make_base_env`, plus ``n_frames`` for ``framestack``
+    and ``shaping``, the weight of :class:`TrackingShaping` (0: the env's reward, as in
+    evaluation). The observation scales are computed from ``nominal_params`` (what the
+    designer knows).
     """
     variant = split_env_key(variant)
     env = make_base_env(
@@ -288,6 +315,8 @@ def make_policy_env(
         randomize=randomize,
     )
     nominal = nominal_params if nominal_params is not None else env.unwrapped.params
+    if shaping > 0.0:
+        env = TrackingShaping(env, nominal, shaping)
     if variant == "framestack":
         return FrameStackFeatures(env, nominal, n_frames)
     return SetpointFeatures(env, nominal)

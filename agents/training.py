@@ -66,8 +66,10 @@ __all__ = [
 #: Algorithms by name (lower case, as in the hyperparameter file names).
 ALGOS = ("ppo", "sac", "td3", "a2c")
 _OFF_POLICY = ("sac", "td3")
-_OWN_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "randomize", "n_frames",
-             "eval_freq", "checkpoint_freq", "eval_suite")  # fmt: skip
+_OWN_KEYS = (
+    "n_timesteps", "n_envs", "policy", "env_kwargs", "randomize", "n_frames",
+    "eval_freq", "checkpoint_freq", "eval_suite", "shaping", "observer_kwargs",
+)  # fmt: skip
 _KEEP_CHECKPOINTS = 2
 
 
@@ -136,6 +138,8 @@ class TrainConfig:
     eval_freq: int
     checkpoint_freq: int
     eval_suite: str
+    shaping: float = 0.0
+    observer_kwargs: dict[str, Any] = field(default_factory=dict)
 
     @property
     def variant(self) -> str:
@@ -198,6 +202,8 @@ def make_config(
         eval_freq=_positive_int("eval_freq", hp.get("eval_freq", 50_000)),
         checkpoint_freq=_positive_int("checkpoint_freq", hp.get("checkpoint_freq", 20_000)),
         eval_suite=str(hp.get("eval_suite", "smoke-v1")),
+        shaping=float(hp.get("shaping", 0.0)),
+        observer_kwargs=dict(hp.get("observer_kwargs") or {}),
     )
 
 
@@ -225,6 +231,8 @@ def _env_factory(config: TrainConfig, rank: int) -> Callable[[], gym.Env[Any, An
             env_kwargs=config.env_kwargs,
             randomize=(r.get("low", 1.5), r.get("high", 6.5), r.get("p_rest", 0.5)),
             n_frames=config.n_frames,
+            shaping=config.shaping,
+            observer_kwargs=config.observer_kwargs,
         )
         return Monitor(env)
 

@@ -2,7 +2,8 @@
 # Keys understood by agents.training (everything else goes to the PPO constructor):
 #   n_timesteps, n_envs, policy, env_kwargs (gym.make), randomize (set-point range and
 #   probability of the paper's start x(0) = 0), n_frames (framestack only),
-#   eval_freq / checkpoint_freq (in env steps), eval_suite.
+#   eval_freq / checkpoint_freq (in env steps), eval_suite, shaping (weight of the
+#   training-only dense term -|x3 - omega_ref|/speed, see agents.envs.TrackingShaping).
 # policy_kwargs: net_arch, log_std_init, ortho_init, activation_fn (name in torch.nn).
 RotorFriction-v0-observer: &observer
   n_timesteps: 200000

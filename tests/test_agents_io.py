@@ -1,0 +1,77 @@
+"""Atomic writes keep the old file when writing fails; corrupt files give clear errors."""
+
+from __future__ import annotations
+
+import os
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from agents.io import (
+    CorruptFileError,
+    atomic_path,
+    atomic_write_json,
+    atomic_write_text,
+    check_zip,
+    read_json,
+)
+
+
+def _leftovers(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith(".tmp"))
+
+
+def test_roundtrip(tmp_path: Path) -> None:
+    p = atomic_write_json(tmp_path / "sub" / "a.json", {"x": [1, 2.5]})
+    assert read_json(p) == {"x": [1, 2.5]}
+    assert _leftovers(p.parent) == []
+
+
+def test_failed_serialisation_leaves_old_file(tmp_path: Path) -> None:
+    p = atomic_write_json(tmp_path / "a.json", {"old": True})
+    with pytest.raises(ValueError):
+        atomic_write_json(p, {"bad": float("nan")})
+    with pytest.raises(TypeError):
+        atomic_write_json(p, {"bad": object()})
+    assert read_json(p) == {"old": True}
+    assert _leftovers(tmp_path) == []
+
+
+def test_crash_inside_writer_leaves_old_file(tmp_path: Path) -> None:
+    p = atomic_write_text(tmp_path / "a.txt", "old")
+    with pytest.raises(RuntimeError, match="boom"), atomic_path(p) as tmp:
+        tmp.write_text("half-writ")
+        raise RuntimeError("boom")
+    assert p.read_text() == "old"
+    assert _leftovers(tmp_path) == []
+
+
+def test_failed_replace_leaves_old_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    p = atomic_write_text(tmp_path / "a.txt", "old")
+
+    def fail(src: str, dst: str) -> None:
+        raise OSError("disk gone")
+
+    monkeypatch.setattr(os, "replace", fail)
+    with pytest.raises(OSError, match="disk gone"):
+        atomic_write_text(p, "new")
+    monkeypatch.undo()
+    assert p.read_text() == "old"
+    assert _leftovers(tmp_path) == []
+
+
+def test_corrupt_json_and_zip_are_reported(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"truncated": [1, 2')
+    with pytest.raises(CorruptFileError, match="bad.json"):
+        read_json(bad)
+    z = tmp_path / "model.zip"
+    with zipfile.ZipFile(z, "w") as zf:
+        zf.writestr("data", "x" * 1000)
+    assert check_zip(z) == z
+    z.write_bytes(z.read_bytes()[:50])
+    with pytest.raises(CorruptFileError, match="model.zip"):
+        check_zip(z)
+    with pytest.raises(FileNotFoundError):
+        check_zip(tmp_path / "missing.zip")
