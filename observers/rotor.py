@@ -132,7 +132,8 @@ def rotor_lure_system(
         raise ValueError(f"params must be RotorParams, got {type(params).__name__}")
     rho = RotorFriction(params, m)
     mats = lure_matrices(params, rho.m)
-    return LureSystem(mats.A, mats.B, mats.C if C is None else C, mats.G, mats.H, rho)
+    C_ = mats.C if C is None else np.asarray(C, dtype=np.float64)
+    return LureSystem(mats.A, mats.B, C_, mats.G, mats.H, rho)
 
 
 @functools.lru_cache(maxsize=32)

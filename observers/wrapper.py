@@ -125,6 +125,8 @@ class ObserverWrapper(
         self.x0_hat = _x0(x0_hat, "x0_hat")
         system = rotor_lure_system(nominal_params)
         self.design: SPRDesign | None
+        L: ArrayLike
+        K: ArrayLike
         if gains is None:
             self.design = rotor_design(nominal_params, decay_rate=decay_rate)
             L, K = self.design.L, self.design.K
