@@ -100,6 +100,8 @@ class RotorFriction:
     def resolvent(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
         """Exact ``(I + b T~fl)^-1 (a)`` (:func:`rotor_gym.friction_resolvent`): stick
         ``|a| <= b Tsl`` gives exactly ``0.0``."""
+        if np.ndim(a) == 0 and np.ndim(b) == 0:  # single observer: scalar path, validated there
+            return np.asarray(friction_resolvent(a, b, self.params, self.m), dtype=np.float64)
         a_arr, b_arr = check_resolvent_args(a, b)
         return np.asarray(friction_resolvent(a_arr, b_arr, self.params, self.m), dtype=np.float64)
 

@@ -145,6 +145,44 @@ def transformed_friction(
     return float(out) if out.ndim == 0 else out
 
 
+def _slope0(p: RotorParams, m: float) -> float:
+    """Slope at ``0+`` of ``T1 tanh(w1 z/2) + T2 tanh(w2 z/2) + (bl - m) z``."""
+    return 0.5 * (p.T1 * p.w1 + p.T2 * p.w2) + p.bl - m
+
+
+def _resolvent_scalar(a: float, b: float, p: RotorParams, m: float) -> float:
+    """Scalar :func:`friction_resolvent`: same equation, same safeguarded Newton."""
+    if not (b > 0.0 and math.isfinite(b)):
+        raise ValueError("resolvent step b must be finite and > 0")
+    if not math.isfinite(a):
+        raise ValueError("resolvent argument must be finite")
+    r = abs(a) - b * p.Tsl
+    if r <= 0.0:
+        return 0.0  # stick, decided exactly
+    c1, c2, t1c, t2c, c = 0.5 * p.w1, 0.5 * p.w2, p.T1, p.T2, p.bl - m
+    lo, hi = 0.0, r
+    z = r / (1.0 + b * max(_slope0(p, m), 0.0))
+    for _ in range(100):
+        t1 = math.tanh(c1 * z)
+        t2 = math.tanh(c2 * z)
+        g = z + b * (t1c * t1 + t2c * t2 + c * z) - r
+        if g < 0.0:
+            lo = z
+        elif g > 0.0:
+            hi = z
+        else:
+            break
+        dg = 1.0 + b * (t1c * c1 * (1.0 - t1 * t1) + t2c * c2 * (1.0 - t2 * t2) + c)
+        zn = z - g / dg if dg > 0.0 else 0.5 * (lo + hi)
+        if not (lo < zn < hi):
+            zn = 0.5 * (lo + hi)
+        if abs(zn - z) <= 4e-16 * max(1.0, z):
+            z = zn
+            break
+        z = zn
+    return z if a > 0.0 else -z
+
+
 def friction_resolvent(
     a: ArrayLike, b: float | ArrayLike, params: RotorParams = DEFAULT_PARAMS, m: float = 0.0
 ) -> NDArray[np.float64] | float:
@@ -159,6 +197,10 @@ def friction_resolvent(
     p = params
     a_arr = np.asarray(a, dtype=np.float64)
     b_arr = np.broadcast_to(np.asarray(b, dtype=np.float64), a_arr.shape)
+    if a_arr.size == 1:
+        # scalar path (the single-env observer): plain floats, ~50x faster than arrays
+        w1 = _resolvent_scalar(float(a_arr.reshape(-1)[0]), float(b_arr.reshape(-1)[0]), p, m)
+        return w1 if a_arr.ndim == 0 else np.full(a_arr.shape, w1)
     if np.any(~(b_arr > 0.0)) or not np.all(np.isfinite(b_arr)):
         raise ValueError("resolvent step b must be finite and > 0")
     if not np.all(np.isfinite(a_arr)):
@@ -175,7 +217,7 @@ def friction_resolvent(
         # g increasing (monotone T~), and g(r) >= 0 because T~(z) >= Tsl for z > 0.
         lo = np.zeros_like(r)
         hi = r.copy()
-        z = 0.5 * r
+        z = r / (1.0 + bb * max(_slope0(p, m), 0.0))  # exact for small r (linearisation)
         for _ in range(100):
             t1 = np.tanh(0.5 * p.w1 * z)
             t2 = np.tanh(0.5 * p.w2 * z)
