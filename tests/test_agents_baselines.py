@@ -22,7 +22,7 @@ P = DEFAULT_PARAMS
 
 
 def _field(x: np.ndarray, u: float, p: RotorParams = P) -> np.ndarray:
-    A, B, _, G, H, _ = lure_matrices(p)
+    A, B, _, G, _, _ = lure_matrices(p)
     return A @ x + B[:, 0] * u - G[:, 0] * float(friction_torque(x[2], p))
 
 
@@ -39,7 +39,7 @@ def test_paper_voltage_matches_its_equilibrium_speed() -> None:
 
 
 def test_linearisation_matches_finite_differences() -> None:
-    A_lin, B, eq = linearize_slip(P, 2.5)
+    A_lin, _, eq = linearize_slip(P, 2.5)
     h = 1e-6
     J = np.column_stack(
         [(_field(eq.x + h * e, eq.u) - _field(eq.x - h * e, eq.u)) / (2 * h) for e in np.eye(3)]

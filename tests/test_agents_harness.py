@@ -33,7 +33,7 @@ def test_shipped_suites_load_and_are_versioned() -> None:
 
 
 def test_unknown_suite_and_scenario_raise() -> None:
-    with pytest.raises(ValueError, match="unknown suite 'nope'.*default-v1"):
+    with pytest.raises(ValueError, match=r"unknown suite 'nope'.*default-v1"):
         evaluate(lambda o: [0.0], "nope", observation="y")
     with pytest.raises(ValueError, match="unknown scenario 'nope'"):
         evaluate(lambda o: [0.0], "smoke-v1", scenarios=["nope"], observation="y")
@@ -79,7 +79,7 @@ def test_observation_must_be_known() -> None:
 def test_variants_give_the_documented_observations() -> None:
     seen: dict[str, tuple[int, ...]] = {}
 
-    def probe(key: str):  # noqa: ANN202
+    def probe(key: str):
         def policy(obs: np.ndarray) -> list[float]:
             seen[key] = np.shape(obs)
             return [0.0]

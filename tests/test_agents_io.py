@@ -64,14 +64,14 @@ def test_failed_replace_leaves_old_file(tmp_path: Path, monkeypatch: pytest.Monk
 def test_corrupt_json_and_zip_are_reported(tmp_path: Path) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text('{"truncated": [1, 2')
-    with pytest.raises(CorruptFileError, match="bad.json"):
+    with pytest.raises(CorruptFileError, match=r"bad\.json"):
         read_json(bad)
     z = tmp_path / "model.zip"
     with zipfile.ZipFile(z, "w") as zf:
         zf.writestr("data", "x" * 1000)
     assert check_zip(z) == z
     z.write_bytes(z.read_bytes()[:50])
-    with pytest.raises(CorruptFileError, match="model.zip"):
+    with pytest.raises(CorruptFileError, match=r"model\.zip"):
         check_zip(z)
     with pytest.raises(FileNotFoundError):
         check_zip(tmp_path / "missing.zip")

@@ -6,13 +6,13 @@
 #   training-only dense term -|x3 - omega_ref|/speed, see agents.envs.TrackingShaping).
 # policy_kwargs: net_arch, log_std_init, ortho_init, activation_fn (name in torch.nn).
 RotorFriction-v0-observer: &observer
-  n_timesteps: 200000
+  n_timesteps: 500000
   policy: MlpPolicy
   n_envs: 4
   n_steps: 512
   batch_size: 256
   n_epochs: 10
-  gamma: 0.98
+  gamma: 0.99
   gae_lambda: 0.95
   learning_rate: 0.0003
   clip_range: 0.2
@@ -20,7 +20,7 @@ RotorFriction-v0-observer: &observer
   max_grad_norm: 0.5
   policy_kwargs:
     net_arch: [64, 64]
-    log_std_init: -1.0
+    log_std_init: -0.5
     activation_fn: Tanh
   env_kwargs:
     horizon: 10.0
@@ -29,8 +29,11 @@ RotorFriction-v0-observer: &observer
     low: 1.5
     high: 6.5
     p_rest: 0.5
-  eval_freq: 50000
-  checkpoint_freq: 20000
+  shaping: 1.0
+  observer_kwargs:
+    substeps: 2   # training only: 4x faster observer, estimate within ~2e-5 of substeps=10
+  eval_freq: 100000
+  checkpoint_freq: 50000
   eval_suite: smoke-v1
 
 RotorFriction-v0-framestack:

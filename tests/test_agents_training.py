@@ -1,0 +1,119 @@
+"""Tiny-budget training end to end: save, load, resume, crash safety, reproducibility."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.evaluation import evaluate
+from agents.io import CorruptFileError
+from agents.scenarios import make_suite
+from agents.training import load_agent, load_hyperparams, make_config, train
+
+TINY = {
+    "ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2,
+            "checkpoint_freq": 128, "eval_freq": 10**9,
+            "env_kwargs": {"horizon": 1.0}},
+    "sac": {"learning_starts": 64, "batch_size": 32, "train_freq": 4, "gradient_steps": 1,
+            "buffer_size": 2000, "checkpoint_freq": 128, "eval_freq": 10**9,
+            "env_kwargs": {"horizon": 1.0}},
+}  # fmt: skip
+EVAL = make_suite("tiny", [{"name": "w3.5", "omega_ref": 3.5, "horizon": 1.0,
+                            "t_transient": 0.5}])  # fmt: skip
+
+
+def test_hyperparameters_are_data() -> None:
+    for algo in ("ppo", "sac"):
+        for variant in ("observer", "framestack", "state"):
+            hp = load_hyperparams(algo, f"RotorFriction-v0-{variant}")
+            assert hp["n_timesteps"] > 0 and "policy" in hp
+    cfg = make_config("ppo", "framestack")
+    assert cfg.n_frames == 16 and "n_timesteps" not in cfg.algo_kwargs
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        load_hyperparams("dqn", "observer")
+    with pytest.raises(ValueError, match="unknown env key"):
+        load_hyperparams("ppo", "RotorFriction-v0-pixels")
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_train_save_load_resume(algo: str, tmp_path: Path) -> None:
+    out = tmp_path / algo
+    res = train(
+        algo,
+        "RotorFriction-v0-observer",
+        out,
+        n_timesteps=256,
+        overrides=TINY[algo],
+        evaluate_during_training=False,
+        tensorboard=True,
+    )
+    assert res.num_timesteps >= 256 and res.final_model.is_file()
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert latest["step"] == res.num_timesteps
+    if algo == "sac":
+        assert (out / "checkpoints" / latest["replay_buffer"]).is_file()
+    assert any((out / "tb").rglob("events.out.tfevents*"))
+    agent = load_agent(out)
+    assert agent.variant == "observer" and agent.meta["num_timesteps"] == res.num_timesteps
+    ev = evaluate(agent, EVAL, record=False)
+    assert np.isfinite(ev.aggregate["episode_return"])
+    # refuse to overwrite a run silently; resume continues from the checkpoint
+    with pytest.raises(ValueError, match="already holds a run"):
+        train(algo, "observer", out, n_timesteps=512, overrides=TINY[algo])
+    res2 = train(
+        algo,
+        "observer",
+        out,
+        n_timesteps=512,
+        overrides=TINY[algo],
+        resume=True,
+        evaluate_during_training=False,
+    )
+    assert res2.resumed_from == res.num_timesteps and res2.num_timesteps >= 512
+    assert res2.wall_time >= res.wall_time
+    with pytest.raises(ValueError, match="configuration differs"):
+        train(
+            algo,
+            "observer",
+            out,
+            n_timesteps=768,
+            resume=True,
+            overrides={**TINY[algo], "gamma": 0.5},
+        )
+
+
+def test_periodic_eval_best_model_and_corrupt_checkpoint(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    over = {**TINY["ppo"], "eval_freq": 128, "eval_suite": "smoke-v1"}
+    train("ppo", "state", out, n_timesteps=256, overrides=over, tensorboard=False)
+    history = json.loads((out / "evals" / "history.json").read_text())
+    assert len(history) >= 1 and "stuck_fraction" in history[0]["aggregate"]
+    assert load_agent(out / "best").variant == "state"
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    ckpt = out / "checkpoints" / latest["model"]
+    ckpt.write_bytes(ckpt.read_bytes()[:100])  # a crash cannot do this, a disk fault can
+    with pytest.raises(CorruptFileError, match=latest["model"]):
+        train("ppo", "state", out, n_timesteps=512, overrides=over, resume=True)
+
+
+def test_training_is_reproducible(tmp_path: Path) -> None:
+    params = []
+    for name in ("a", "b"):
+        train(
+            "ppo",
+            "state",
+            tmp_path / name,
+            n_timesteps=128,
+            seed=3,
+            overrides=TINY["ppo"],
+            evaluate_during_training=False,
+            tensorboard=False,
+        )
+        model = load_agent(tmp_path / name).model
+        params.append(
+            np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
+        )
+    assert np.array_equal(params[0], params[1])
