@@ -242,6 +242,8 @@ class SPREstimator:
 
     name = "spr"
     measurement = "y"
+    #: Accepted keyword options (those of :class:`observers.SPRObserver`).
+    observer_options: frozenset[str] = _SPR_OPTIONS
 
     def __init__(
         self,

@@ -187,7 +187,9 @@ class SmoothedFrictionEKF:
         out = np.empty_like(Phi)
         out[..., 0, :] = Phi[..., 1, :] - Phi[..., 2, :]
         out[..., 1, :] = self._a21 * Phi[..., 0, :] + self._a22 * Phi[..., 1, :]
-        out[..., 2, :] = self._a31 * Phi[..., 0, :] - (self._inv_jl * s)[..., None] * Phi[..., 2, :]
+        out[..., 2, :] = (
+            self._a31 * Phi[..., 0, :] - (self._inv_jl * s)[..., None] * Phi[..., 2, :]
+        )
         return out
 
     def reset(self, x0_hat: ArrayLike, first_measurement: ArrayLike) -> NDArray[np.float64]:

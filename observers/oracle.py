@@ -8,9 +8,8 @@ The initial estimate ``x0_hat`` is ignored (the oracle knows ``x(0)``).
 
 from __future__ import annotations
 
-from numpy.typing import ArrayLike, NDArray
-
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from observers.estimator import check_batch_signal, check_dt, check_state
 
