@@ -49,17 +49,24 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.intp]
 _MAX_EVENTS = 64  # per control period and rotor, as in RotorStepper
 _RK4_WEIGHTS = np.array((1.0, 2.0, 2.0, 1.0))
+_ERR = 8.0 * float(np.finfo(np.float64).eps)  # relative rounding-error bound of a short sum
+_NO_IDX: I64 = np.empty(0, dtype=np.intp)
+_NO_REM: F64 = np.empty(0)
+_Coef = NDArray[np.float64] | NDArray[np.complex128]  # modal coefficients (real or complex)
 
 
-def _newton_time(
-    fun: Callable[[F64], tuple[F64, F64]], lo: F64, hi: F64, t0: F64
-) -> F64:
-    """Vectorised safeguarded Newton: roots of ``fun`` (value, derivative) in ``[lo, hi]``.
+def _newton_time(fun: Callable[[F64], tuple[F64, F64, F64]], lo: F64, hi: F64, t0: F64) -> F64:
+    """Vectorised safeguarded Newton: roots of ``fun`` in ``[lo, hi]``.
 
-    Element-wise the same iteration as ``RotorStepper._newton_time``: ``fun`` changes sign
-    from ``<= 0`` at ``lo`` to ``> 0`` at ``hi``; the bracket shrinks to round-off and a
-    Newton step leaving the bracket is replaced by bisection. Converged elements are frozen;
-    ``fun`` is evaluated on the whole set (it is small: only rotors with an event).
+    ``fun(t)`` returns the value, its derivative and a bound on the rounding error of the
+    value. Element-wise the iteration of ``RotorStepper._newton_time``: ``fun`` changes sign
+    from ``<= 0`` at ``lo`` to ``> 0`` at ``hi``; a Newton step leaving the bracket is
+    replaced by bisection; an element stops at an exact zero, or with the Newton iterate
+    once the update or the bracket is at round-off, or once the value is within its own
+    rounding error (then no iteration can improve the root, which is determined to
+    ``error / |derivative|``; the scalar version keeps bisecting inside that band).
+    ``fun`` is evaluated on the whole set (it is small: the rotors with an event);
+    finished elements are frozen.
     """
     lo = lo.copy()
     hi = hi.copy()
@@ -67,22 +74,40 @@ def _newton_time(
     active = np.ones(t.shape, dtype=np.bool_)
     with np.errstate(divide="ignore", invalid="ignore"):
         for _ in range(60):
-            g, dg = fun(t)
+            g, dg, gerr = fun(t)
             pos = g > 0.0
+            neg = g < 0.0
             hi = np.where(active & pos, t, hi)
-            lo = np.where(active & ~pos, t, lo)
-            active &= hi - lo > 1e-15 * np.maximum(1.0, hi)
-            if not active.any():
-                break
+            lo = np.where(active & neg, t, lo)
+            moving = active & (pos | neg)  # g == 0: the root itself
             mid = 0.5 * (lo + hi)
             tn = np.where(dg != 0.0, t - g / dg, mid)
             tn = np.where((lo < tn) & (tn < hi), tn, mid)
             done = np.abs(tn - t) <= 2e-16 * np.maximum(1.0, t)
-            t = np.where(active, tn, t)
-            active &= ~done
+            done |= hi - lo <= 1e-15 * np.maximum(1.0, hi)
+            done |= np.abs(g) <= gerr
+            t = np.where(moving, tn, t)
+            active = moving & ~done
             if not active.any():
                 break
-    # (the scalar version's final ``t < lo`` fallback cannot trigger: t >= lo throughout)
+    return t
+
+
+def _hermite_start(p0: F64, m0: F64, p1: F64, m1: F64) -> F64:
+    """Approximate root in ``[0, 1]`` of the cubic Hermite interpolant with values ``p0``,
+    ``p1`` (of opposite sign, or ``p1 == 0``) and scaled slopes ``m0``, ``m1``.
+
+    Three clipped Newton steps from the secant guess: only a start for the event Newton
+    iteration, whose own stopping rule decides the result (to round-off)."""
+    a3 = 2.0 * (p0 - p1) + m0 + m1
+    a2 = 3.0 * (p1 - p0) - 2.0 * m0 - m1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(p0 != p1, p0 / (p0 - p1), 1.0)
+        for _ in range(3):
+            g = ((a3 * t + a2) * t + m0) * t + p0
+            dg = (3.0 * a3 * t + 2.0 * a2) * t + m0
+            tn = t - g / dg
+            t = np.where(np.isfinite(tn), np.clip(tn, 0.0, 1.0), t)
     return t
 
 
@@ -185,20 +210,15 @@ class BatchedRotorStepper:
         ``x3 > 0`` -> ``+1``, ``x3 < 0`` -> ``-1``; ``x3 == 0`` -> stick if
         ``|k_theta x1| <= Tsl``, else breakaway in the direction of ``x1``.
         """
-        x1, x3 = X[0], X[2]
-        mode = np.sign(x3)
-        zero = x3 == 0.0
-        mode[zero] = 0.0  # also turns -0.0 into 0.0
-        brk = zero & (np.abs(self.k_theta * x1) > self.tsl)
-        if brk.any():
+        x1 = X[0]
+        mode = np.sign(X[2])  # (-0.0 for x3 == -0.0, which compares equal to 0.0)
+        brk = np.flatnonzero((mode == 0.0) & (np.abs(self.k_theta * x1) > self.tsl))
+        if brk.size:
             mode[brk] = np.where(x1[brk] > 0.0, 1.0, -1.0)
         return mode
 
     # ------------------------------------------------------------------ stick phase
-    def _modal(
-        self, x1: F64, x2: F64, u: F64
-    ) -> tuple[F64, NDArray[np.float64] | NDArray[np.complex128], NDArray[np.float64]
-               | NDArray[np.complex128]]:
+    def _modal(self, x1: F64, x2: F64, u: F64) -> tuple[F64, _Coef, _Coef]:
         """Coefficients of ``x1(t) = x1eq + c1 e^{lam1 t} + c2 e^{lam2 t}`` (or the repeated
         root form ``x1eq + (c1 + c2 t) e^{lam t}``)."""
         x1eq = -self.b2 * u / self.a21
@@ -209,9 +229,7 @@ class BatchedRotorStepper:
         c1 = (x2 - self._lam2 * d1) / (self._lam1 - self._lam2)
         return x1eq, c1, d1 - c1
 
-    def _stick_eval(
-        self, x1eq: F64, c1: NDArray[np.generic], c2: NDArray[np.generic], t: F64
-    ) -> tuple[F64, F64, F64]:
+    def _stick_eval(self, x1eq: F64, c1: _Coef, c2: _Coef, t: F64) -> tuple[F64, F64, F64]:
         """``(x1(t), x2(t), x2'(t))`` of the stick solution, element-wise."""
         if self.repeated:
             lam = self._lam1
@@ -233,6 +251,24 @@ class BatchedRotorStepper:
             (l1 * l1 * p1 + l2 * l2 * p2).real,
         )
 
+    def _stick_err(self, x1eq: F64, c1: _Coef, c2: _Coef, t: F64) -> tuple[F64, F64]:
+        """Bounds on the rounding errors of ``x1(t)`` and ``x2(t)`` from
+        :meth:`_stick_eval` (the modal sum cancels: ``|c_i| >> |x1 - x1eq|`` for large
+        ``u``). Generous: 8 ulps of the largest term."""
+        if self.repeated:
+            lam = self._lam1
+            e = np.abs(np.exp(lam * t))
+            q = np.abs(c1) + np.abs(c2) * t
+            a1 = np.abs(x1eq) + q * e
+            a2 = (abs(lam) * q + np.abs(c2)) * e
+        else:
+            l1, l2 = self._lam1, self._lam2
+            p1 = np.abs(c1 * np.exp(l1 * t))
+            p2 = np.abs(c2 * np.exp(l2 * t))
+            a1 = np.abs(x1eq) + p1 + p2
+            a2 = abs(l1) * p1 + abs(l2) * p2
+        return _ERR * a1, _ERR * a2
+
     def _stick_map(self, h: float) -> F64:
         """Affine stick map over a step ``h``: ``(x1, x2)(h) = P @ (x1, x2, u)``, ``P (2, 3)``."""
         P = self._stick_maps.get(h)
@@ -245,6 +281,28 @@ class BatchedRotorStepper:
                 self._stick_maps.clear()
             self._stick_maps[h] = P
         return P
+
+    def _extremum_may_hit(self, q0: F64, q1: _Coef, q2: _Coef, h: F64) -> NDArray[np.bool_]:
+        """Exact pre-filter of the extremum check of ``RotorStepper._stick``.
+
+        For rotors whose ``x2`` changes sign within ``[0, h]`` the scalar stepper locates the
+        extremum of ``x1`` by Newton (tens of iterations: ``x2(t)`` is evaluated with
+        cancellation, so only bisection reaches its stopping rule) and tests
+        ``|k_theta x1| > Tsl`` there. With real distinct eigenvalues the extremum has the
+        closed form ``t = log(-lam2 c2 / (lam1 c1)) / (lam1 - lam2)``; rotors whose extremum
+        is below the static level by a relative margin of 1e-9 (far above round-off) cannot
+        hit and skip the Newton iteration; the others (and all rotors for complex or
+        repeated eigenvalues) take the scalar algorithm.
+        """
+        if not self.real_modes:
+            return np.ones(h.shape, dtype=np.bool_)
+        l1, l2 = self._lam1, self._lam2
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            te = np.log(-(l2 * q2) / (l1 * q1)) / (l1 - l2)
+        ok = np.isfinite(te)
+        te = np.where(ok, np.clip(te, 0.0, h), 0.0)
+        xe = self._stick_eval(q0, q1, q2, te)[0]
+        return ~ok | (np.abs(self.k_theta * xe) >= self.tsl * (1.0 - 1e-9))
 
     def _stick_general(self, x1: F64, x2: F64, u: F64, h: F64) -> tuple[F64, F64, F64]:
         """Advance stuck rotors for at most ``h`` (array). Returns ``(x1, x2, tau)``;
@@ -261,13 +319,15 @@ class BatchedRotorStepper:
         hend = h.copy()
         ext = np.flatnonzero(~big & (x2 * n2 < 0.0))
         if ext.size:
+            ext = ext[self._extremum_may_hit(x1eq[ext], c1[ext], c2[ext], h[ext])]
+        if ext.size:
             # x1 has an extremum inside: is the threshold touched (and left again)?
             q0, q1, q2 = x1eq[ext], c1[ext], c2[ext]
             sg = np.where(x2[ext] < 0.0, 1.0, -1.0)
 
-            def dfun(t: F64) -> tuple[F64, F64]:
+            def dfun(t: F64) -> tuple[F64, F64, F64]:
                 _, v, a = self._stick_eval(q0, q1, q2, t)
-                return sg * v, sg * a
+                return sg * v, sg * a, self._stick_err(q0, q1, q2, t)[1]
 
             he = h[ext]
             te = _newton_time(dfun, np.zeros(ext.size), he, 0.5 * he)
@@ -282,9 +342,10 @@ class BatchedRotorStepper:
             sd = side[j]
             q0, q1, q2 = x1eq[j], c1[j], c2[j]
 
-            def gfun(t: F64) -> tuple[F64, F64]:
+            def gfun(t: F64) -> tuple[F64, F64, F64]:
                 a, v, _ = self._stick_eval(q0, q1, q2, t)
-                return sd * k * a - tsl, sd * k * v
+                err = k * self._stick_err(q0, q1, q2, t)[0] + _ERR * tsl
+                return sd * k * a - tsl, sd * k * v, err
 
             hj = hend[j]
             g0 = sd * k * x1[j] - tsl
@@ -298,13 +359,53 @@ class BatchedRotorStepper:
             tau[j] = tj
         return n1, n2, tau
 
+    def _stick_all(
+        self, X: F64, u: F64, mode: F64, mask: NDArray[np.bool_] | None, h: float
+    ) -> tuple[I64, F64]:
+        """Advance the stuck rotors (``mask``; ``None``: all rotors) for the sub-step ``h``.
+
+        The affine map is evaluated for all rotors (cheap) and written where ``mask``. It is
+        the exact solution for rotors that cannot reach the static level within ``h``; the
+        others (end value beyond the level, or ``x2`` changing sign, i.e. an extremum of
+        ``x1`` inside) are redone by :meth:`_stick_general`. Returns the rotors with time
+        left after a breakaway, and that time.
+        """
+        P = self._stick_map(h)
+        x1, x2 = X[0], X[1]
+        zn = P[:, :2] @ X[:2]
+        zn += P[:, 2:3] * u
+        c = np.abs(self.k_theta * zn[0]) > self.tsl
+        c |= x2 * zn[1] < 0.0
+        if mask is not None:
+            c &= mask
+        cand = np.flatnonzero(c)
+        ev_idx: I64 = _NO_IDX
+        ev_rem = _NO_REM
+        if cand.size:
+            hv = np.full(cand.size, h)
+            n1, n2, tau = self._stick_general(x1[cand], x2[cand], u[cand], hv)
+            zn[0, cand] = n1
+            zn[1, cand] = n2
+            sw = tau < hv
+            if sw.any():
+                mode[cand[sw]] = np.where(n1[sw] > 0.0, 1.0, -1.0)  # breakaway
+                rem = hv - tau
+                keep = sw & (rem > 1e-15)
+                ev_idx, ev_rem = cand[keep], rem[keep]
+        if mask is None:
+            X[:2] = zn
+        else:
+            np.copyto(X[:2], zn, where=mask)
+        return ev_idx, ev_rem
+
     # ------------------------------------------------------------------- slip phase
     def _rk4(self, X0: F64, u: F64, s: F64, h: float | F64, out: F64) -> F64:
         """One RK4 step of ``(x1, x2, x3, theta_l)`` on the branch ``sign(x3) = s``.
 
         ``X0`` and ``out`` are ``(4, m)`` (``out`` may be ``X0``); ``h`` a scalar or ``(m,)``.
-        Returns ``dx3/dt`` of the last stage (the Newton derivative for event location), a
-        view into the work buffers, valid until the next call.
+        Returns the stage derivatives ``K (4 stages, 4, m)``, a view into the work buffers
+        valid until the next call: ``K[0, 2]`` is ``x3'`` at the start, ``K[3, :3]`` the
+        last-stage estimate of ``(x1', x2', x3')`` at the end (Newton and event correction).
         """
         m = X0.shape[1]
         Z, K, acc = self._workspace(m)
@@ -326,13 +427,24 @@ class BatchedRotorStepper:
         inc = acc.reshape(4, m)
         np.multiply(inc, h / 6.0, out=inc)
         np.add(X0, inc, out=out)
-        return K[3, 2]
+        return K
 
     def _slip_set(
-        self, X: F64, u: F64, mode: F64, idx: I64 | None, h: float | F64
+        self,
+        X: F64,
+        u: F64,
+        mode: F64,
+        h: float | F64,
+        idx: I64 | None = None,
+        stuck: NDArray[np.bool_] | None = None,
     ) -> tuple[I64, F64]:
-        """Advance the slipping rotors ``idx`` (``None``: all) for ``h`` (scalar or per
-        rotor). Returns the rotors with time left after an event, and that time."""
+        """Advance slipping rotors for ``h`` (scalar or per rotor of ``idx``).
+
+        ``idx`` given: those rotors (gathered). Else all rotors are integrated and, if
+        ``stuck`` is given, the results are written only where it is False (dense batches:
+        cheaper than gathering). Returns the rotors with time left after an event, and
+        that time.
+        """
         if idx is None:
             m = X.shape[1]
             X0, uu, s = X, u, mode
@@ -342,10 +454,13 @@ class BatchedRotorStepper:
         if m > self._cap:
             self._workspace(m)
         out = self._obuf[: 4 * m].reshape(4, m)
-        self._rk4(X0, uu, s, h, out)
-        bad = np.flatnonzero(s * out[2] <= 0.0)
-        ev_idx: I64 = np.empty(0, dtype=np.intp)
-        ev_rem = np.empty(0)
+        K = self._rk4(X0, uu, s, h, out)
+        c = s * out[2] <= 0.0
+        if stuck is not None:
+            c &= ~stuck
+        bad = np.flatnonzero(c)
+        ev_idx: I64 = _NO_IDX
+        ev_rem = _NO_REM
         if bad.size:
             x3b = X0[2, bad]
             graze = x3b == 0.0
@@ -356,8 +471,10 @@ class BatchedRotorStepper:
                 out[2, bad[graze]] = 0.0
             ev = bad[~graze]
             if ev.size:
+                f0 = K[0, 2, ev]
+                d3 = K[3, 2, ev]
                 hv = np.broadcast_to(np.asarray(h, dtype=np.float64), (m,))[ev]
-                tau, res = self._slip_event(X0[:, ev], uu[ev], s[ev], hv, out[2, ev])
+                tau, res = self._slip_event(X0[:, ev], uu[ev], s[ev], hv, out[2, ev], f0, d3)
                 out[:, ev] = res
                 gi = ev if idx is None else idx[ev]
                 sw = tau < hv
@@ -372,71 +489,85 @@ class BatchedRotorStepper:
                     rem = hv - tau
                     keep = sw & (rem > 1e-15)
                     ev_idx, ev_rem = gi[keep], rem[keep]
-        if idx is None:
-            X[...] = out
-        else:
+        if idx is not None:
             X[:, idx] = out
+        elif stuck is not None:
+            np.copyto(X, out, where=~stuck)
+        else:
+            X[...] = out
         return ev_idx, ev_rem
 
     def _slip_event(
-        self, X0: F64, u: F64, s: F64, h: F64, n3: F64
+        self, X0: F64, u: F64, s: F64, h: F64, n3: F64, f0: F64, d3: F64
     ) -> tuple[F64, F64]:
-        """Rotors whose ``x3`` reaches zero inside ``(0, h]``: Newton on the RK4 step length.
+        """Rotors whose ``x3`` reaches zero inside ``(0, h]`` (``n3``: end value of the full
+        step; ``f0``, ``d3``: ``x3'`` at its start and last-stage estimate at its end).
 
-        Returns ``(tau, state)`` with ``state (4, m)`` after the step ``tau`` and
-        ``x3 == 0.0`` exactly."""
-        X0 = np.ascontiguousarray(X0)
-        tmp = np.empty_like(X0)
-
-        def gfun(t: F64) -> tuple[F64, F64]:
-            dz = self._rk4(X0, u, s, t, tmp)
-            return -s * tmp[2], -s * dz
-
-        x3 = X0[2]
-        t0 = h * x3 / (x3 - n3)  # linear interpolation of x3 between the ends
-        tau = _newton_time(gfun, np.zeros(h.size), h, t0)
-        self._rk4(X0, u, s, tau, tmp)
-        tmp[2] = 0.0
-        return tau, tmp
-
-    def _stick_set(
-        self, X: F64, u: F64, mode: F64, idx: I64 | None, h: float
-    ) -> tuple[I64, F64]:
-        """Advance the stuck rotors ``idx`` (``None``: all) for the sub-step ``h``.
-
-        The affine map is exact for rotors that cannot reach the static level within ``h``;
-        the others (end value beyond the level, or an extremum inside) are redone by
-        :meth:`_stick_general`. Returns rotors with time left after breakaway, and that time.
+        As ``RotorStepper._slip``: start at the root of the cubic Hermite interpolant of
+        ``x3``, then bracketed Newton on the RK4 step length ``tau``; once the update is
+        below ``1e-10 h`` the state is corrected to first order (error ~ update^2, i.e.
+        round-off). Returns ``(tau, state)``, ``state (4, m)`` with ``x3 == 0.0`` exactly.
         """
-        P = self._stick_map(h)
-        if idx is None:
-            x1, x2, uu = X[0], X[1], u
-        else:
-            x1, x2, uu = X[0, idx], X[1, idx], u[idx]
-        zn = P[:, :2] @ np.stack((x1, x2)) if idx is not None else P[:, :2] @ X[:2]
-        zn += P[:, 2:3] * uu
-        cand = np.flatnonzero(
-            (np.abs(self.k_theta * zn[0]) > self.tsl) | (x2 * zn[1] < 0.0)
-        )
-        ev_idx: I64 = np.empty(0, dtype=np.intp)
-        ev_rem = np.empty(0)
-        if cand.size:
-            hv = np.full(cand.size, h)
-            n1, n2, tau = self._stick_general(x1[cand], x2[cand], uu[cand], hv)
-            zn[0, cand] = n1
-            zn[1, cand] = n2
-            gi = cand if idx is None else idx[cand]
-            sw = tau < hv
-            if sw.any():
-                mode[gi[sw]] = np.where(n1[sw] > 0.0, 1.0, -1.0)  # breakaway: |k x1| = Tsl
-                rem = hv - tau
-                keep = sw & (rem > 1e-15)
-                ev_idx, ev_rem = gi[keep], rem[keep]
-        if idx is None:
-            X[:2] = zn
-        else:
-            X[:2, idx] = zn
-        return ev_idx, ev_rem
+        m = h.size
+        X0 = np.ascontiguousarray(X0)
+        t = h * _hermite_start(X0[2], f0 * h, n3, d3 * h)
+        lo = np.zeros(m)
+        hi = h.copy()
+        tau = np.empty(m)
+        res = np.empty((4, m))
+        act = np.arange(m)
+        tmp = np.empty((4, m))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for _ in range(60):
+                na = act.size
+                Xa = X0[:, act]
+                sa = s[act]
+                ta = t[act]
+                o = tmp[:, :na]
+                K = self._rk4(Xa, u[act], sa, ta, o)
+                e = K[3, :3]
+                m3 = o[2]
+                pos = sa * m3 > 0.0
+                zero = m3 == 0.0
+                neg = ~pos & ~zero
+                lo[act[pos]] = ta[pos]
+                hi[act[neg]] = ta[neg]
+                delta = np.where(e[2] != 0.0, m3 / e[2], np.inf)
+                tn = ta - delta
+                la, ha = lo[act], hi[act]
+                fin = np.zeros(na, dtype=np.bool_)
+                # exact zero: the state itself
+                corr = ~zero & (np.abs(delta) <= 1e-10 * h[act]) & (la <= tn) & (tn <= ha)
+                plain = zero.copy()
+                inside = (la < tn) & (tn < ha)
+                mid = 0.5 * (la + ha)
+                bis = ~zero & ~corr & ~inside
+                stop = bis & (ha - la <= 1e-15 * h[act])
+                plain |= stop
+                if plain.any():
+                    gi = act[plain]
+                    res[:, gi] = o[:, plain]
+                    tau[gi] = ta[plain]
+                    fin |= plain
+                if corr.any():
+                    gi = act[corr]
+                    dc = delta[corr]
+                    res[0, gi] = o[0, corr] - dc * e[0, corr]
+                    res[1, gi] = o[1, corr] - dc * e[1, corr]
+                    res[3, gi] = o[3, corr] - dc * m3[corr]
+                    tau[gi] = tn[corr]
+                    fin |= corr
+                t[act] = np.where(bis, mid, tn)
+                keep = ~fin
+                last_o, last_t = o[:, keep], ta[keep]
+                act = act[keep]
+                if not act.size:
+                    break
+            else:  # pragma: no cover - Newton always converges
+                res[:, act] = last_o
+                tau[act] = last_t
+        res[2] = 0.0
+        return tau, res
 
     def _substep(self, X: F64, u: F64, mode: F64, h: float) -> None:
         """One sub-step ``h`` for all rotors, events included."""
@@ -445,20 +576,24 @@ class BatchedRotorStepper:
         ns = int(np.count_nonzero(stuck))
         pend: list[tuple[I64, F64]] = []
         if ns == n:
-            pend.append(self._stick_set(X, u, mode, None, h))
+            pend.append(self._stick_all(X, u, mode, None, h))
         elif ns == 0:
-            pend.append(self._slip_set(X, u, mode, None, h))
+            pend.append(self._slip_set(X, u, mode, h))
         else:
-            si = np.flatnonzero(stuck)
-            li = np.flatnonzero(~stuck)
-            pend.append(self._stick_set(X, u, mode, si, h))
-            pend.append(self._slip_set(X, u, mode, li, h))
+            pend.append(self._stick_all(X, u, mode, stuck, h))
+            if 4 * (n - ns) >= n:  # dense: integrate all, write the slipping ones
+                pend.append(self._slip_set(X, u, mode, h, stuck=stuck))
+            else:
+                pend.append(self._slip_set(X, u, mode, h, idx=np.flatnonzero(~stuck)))
         for _ in range(_MAX_EVENTS - 1):
             pend = [pr for pr in pend if pr[0].size]
             if not pend:
                 return
-            idx = np.concatenate([pr[0] for pr in pend])
-            rem = np.concatenate([pr[1] for pr in pend])
+            if len(pend) == 1:
+                idx, rem = pend[0]
+            else:
+                idx = np.concatenate([pr[0] for pr in pend])
+                rem = np.concatenate([pr[1] for pr in pend])
             st = mode[idx] == 0.0
             pend = []
             if st.any():
@@ -473,7 +608,7 @@ class BatchedRotorStepper:
                     keep = sw & (r > 1e-15)
                     pend.append((i0[keep], r[keep]))
             if not st.all():
-                pend.append(self._slip_set(X, u, mode, idx[~st], rem[~st]))
+                pend.append(self._slip_set(X, u, mode, rem[~st], idx=idx[~st]))
         if any(pr[0].size for pr in pend):  # pragma: no cover - Zeno guard
             raise RuntimeError(f"more than {_MAX_EVENTS} stick/slip switches in one step")
 

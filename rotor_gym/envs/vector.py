@@ -188,9 +188,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             high = np.array((Y_MAX, THETA_MAX, THETA_MAX))
             self.single_observation_space = spaces.Box(-high, high, shape=(3,), dtype=np.float64)
         else:
-            self.single_observation_space = spaces.Box(
-                -Y_MAX, Y_MAX, shape=(1,), dtype=np.float64
-            )
+            self.single_observation_space = spaces.Box(-Y_MAX, Y_MAX, shape=(1,), dtype=np.float64)
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
 
@@ -330,7 +328,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         w *= z
         reward = np.exp(w, out=w)
         if self.effort_weight:
-            reward -= self.effort_weight * (a * a)
+            reward -= self.effort_weight * a * a  # (ew a) a, as the scalar reward
         truncated = self._steps >= self.max_steps
         terminated = np.zeros(self.num_envs, dtype=np.bool_)
         extra: dict[str, Any] = {}
@@ -402,9 +400,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             return [int(seed) + i for i in range(n)]
         if isinstance(seed, (list, tuple)):
             if len(seed) != n:
-                raise ValueError(
-                    f"a list of seeds must have length num_envs={n}, got {len(seed)}"
-                )
+                raise ValueError(f"a list of seeds must have length num_envs={n}, got {len(seed)}")
             out: list[int | None] = []
             for s in seed:
                 if s is None:
