@@ -31,6 +31,13 @@ class CorruptFileError(ValueError):
     """A results/checkpoint file exists but cannot be parsed (truncated, edited, ...)."""
 
 
+def _default_mode() -> int:
+    """``0o666`` minus the process umask: the mode ``open()`` would give a new file."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def _fsync_dir(folder: Path) -> None:
     """Persist the directory entry of a replaced file (no-op where unsupported)."""
     try:
@@ -79,6 +86,7 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
             raise FileNotFoundError(f"writer produced no file at {tmp}")
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        os.chmod(tmp, _default_mode())  # mkstemp creates 0600 files
         os.replace(tmp, target)
         _fsync_dir(target.parent)
     finally:

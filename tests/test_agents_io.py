@@ -75,3 +75,12 @@ def test_corrupt_json_and_zip_are_reported(tmp_path: Path) -> None:
         check_zip(z)
     with pytest.raises(FileNotFoundError):
         check_zip(tmp_path / "missing.zip")
+
+
+def test_written_files_get_the_usual_permissions(tmp_path: Path) -> None:
+    mask = os.umask(0o022)
+    try:
+        p = atomic_write_text(tmp_path / "a.txt", "x")
+    finally:
+        os.umask(mask)
+    assert p.stat().st_mode & 0o777 == 0o644
