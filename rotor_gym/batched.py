@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
-from rotor_gym.simulation import DEFAULT_MAX_STEP
+from rotor_gym.simulation import DEFAULT_MAX_STEP, RotorStepper
 
 __all__ = ["BatchedRotorStepper", "batched_transition"]
 
@@ -49,6 +49,9 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.intp]
 _MAX_EVENTS = 64  # per control period and rotor, as in RotorStepper
 _RK4_WEIGHTS = np.array((1.0, 2.0, 2.0, 1.0))
+#: Event subsets up to this size are finished by the scalar ``RotorStepper`` code (numpy's
+#: per-call overhead makes a vectorised Newton on a handful of rotors ~10x slower).
+SCALAR_EVENT_MAX = 12
 _ERR = 8.0 * float(np.finfo(np.float64).eps)  # relative rounding-error bound of a short sum
 _NO_IDX: I64 = np.empty(0, dtype=np.intp)
 _NO_REM: F64 = np.empty(0)
@@ -181,6 +184,9 @@ class BatchedRotorStepper:
             ]
         )
         self._C = np.array(((self.c1,), (self.c2,)))
+        self._scalar = RotorStepper(p, ms)
+        #: event subsets of at most this many rotors take the scalar code (0: never)
+        self.scalar_event_max = SCALAR_EVENT_MAX
         self._stick_maps: dict[float, F64] = {}
         self._cap = 0
         self._zbuf = np.empty(0)
@@ -382,6 +388,26 @@ class BatchedRotorStepper:
         ev_idx: I64 = _NO_IDX
         ev_rem = _NO_REM
         if cand.size:
+            # keep the candidates that may have an event: end value beyond the level, or
+            # an extremum inside that may reach it (closed-form pre-filter); the others
+            # keep the affine-map result (what the scalar stepper computes, to round-off)
+            x2c = x2[cand]
+            big = np.abs(self.k_theta * zn[0, cand]) > self.tsl
+            ext = np.flatnonzero(~big & (x2c * zn[1, cand] < 0.0))
+            if ext.size:
+                ce = cand[ext]
+                q0, q1, q2 = self._modal(x1[ce], x2c[ext], u[ce])
+                big[ext] = self._extremum_may_hit(q0, q1, q2, np.full(ext.size, h))
+            cand = cand[big]
+        if 0 < cand.size <= self.scalar_event_max:
+            start = X[:, cand]  # (x3 == 0: stuck)
+            if mask is None:
+                X[:2] = zn
+            else:
+                np.copyto(X[:2], zn, where=mask)
+            self._finish_scalar(X, u, mode, cand, start, h)
+            return ev_idx, ev_rem
+        if cand.size:
             hv = np.full(cand.size, h)
             n1, n2, tau = self._stick_general(x1[cand], x2[cand], u[cand], hv)
             zn[0, cand] = n1
@@ -470,6 +496,13 @@ class BatchedRotorStepper:
                 # of the static level; the disc is (still) at rest at the end.
                 out[2, bad[graze]] = 0.0
             ev = bad[~graze]
+            if 0 < ev.size <= self.scalar_event_max:
+                gi = ev if idx is None else idx[ev]
+                start = X0[:, ev]
+                hs = h if np.ndim(h) == 0 else np.asarray(h)[ev]
+                self._write_slip(X, out, idx, stuck)
+                self._finish_scalar(X, u, mode, gi, start, hs)
+                return ev_idx, ev_rem
             if ev.size:
                 f0 = K[0, 2, ev]
                 d3 = K[3, 2, ev]
@@ -489,13 +522,18 @@ class BatchedRotorStepper:
                     rem = hv - tau
                     keep = sw & (rem > 1e-15)
                     ev_idx, ev_rem = gi[keep], rem[keep]
+        self._write_slip(X, out, idx, stuck)
+        return ev_idx, ev_rem
+
+    @staticmethod
+    def _write_slip(X: F64, out: F64, idx: I64 | None, stuck: NDArray[np.bool_] | None) -> None:
+        """Write the slip results ``out`` back (see :meth:`_slip_set`)."""
         if idx is not None:
             X[:, idx] = out
         elif stuck is not None:
             np.copyto(X, out, where=~stuck)
         else:
             X[...] = out
-        return ev_idx, ev_rem
 
     def _slip_event(
         self, X0: F64, u: F64, s: F64, h: F64, n3: F64, f0: F64, d3: F64
@@ -568,6 +606,49 @@ class BatchedRotorStepper:
                 tau[act] = last_t
         res[2] = 0.0
         return tau, res
+
+    def _finish_scalar(
+        self, X: F64, u: F64, mode: F64, idx: I64, start: F64, rem: F64 | float
+    ) -> None:
+        """Finish the sub-step of rotors ``idx`` with the scalar ``RotorStepper`` code.
+
+        ``start (4, m)``: their state at the start of the time ``rem`` that is left (rows
+        ``x1, x2, x3`` and the accumulated angle increment). Exactly the inner event loop of
+        ``RotorStepper.step``, so these rotors get the scalar results bit for bit.
+        """
+        sc = self._scalar
+        k, tsl = self.k_theta, self.tsl
+        rems = np.broadcast_to(np.asarray(rem, dtype=np.float64), idx.shape).tolist()
+        cols = start.T.tolist()
+        us = u[idx].tolist()
+        modes = mode[idx].tolist()
+        for j, i in enumerate(idx.tolist()):
+            x1, x2, x3, dtheta = cols[j]
+            ui, md, r = us[j], modes[j], rems[j]
+            for _event in range(_MAX_EVENTS):
+                if md == 0.0:
+                    x1, x2, tau = sc._stick(x1, x2, ui, r)
+                    if tau < r:
+                        md = 1.0 if x1 > 0.0 else -1.0  # breakaway (13): |k x1| = Tsl
+                else:
+                    x1, x2, x3, dth, tau = sc._slip(x1, x2, x3, ui, md, r)
+                    dtheta += dth
+                    if tau < r:
+                        # x3 reached zero (exactly 0.0): stick, or reverse through zero
+                        if abs(k * x1) <= tsl:
+                            md = 0.0
+                        else:
+                            md = 1.0 if x1 > 0.0 else -1.0
+                if tau >= r or r - tau <= 1e-15:
+                    break
+                r -= tau
+            else:  # pragma: no cover - Zeno guard
+                raise RuntimeError(f"more than {_MAX_EVENTS} stick/slip switches in one step")
+            X[0, i] = x1
+            X[1, i] = x2
+            X[2, i] = x3
+            X[3, i] = dtheta
+            mode[i] = md
 
     def _substep(self, X: F64, u: F64, mode: F64, h: float) -> None:
         """One sub-step ``h`` for all rotors, events included."""
