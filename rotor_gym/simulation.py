@@ -16,7 +16,7 @@ The vector field is smooth inside each of three modes, so the simulator is event
 Each control period ``dt`` (input held constant) is split into sub-steps of at most
 ``max_step`` so the accuracy does not depend on ``dt``. With the defaults the state error
 against a tolerance-1e-12 event-driven reference stays below 1e-6 (see
-``scripts/bench_accuracy.py``). :func:`simulate_reference` is that reference integrator
+``scripts/bench_env.py``). :func:`simulate_reference` is that reference integrator
 (scipy ``solve_ivp`` DOP853 with event location), shipped as the ``"accurate"`` mode.
 
 Nothing here is smoothed: ``sign(x3)`` is never evaluated at ``x3 == 0``.
