@@ -21,7 +21,9 @@ with ``A, B, G, H`` of :func:`rotor_gym.lure_matrices`. For ``s < 0`` (Stribeck 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -191,7 +193,7 @@ class LQIDesign:
     riccati_residual: float
     stable: bool
 
-    def __iter__(self):  # type: ignore[no-untyped-def]
+    def __iter__(self) -> Iterator[Any]:
         """Unpack as ``K, Ki, x_eq, u_eq, certificate`` (``certificate`` is ``self``)."""
         return iter((self.K, self.Ki, self.x_eq, self.u_eq, self))
 
@@ -285,7 +287,7 @@ def design_lqi(
     S = Rm + Bd.T @ P @ Bd
     Kfull = np.linalg.solve(S, Bd.T @ P @ Ad)  # (1, 4)
     resid = Ad.T @ P @ Ad - P - Ad.T @ P @ Bd @ Kfull + Qm
-    rel = float(np.linalg.norm(resid) / max(np.linalg.norm(P), 1e-300))
+    rel = float(np.linalg.norm(resid)) / max(float(np.linalg.norm(P)), 1e-300)
     cl = np.linalg.eigvals(Ad - Bd @ Kfull)
     rho = float(np.max(np.abs(cl)))
     stable = bool(rho < 1.0 and np.min(np.linalg.eigvalsh(P)) > 0.0)
@@ -340,7 +342,7 @@ class OpenLoopController:
         """Compute ``u*`` for ``context.omega_ref`` (clipped to ``+-u_max``)."""
         eq = slip_equilibrium(context.params, context.omega_ref)
         self.u_max = context.params.u_max
-        self.u = float(np.clip(eq.u, -self.u_max, self.u_max))
+        self.u = min(max(eq.u, -self.u_max), self.u_max)
 
     def __call__(self, obs: NDArray[np.float64]) -> NDArray[np.float32]:
         """The normalised constant action ``u*/u_max``."""

@@ -59,6 +59,11 @@ VARIANTS = ("observer", "framestack", "state")
 _BASE_OF_VARIANT = {"observer": "x_hat", "framestack": "y", "state": "state"}
 
 
+def _base(env: gym.Env[Any, Any]) -> Any:
+    """The unwrapped ``RotorFrictionEnv`` (typed ``Any``: its attributes are not on ``Env``)."""
+    return env.unwrapped
+
+
 def env_key(variant: str) -> str:
     """``"RotorFriction-v0-<variant>"``, the key of the hyperparameter files."""
     if variant not in VARIANTS:
@@ -80,16 +85,12 @@ def split_env_key(key: str) -> str:
 def observer_wrapper_class() -> type[gym.Wrapper]:
     """The SPR observer wrapper (:class:`observers.ObserverWrapper`), imported lazily."""
     try:
-        from observers import ObserverWrapper  # type: ignore[attr-defined]
-    except ImportError:
-        try:
-            from observers.wrapper import ObserverWrapper  # type: ignore[no-redef]
-        except ImportError as exc:  # pragma: no cover - depends on the observers package
-            raise ValueError(
-                "the observer variant needs observers.ObserverWrapper, which is not "
-                f"available: {exc}"
-            ) from None
-    return ObserverWrapper  # type: ignore[no-any-return]
+        from observers.wrapper import ObserverWrapper
+    except ImportError as exc:  # pragma: no cover - depends on the observers package
+        raise ValueError(
+            f"the observer variant needs observers.wrapper.ObserverWrapper: {exc}"
+        ) from None
+    return ObserverWrapper
 
 
 class ObservationScale:
@@ -145,10 +146,10 @@ class SetpointRandomizer(gym.Wrapper[Any, Any, Any, Any]):
     ) -> tuple[Any, dict[str, Any]]:
         if seed is not None:
             self.env.reset(seed=seed)  # seed the base RNG before drawing from it
-        rng = self.env.unwrapped.np_random
+        rng = _base(self.env).np_random
         opts = dict(options or {})
         omega = opts.pop("omega_ref", None)
-        self.env.unwrapped.omega_ref = (
+        _base(self.env).omega_ref = (
             float(omega) if omega is not None else float(rng.uniform(self.low, self.high))
         )
         if "state" not in opts and rng.uniform() < self.p_rest:
@@ -174,7 +175,7 @@ class TrackingShaping(gym.Wrapper[Any, Any, Any, Any]):
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
-        err = abs(float(info["state"][2]) - float(self.env.unwrapped.omega_ref))
+        err = abs(float(info["state"][2]) - float(_base(self.env).omega_ref))
         info["env_reward"] = float(reward)
         return obs, float(reward) - self.weight * err / self.speed, terminated, truncated, info
 
@@ -187,7 +188,7 @@ class TrueStateObservation(gym.ObservationWrapper[NDArray[np.float64], Any, Any]
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64)
 
     def observation(self, observation: Any) -> NDArray[np.float64]:
-        return self.env.unwrapped.state  # type: ignore[no-any-return]
+        return np.asarray(_base(self.env).state, dtype=np.float64)
 
 
 class SetpointFeatures(gym.ObservationWrapper[NDArray[np.float32], Any, Any]):
@@ -205,7 +206,7 @@ class SetpointFeatures(gym.ObservationWrapper[NDArray[np.float32], Any, Any]):
 
     def observation(self, observation: Any) -> NDArray[np.float32]:
         x = np.asarray(observation, dtype=np.float64).reshape(-1)
-        w = float(self.env.unwrapped.omega_ref)
+        w = float(_base(self.env).omega_ref)
         s = self.scale
         return np.concatenate((s.state(x), (w / s.speed, (x[2] - w) / s.speed))).astype(np.float32)
 
@@ -230,7 +231,7 @@ class FrameStackFeatures(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
 
     def _obs(self) -> NDArray[np.float32]:
         flat = [v for frame in self._frames for v in frame]
-        flat.append(float(self.env.unwrapped.omega_ref) / self.scale.speed)
+        flat.append(float(_base(self.env).omega_ref) / self.scale.speed)
         return np.asarray(flat, dtype=np.float32)
 
     def reset(
@@ -280,9 +281,9 @@ def make_base_env(
     if randomize is not None:
         env = SetpointRandomizer(env, *randomize)
     if observation == "x_hat":
-        plant = env.unwrapped.params
+        plant = _base(env).params
         nominal = nominal_params if nominal_params is not None else plant
-        cls = observer_wrapper_class()
+        cls: Any = observer_wrapper_class()
         env = cls(env, nominal_params=nominal, **dict(observer_kwargs or {}))
     elif observation == "state":
         env = TrueStateObservation(env)
@@ -314,7 +315,7 @@ def make_policy_env(
         observer_kwargs=observer_kwargs,
         randomize=randomize,
     )
-    nominal = nominal_params if nominal_params is not None else env.unwrapped.params
+    nominal = nominal_params if nominal_params is not None else _base(env).params
     if shaping > 0.0:
         env = TrackingShaping(env, nominal, shaping)
     if variant == "framestack":

@@ -278,7 +278,7 @@ def run_scenario(
         has_observer = what == "x_hat"
     try:
         obs, info = env.reset(seed=scenario.seed, options=scenario.reset_options())
-        base = env.unwrapped
+        base: Any = env.unwrapped
         adapter.reset(ScenarioContext(scenario.name, scenario.omega_ref, base.dt, nominal_params))
         n = base.max_steps
         t = np.arange(n + 1) * base.dt

@@ -95,7 +95,7 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
 
 
 def _atomic_write(
-    path: str | os.PathLike[str], mode: str, write: Callable[[IO[Any]], None]
+    path: str | os.PathLike[str], mode: str, write: Callable[[IO[Any]], object]
 ) -> Path:
     target = Path(path)
     with atomic_path(target) as tmp:

@@ -142,7 +142,7 @@ def as_policy(policy: Any, name: str | None = None) -> PolicyAdapter:
     if isinstance(policy, Controller):
         return PolicyAdapter(policy, policy.reset, "controller", name or type(policy).__name__)
     if callable(policy):
-        label = name or getattr(policy, "__name__", type(policy).__name__)
+        label = str(name or getattr(policy, "__name__", type(policy).__name__))
         return PolicyAdapter(policy, None, "callable", label)
     raise ValueError(
         "policy must be a callable obs -> action, a stable-baselines3 model or a Controller "

@@ -75,4 +75,5 @@ def sweep_suite(name: str) -> Suite:
     """A named sweep of :data:`SWEEPS` (``ValueError`` for an unknown name)."""
     if name not in SWEEPS:
         raise ValueError(f"unknown sweep {name!r}; available: {sorted(SWEEPS)}")
-    return SWEEPS[name]()  # type: ignore[no-any-return]
+    suite: Suite = SWEEPS[name]()
+    return suite

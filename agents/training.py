@@ -73,10 +73,12 @@ _OWN_KEYS = (
 _KEEP_CHECKPOINTS = 2
 
 
-def _algo_class(algo: str) -> type:
+def _algo_class(algo: str) -> type[Any]:
     import stable_baselines3 as sb3
 
-    classes = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "a2c": sb3.A2C}
+    classes: dict[str, type[Any]] = {
+        "ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "a2c": sb3.A2C,
+    }  # fmt: skip
     if algo not in classes:
         raise ValueError(f"unknown algorithm {algo!r}; choose one of {ALGOS}")
     return classes[algo]
