@@ -49,9 +49,11 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.intp]
 _MAX_EVENTS = 64  # per control period and rotor, as in RotorStepper
 _RK4_WEIGHTS = np.array((1.0, 2.0, 2.0, 1.0))
-#: Event subsets up to this size are finished by the scalar ``RotorStepper`` code (numpy's
-#: per-call overhead makes a vectorised Newton on a handful of rotors ~10x slower).
-SCALAR_EVENT_MAX = 12
+_RK4_INC_WEIGHTS = np.array((1.0 / 3.0, 2.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0))  # of c_i h k_i
+#: Subsets of at most this many rotors (slipping rotors, rotors with an event, or the whole
+#: batch) are advanced by the scalar ``RotorStepper`` code: numpy's per-call overhead
+#: (~1 us) makes a vectorised RK4 or Newton iteration on a handful of rotors ~10x slower.
+SCALAR_MAX = 12
 _ERR = 8.0 * float(np.finfo(np.float64).eps)  # relative rounding-error bound of a short sum
 _NO_IDX: I64 = np.empty(0, dtype=np.intp)
 _NO_REM: F64 = np.empty(0)
@@ -110,7 +112,7 @@ def _hermite_start(p0: F64, m0: F64, p1: F64, m1: F64) -> F64:
             g = ((a3 * t + a2) * t + m0) * t + p0
             dg = (3.0 * a3 * t + 2.0 * a2) * t + m0
             tn = t - g / dg
-            t = np.where(np.isfinite(tn), np.clip(tn, 0.0, 1.0), t)
+            t = np.where(np.isfinite(tn), np.minimum(np.maximum(tn, 0.0), 1.0), t)
     return t
 
 
@@ -185,9 +187,10 @@ class BatchedRotorStepper:
         )
         self._C = np.array(((self.c1,), (self.c2,)))
         self._scalar = RotorStepper(p, ms)
-        #: event subsets of at most this many rotors take the scalar code (0: never)
-        self.scalar_event_max = SCALAR_EVENT_MAX
+        #: subsets of at most this many rotors take the scalar code (0: never)
+        self.scalar_max = SCALAR_MAX
         self._stick_maps: dict[float, F64] = {}
+        self._scaled: dict[float, tuple[F64, F64]] = {}
         self._cap = 0
         self._zbuf = np.empty(0)
         self._kbuf = np.empty(0)
@@ -216,11 +219,13 @@ class BatchedRotorStepper:
         ``x3 > 0`` -> ``+1``, ``x3 < 0`` -> ``-1``; ``x3 == 0`` -> stick if
         ``|k_theta x1| <= Tsl``, else breakaway in the direction of ``x1``.
         """
-        x1 = X[0]
         mode = np.sign(X[2])  # (-0.0 for x3 == -0.0, which compares equal to 0.0)
-        brk = np.flatnonzero((mode == 0.0) & (np.abs(self.k_theta * x1) > self.tsl))
-        if brk.size:
-            mode[brk] = np.where(x1[brk] > 0.0, 1.0, -1.0)
+        zi = np.flatnonzero(mode == 0.0)
+        if zi.size:
+            x1z = X[0, zi]
+            brk = np.abs(self.k_theta * x1z) > self.tsl
+            if brk.any():
+                mode[zi[brk]] = np.where(x1z[brk] > 0.0, 1.0, -1.0)
         return mode
 
     # ------------------------------------------------------------------ stick phase
@@ -306,7 +311,7 @@ class BatchedRotorStepper:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             te = np.log(-(l2 * q2) / (l1 * q1)) / (l1 - l2)
         ok = np.isfinite(te)
-        te = np.where(ok, np.clip(te, 0.0, h), 0.0)
+        te = np.where(ok, np.minimum(np.maximum(te, 0.0), h), 0.0)
         xe = self._stick_eval(q0, q1, q2, te)[0]
         return ~ok | (np.abs(self.k_theta * xe) >= self.tsl * (1.0 - 1e-9))
 
@@ -399,7 +404,7 @@ class BatchedRotorStepper:
                 q0, q1, q2 = self._modal(x1[ce], x2c[ext], u[ce])
                 big[ext] = self._extremum_may_hit(q0, q1, q2, np.full(ext.size, h))
             cand = cand[big]
-        if 0 < cand.size <= self.scalar_event_max:
+        if 0 < cand.size <= self.scalar_max:
             start = X[:, cand]  # (x3 == 0: stuck)
             if mask is None:
                 X[:2] = zn
@@ -425,33 +430,57 @@ class BatchedRotorStepper:
         return ev_idx, ev_rem
 
     # ------------------------------------------------------------------- slip phase
+    def _scaled_M(self, h: float) -> tuple[F64, F64]:
+        """``(h/2) M`` and ``h M`` for a fixed step ``h`` (cached)."""
+        pair = self._scaled.get(h)
+        if pair is None:
+            pair = (0.5 * h * self._M, h * self._M)
+            if len(self._scaled) > 16:
+                self._scaled.clear()
+            self._scaled[h] = pair
+        return pair
+
     def _rk4(self, X0: F64, u: F64, s: F64, h: float | F64, out: F64) -> F64:
         """One RK4 step of ``(x1, x2, x3, theta_l)`` on the branch ``sign(x3) = s``.
 
         ``X0`` and ``out`` are ``(4, m)`` (``out`` may be ``X0``); ``h`` a scalar or ``(m,)``.
-        Returns the stage derivatives ``K (4 stages, 4, m)``, a view into the work buffers
-        valid until the next call: ``K[0, 2]`` is ``x3'`` at the start, ``K[3, :3]`` the
-        last-stage estimate of ``(x1', x2', x3')`` at the end (Newton and event correction).
+        Returns the stages ``K (4 stages, 4, m)``, a view into the work buffers valid until
+        the next call. For a scalar ``h`` they are the stage *increments*
+        ``K[i] = c_i h k_i``, ``c = (1/2, 1/2, 1, 1)`` (the step length folded into the
+        matrix: fewer array passes on the hot path); for an array ``h`` the stage
+        derivatives ``k_i`` themselves. ``k_1[2]`` is ``x3'`` at the start, ``k_4[:3]`` the
+        last-stage estimate of ``(x1', x2', x3')`` at the end (Newton, event correction).
         """
         m = X0.shape[1]
         Z, K, acc = self._workspace(m)
-        M, C = self._M, self._C
+        C = self._C
         Z[:3] = X0[:3]
         Z[3] = u
         Z[4] = s
         zs, y = Z[:3], X0[:3]
         tz = Z[5:7]
-        hh = 0.5 * h
-        for i in range(4):
-            np.multiply(C, Z[2], out=tz)
-            np.tanh(tz, out=tz)
-            np.matmul(M, Z, out=K[i])
-            if i < 3:
-                np.multiply(K[i, :3], hh if i < 2 else h, out=zs)
-                np.add(zs, y, out=zs)
-        np.matmul(_RK4_WEIGHTS, K.reshape(4, 4 * m), out=acc)
         inc = acc.reshape(4, m)
-        np.multiply(inc, h / 6.0, out=inc)
+        if isinstance(h, float):
+            mh2, mh = self._scaled_M(h)
+            for i in range(4):
+                np.multiply(C, Z[2], out=tz)
+                np.tanh(tz, out=tz)
+                np.matmul(mh2 if i < 2 else mh, Z, out=K[i])
+                if i < 3:
+                    np.add(K[i, :3], y, out=zs)
+            np.matmul(_RK4_INC_WEIGHTS, K.reshape(4, 4 * m), out=acc)
+        else:
+            M = self._M
+            hh = 0.5 * h
+            for i in range(4):
+                np.multiply(C, Z[2], out=tz)
+                np.tanh(tz, out=tz)
+                np.matmul(M, Z, out=K[i])
+                if i < 3:
+                    np.multiply(K[i, :3], hh if i < 2 else h, out=zs)
+                    np.add(zs, y, out=zs)
+            np.matmul(_RK4_WEIGHTS, K.reshape(4, 4 * m), out=acc)
+            np.multiply(inc, h / 6.0, out=inc)
         np.add(X0, inc, out=out)
         return K
 
@@ -462,14 +491,14 @@ class BatchedRotorStepper:
         mode: F64,
         h: float | F64,
         idx: I64 | None = None,
-        stuck: NDArray[np.bool_] | None = None,
+        slipping: NDArray[np.bool_] | None = None,
     ) -> tuple[I64, F64]:
         """Advance slipping rotors for ``h`` (scalar or per rotor of ``idx``).
 
         ``idx`` given: those rotors (gathered). Else all rotors are integrated and, if
-        ``stuck`` is given, the results are written only where it is False (dense batches:
-        cheaper than gathering). Returns the rotors with time left after an event, and
-        that time.
+        ``slipping`` is given, the results are written only there (dense batches: cheaper
+        than gathering; the stuck rotors get a harmless throw-away step with ``s = 0``).
+        Returns the rotors with time left after an event, and that time.
         """
         if idx is None:
             m = X.shape[1]
@@ -482,8 +511,8 @@ class BatchedRotorStepper:
         out = self._obuf[: 4 * m].reshape(4, m)
         K = self._rk4(X0, uu, s, h, out)
         c = s * out[2] <= 0.0
-        if stuck is not None:
-            c &= ~stuck
+        if slipping is not None:
+            c &= slipping
         bad = np.flatnonzero(c)
         ev_idx: I64 = _NO_IDX
         ev_rem = _NO_REM
@@ -496,17 +525,20 @@ class BatchedRotorStepper:
                 # of the static level; the disc is (still) at rest at the end.
                 out[2, bad[graze]] = 0.0
             ev = bad[~graze]
-            if 0 < ev.size <= self.scalar_event_max:
+            if 0 < ev.size <= self.scalar_max:
                 gi = ev if idx is None else idx[ev]
                 start = X0[:, ev]
-                hs = h if np.ndim(h) == 0 else np.asarray(h)[ev]
-                self._write_slip(X, out, idx, stuck)
+                hs = h if isinstance(h, float) else h[ev]
+                self._write_slip(X, out, idx, slipping)
                 self._finish_scalar(X, u, mode, gi, start, hs)
                 return ev_idx, ev_rem
             if ev.size:
+                hv = np.full(ev.size, h) if isinstance(h, float) else h[ev]
                 f0 = K[0, 2, ev]
                 d3 = K[3, 2, ev]
-                hv = np.broadcast_to(np.asarray(h, dtype=np.float64), (m,))[ev]
+                if isinstance(h, float):  # stage increments: back to derivatives
+                    f0 = f0 / (0.5 * hv)
+                    d3 = d3 / hv
                 tau, res = self._slip_event(X0[:, ev], uu[ev], s[ev], hv, out[2, ev], f0, d3)
                 out[:, ev] = res
                 gi = ev if idx is None else idx[ev]
@@ -522,16 +554,16 @@ class BatchedRotorStepper:
                     rem = hv - tau
                     keep = sw & (rem > 1e-15)
                     ev_idx, ev_rem = gi[keep], rem[keep]
-        self._write_slip(X, out, idx, stuck)
+        self._write_slip(X, out, idx, slipping)
         return ev_idx, ev_rem
 
     @staticmethod
-    def _write_slip(X: F64, out: F64, idx: I64 | None, stuck: NDArray[np.bool_] | None) -> None:
+    def _write_slip(X: F64, out: F64, idx: I64 | None, slipping: NDArray[np.bool_] | None) -> None:
         """Write the slip results ``out`` back (see :meth:`_slip_set`)."""
         if idx is not None:
             X[:, idx] = out
-        elif stuck is not None:
-            np.copyto(X, out, where=~stuck)
+        elif slipping is not None:
+            np.copyto(X, out, where=slipping)
         else:
             X[...] = out
 
@@ -618,7 +650,7 @@ class BatchedRotorStepper:
         """
         sc = self._scalar
         k, tsl = self.k_theta, self.tsl
-        rems = np.broadcast_to(np.asarray(rem, dtype=np.float64), idx.shape).tolist()
+        rems = [rem] * idx.size if isinstance(rem, float) else rem.tolist()
         cols = start.T.tolist()
         us = u[idx].tolist()
         modes = mode[idx].tolist()
@@ -653,8 +685,13 @@ class BatchedRotorStepper:
     def _substep(self, X: F64, u: F64, mode: F64, h: float) -> None:
         """One sub-step ``h`` for all rotors, events included."""
         n = X.shape[1]
+        if n <= self.scalar_max:
+            idx = np.arange(n)
+            self._finish_scalar(X, u, mode, idx, X.copy(), h)
+            return
         stuck = mode == 0.0
         ns = int(np.count_nonzero(stuck))
+        nl = n - ns
         pend: list[tuple[I64, F64]] = []
         if ns == n:
             pend.append(self._stick_all(X, u, mode, None, h))
@@ -662,8 +699,11 @@ class BatchedRotorStepper:
             pend.append(self._slip_set(X, u, mode, h))
         else:
             pend.append(self._stick_all(X, u, mode, stuck, h))
-            if 4 * (n - ns) >= n:  # dense: integrate all, write the slipping ones
-                pend.append(self._slip_set(X, u, mode, h, stuck=stuck))
+            if nl <= self.scalar_max:
+                li = np.flatnonzero(~stuck)
+                self._finish_scalar(X, u, mode, li, X[:, li], h)
+            elif 4 * nl >= n:  # dense: integrate all, write the slipping ones
+                pend.append(self._slip_set(X, u, mode, h, slipping=~stuck))
             else:
                 pend.append(self._slip_set(X, u, mode, h, idx=np.flatnonzero(~stuck)))
         for _ in range(_MAX_EVENTS - 1):

@@ -182,6 +182,9 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             self.max_steps = min(self.max_steps, int(max_episode_steps))
         self.u_max = params.u_max
         self.observe_encoders = bool(observe_encoders)
+        self._plain_y = not (
+            self.observe_encoders or self.noise_std > 0.0 or self.quantization > 0.0
+        )
 
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         if self.observe_encoders:
@@ -201,9 +204,10 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         self._obs = np.zeros((n, self.single_observation_space.shape[0]))
         self._done = np.zeros(n, dtype=np.bool_)  # finished last step (autoreset pending)
         self._unset = np.ones(n, dtype=np.bool_)  # never reset
+        self._ready = False  # all sub-envs reset at least once
+        self._any_done = False
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
-        self._ones = np.ones(n, dtype=np.bool_)
         self._arange = np.arange(n)
         if self.noise_std > 0.0:
             # per sub-env: pre-drawn standard normals, aligned to the episode's draws
@@ -306,16 +310,21 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         """Step all sub-envs with ``actions`` ``(N, 1)`` (or ``(N,)``); see the class notes
         for the autoreset semantics."""
         a = self._action_values(actions)
-        if self._unset.any():
-            raise ResetNeeded("Cannot call step() before reset() of every sub-environment")
+        if not self._ready:
+            if self._unset.any():
+                raise ResetNeeded("Cannot call step() before reset() of every sub-environment")
+            self._ready = True
         mode = self.autoreset_mode
-        if mode is AutoresetMode.DISABLED and self._done.any():
-            raise RuntimeError(
-                "autoreset_mode=DISABLED: sub-envs "
-                f"{np.flatnonzero(self._done).tolist()} are done; reset them with "
-                "reset(options={'reset_mask': ...}) before stepping"
-            )
-        resetting = np.flatnonzero(self._done) if mode is AutoresetMode.NEXT_STEP else None
+        resetting = None
+        if self._any_done:
+            if mode is AutoresetMode.DISABLED:
+                raise RuntimeError(
+                    "autoreset_mode=DISABLED: sub-envs "
+                    f"{np.flatnonzero(self._done).tolist()} are done; reset them with "
+                    "reset(options={'reset_mask': ...}) before stepping"
+                )
+            if mode is AutoresetMode.NEXT_STEP:
+                resetting = np.flatnonzero(self._done)
         X = self._X
         u = self._u
         np.multiply(a, self.u_max, out=u)
@@ -332,7 +341,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         truncated = self._steps >= self.max_steps
         terminated = np.zeros(self.num_envs, dtype=np.bool_)
         extra: dict[str, Any] = {}
-        if resetting is not None and resetting.size:
+        if resetting is not None:
             self._reset_envs(resetting, [None] * resetting.size, None)
             reward[resetting] = 0.0
             truncated[resetting] = False
@@ -352,8 +361,10 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             self._reset_envs(done, [None] * done.size, None)
             self._observe(done)
             self._done[:] = False
+            self._any_done = False
         else:
-            self._done = truncated | terminated
+            self._done = truncated.copy()  # | terminated: never (no failure state)
+            self._any_done = bool(self._done.any())
         if self.render_mode is not None and self._steps[0] > 0:  # (a reset adds its point)
             self._trace.append((self._steps[0] * self.dt, X[1, 0], X[2, 0], u[0]))
         info = self._info()
@@ -415,20 +426,26 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
     def _action_values(self, actions: Any) -> F64:
         """Validated, clipped ``(N,)`` float64 actions; raises before any state changes."""
         n = self.num_envs
-        try:
-            arr = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"actions must be numeric, got {actions!r}") from None
-        if arr.shape == (n, 1):
-            arr = arr.reshape(n)
-        elif arr.shape != (n,):
-            raise ValueError(
-                f"actions must have shape ({n}, 1) (the normalised voltages), got {arr.shape}"
-            )
-        if not np.all(np.isfinite(arr)):
+        if type(actions) is np.ndarray and actions.shape == (n, 1):
+            arr = actions.reshape(n).astype(np.float64)
+        else:
+            try:
+                arr = np.array(actions, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"actions must be numeric, got {actions!r}") from None
+            if arr.shape == (n, 1):
+                arr = arr.reshape(n)
+            elif arr.shape != (n,):
+                raise ValueError(
+                    f"actions must have shape ({n}, 1) (the normalised voltages), got {arr.shape}"
+                )
+        # one reduction on the hot path; the sum of finite values can only overflow for
+        # |a| > 1e304, then the element-wise check decides
+        if not math.isfinite(float(np.add.reduce(arr))) and not np.isfinite(arr).all():
             bad = np.flatnonzero(~np.isfinite(arr)).tolist()
             raise ValueError(f"actions must be finite; non-finite in sub-envs {bad}")
-        return np.clip(arr, -1.0, 1.0)
+        np.minimum(arr, 1.0, out=arr)
+        return np.maximum(arr, -1.0, out=arr)
 
     def _rng(self, i: int) -> np.random.Generator:
         rng = self._rngs[i]
@@ -475,6 +492,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         self._u[idx] = 0.0
         self._steps[idx] = 0
         self._done[idx] = False
+        self._any_done = bool(self._done.any())
         self._unset[idx] = False
         if self.render_mode is not None and idx.size and idx[0] == 0:
             self._trace.clear()
@@ -510,6 +528,15 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
     def _observe(self, idx: NDArray[np.intp] | None = None) -> None:
         """Write the observations of sub-envs ``idx`` (``None``: all) into ``self._obs``."""
         x1 = self._X[0] if idx is None else self._X[0, idx]
+        rows = slice(None) if idx is None else idx
+        if self._plain_y:
+            if idx is None:
+                col = self._obs[:, 0]
+                np.minimum(x1, Y_MAX, out=col)
+                np.maximum(col, -Y_MAX, out=col)
+            else:
+                self._obs[idx, 0] = np.maximum(np.minimum(x1, Y_MAX), -Y_MAX)
+            return
         q = self.quantization
         enc = self.observe_encoders
         if q > 0.0 or enc:
@@ -523,8 +550,8 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             y = x1.copy()
         if self.noise_std > 0.0:
             y += self.noise_std * self._normals(idx)
-        np.clip(y, -Y_MAX, Y_MAX, out=y)
-        rows = slice(None) if idx is None else idx
+        np.minimum(y, Y_MAX, out=y)
+        np.maximum(y, -Y_MAX, out=y)
         self._obs[rows, 0] = y
         if enc:
             self._obs[rows, 1] = np.clip(th_u, -THETA_MAX, THETA_MAX)
@@ -532,16 +559,17 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
 
     def _info(self, mask: NDArray[np.bool_] | None = None) -> dict[str, Any]:
         X = self._X
-        m = self._ones.copy() if mask is None else mask
+        m = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask
+        # one (read-only by convention) mask array for all keys, as Gymnasium's "_key"
         return {
-            "state": np.ascontiguousarray(X[:3].T),
+            "state": X[:3].T.copy(),
             "_state": m,
             "stuck": X[2] == 0.0,
-            "_stuck": m.copy(),
+            "_stuck": m,
             "u": self._u.copy(),
-            "_u": m.copy(),
+            "_u": m,
             "time": self._steps * self.dt,
-            "_time": m.copy(),
+            "_time": m,
         }
 
     def __getstate__(self) -> dict[str, Any]:
