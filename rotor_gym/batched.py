@@ -163,6 +163,7 @@ class BatchedRotorStepper:
         self.inv_jl = 1.0 / p.Jl
         self.k_theta = p.k_theta
         self.tsl = p.Tsl
+        self.x1_limit = p.Tsl / p.k_theta  # |x1| of the static level
         self.c1 = 0.5 * p.w1
         self.c2 = 0.5 * p.w2
         # Stick subsystem z = (x1, x2): eigenvalues of s^2 - a22 s - a21 = 0 (as RotorStepper)
@@ -293,6 +294,15 @@ class BatchedRotorStepper:
             self._stick_maps[h] = P
         return P
 
+    def _extremum_bound(self, h: float) -> tuple[float, float, float, float]:
+        """Coefficients ``(ca, cb, cu, lim)`` of the bound ``ca |x1| + cb |x2| + cu |u|`` on
+        ``max |x1(t)|`` over a stick step ``h``, and the level ``lim`` it must reach
+        (``Tsl / k_theta`` less a relative margin of 1e-9 for round-off)."""
+        a21, a22 = abs(self.a21), abs(self.a22)
+        na = max(1.0, a21 + a22)  # |A|_inf of z' = A z + w, z = (x1, x2)
+        c = 0.5 * h * h * na * math.exp(na * h) * (1.0 + 1e-9)
+        return 1.0 + c * a21, h + c * (1.0 + a22), c * self.b2, self.x1_limit * (1.0 - 1e-9)
+
     def _extremum_may_hit(self, q0: F64, q1: _Coef, q2: _Coef, h: F64) -> NDArray[np.bool_]:
         """Exact pre-filter of the extremum check of ``RotorStepper._stick``.
 
@@ -386,7 +396,17 @@ class BatchedRotorStepper:
         zn = P[:, :2] @ X[:2]
         zn += P[:, 2:3] * u
         c = np.abs(self.k_theta * zn[0]) > self.tsl
-        c |= x2 * zn[1] < 0.0
+        # x2 changes sign (x1 has an extremum inside) and the extremum may reach the level:
+        # |x1(t)| <= |x1| + t |x2| + (t^2/2) |A| e^{|A| t} |A z + w| on [0, h] (Taylor with
+        # the remainder of z' = A z + w, infinity norms); B below is that bound at t = h
+        ca, cb, cu, lim = self._extremum_bound(h)
+        b = np.abs(x1)
+        b *= ca
+        b += cb * np.abs(x2)
+        b += cu * np.abs(u)
+        sc = x2 * zn[1] < 0.0
+        sc &= b >= lim
+        c |= sc
         if mask is not None:
             c &= mask
         cand = np.flatnonzero(c)

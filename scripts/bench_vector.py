@@ -41,28 +41,27 @@ import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
 WORKLOADS = ("random", "stick-slip")
 
 
-def _pendulum_rate(seconds: float) -> float:
-    """Single-env ``Pendulum-v1`` steps/s (``gym.make``: default wrappers, resets)."""
-    env = gym.make("Pendulum-v1")
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-2.0, 2.0, (256, 1)).astype(np.float32)
-    for i in range(200):  # warm-up
-        env.step(actions[i % 256])
-    n = 0
-    t0 = time.perf_counter()
-    deadline = t0 + seconds
-    while True:
-        for i in range(500):
-            _, _, term, trunc, _ = env.step(actions[i % 256])
+class _Pendulum:
+    """Single-env ``Pendulum-v1`` (``gym.make``: default wrappers), stepped in windows."""
+
+    def __init__(self) -> None:
+        self.env = gym.make("Pendulum-v1")
+        self.env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        self.actions = rng.uniform(-2.0, 2.0, (256, 1)).astype(np.float32)
+        self.k = 0
+        self.window(500)  # warm-up
+
+    def window(self, steps: int) -> float:
+        """Seconds for ``steps`` steps (resets at episode ends included)."""
+        env, acts = self.env, self.actions
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            _, _, term, trunc, _ = env.step(acts[self.k & 255])
+            self.k += 1
             if term or trunc:
                 env.reset()
-        n += 500
-        t = time.perf_counter()
-        if t >= deadline:
-            break
-    env.close()
-    return n / (t - t0)
+        return time.perf_counter() - t0
 
 
 def _actions(workload: str, num_envs: int) -> list[np.ndarray]:
@@ -72,33 +71,56 @@ def _actions(workload: str, num_envs: int) -> list[np.ndarray]:
     return [np.full((num_envs, 1), 0.4, dtype=np.float32)]
 
 
-def _vector_rate(
-    env: gym.vector.VectorEnv, actions: list[np.ndarray], seconds: float
-) -> tuple[float, int]:
-    """Env-steps/s of a (warm) vector env over about ``seconds``."""
-    k = len(actions)
-    n = 0
-    batch = max(1, min(200, int(2e5 // env.num_envs)))
-    t0 = time.perf_counter()
-    deadline = t0 + seconds
-    while True:
-        for i in range(batch):
-            env.step(actions[(n + i) % k])
-        n += batch
-        t = time.perf_counter()
-        if t >= deadline:
-            break
-    return n * env.num_envs / (t - t0), n
-
-
 def _make(num_envs: int, mode: str) -> gym.vector.VectorEnv:
     return gym.make_vec("RotorFriction-v0", num_envs=num_envs, vectorization_mode=mode)
 
 
-def run(sizes: list[int], seconds: float, repeats: int, sync: bool) -> dict[str, Any]:
-    """All measurements; best of ``repeats`` for each (vector and Pendulum interleaved)."""
+def _measure(
+    env: gym.vector.VectorEnv,
+    acts: list[np.ndarray],
+    pend: _Pendulum,
+    window_s: float,
+    windows: int,
+) -> dict[str, float]:
+    """Interleaved windows of vector-env and Pendulum steps (same machine load for both).
+
+    Returns the best (fastest-window) rates, the ratio of the best rates and the median of
+    the per-window-pair ratios; the best is the least disturbed by other processes on a
+    shared machine, windows are long enough to contain the (bursty) stick/slip events.
+    """
+    n_env, k = env.num_envs, len(acts)
+    t0 = time.perf_counter()
+    for i in range(20):
+        env.step(acts[i % k])
+    per_step = (time.perf_counter() - t0) / 20
+    steps = max(20, int(window_s / per_step))
+    p_steps = 2000
+    best_v = best_p = 0.0
+    ratios = []
+    count = 0
+    for _ in range(windows):
+        t0 = time.perf_counter()
+        for i in range(steps):
+            env.step(acts[(count + i) % k])
+        v = steps * n_env / (time.perf_counter() - t0)
+        count += steps
+        p = p_steps / pend.window(p_steps)
+        best_v, best_p = max(best_v, v), max(best_p, p)
+        ratios.append(v / p)
+    return {
+        "env_steps_per_s": best_v,
+        "pendulum_steps_per_s": best_p,
+        "ratio_vs_pendulum": best_v / best_p,
+        "ratio_median_of_windows": float(np.median(ratios)),
+        "vector_steps_timed": count,
+        "steps_per_window": steps,
+    }
+
+
+def run(sizes: list[int], window_s: float, windows: int, sync: bool) -> dict[str, Any]:
+    """All measurements (see :func:`_measure`)."""
     rows: list[dict[str, Any]] = []
-    pend_all: list[float] = []
+    pend = _Pendulum()
     for workload in WORKLOADS:
         for n_env in sizes:
             env = _make(n_env, "vector_entry_point")
@@ -106,12 +128,7 @@ def run(sizes: list[int], seconds: float, repeats: int, sync: bool) -> dict[str,
             acts = _actions(workload, n_env)
             for i in range(100):  # warm-up: leave the reset transient
                 env.step(acts[i % len(acts)])
-            best_v, best_p, steps = 0.0, 0.0, 0
-            for _ in range(repeats):
-                p = _pendulum_rate(seconds)
-                v, s = _vector_rate(env, acts, seconds)
-                pend_all.append(p)
-                best_p, best_v, steps = max(best_p, p), max(best_v, v), steps + s
+            m = _measure(env, acts, pend, window_s, windows)
             stuck = float(np.mean(env.unwrapped.states[:, 2] == 0.0))
             env.close()
             rows.append(
@@ -119,16 +136,14 @@ def run(sizes: list[int], seconds: float, repeats: int, sync: bool) -> dict[str,
                     "impl": "native vector env",
                     "workload": workload,
                     "num_envs": n_env,
-                    "env_steps_per_s": best_v,
-                    "pendulum_steps_per_s": best_p,
-                    "ratio_vs_pendulum": best_v / best_p,
-                    "vector_steps_timed": steps,
+                    **m,
                     "stuck_fraction_at_end": stuck,
                 }
             )
             print(
-                f"  {workload:10s} N={n_env:5d}: {best_v:12.4g} env-steps/s "
-                f"({best_v / best_p:7.1f}x Pendulum {best_p:.4g}/s)",
+                f"  {workload:10s} N={n_env:5d}: {m['env_steps_per_s']:12.4g} env-steps/s "
+                f"({m['ratio_vs_pendulum']:7.1f}x Pendulum {m['pendulum_steps_per_s']:.4g}/s;"
+                f" median {m['ratio_median_of_windows']:.1f}x)",
                 flush=True,
             )
     if sync:
@@ -138,27 +153,27 @@ def run(sizes: list[int], seconds: float, repeats: int, sync: bool) -> dict[str,
         acts = _actions("random", n_env)
         for i in range(20):
             env.step(acts[i % len(acts)])
-        p = _pendulum_rate(seconds)
-        v, s = _vector_rate(env, acts, seconds)
+        m = _measure(env, acts, pend, window_s, max(2, windows // 3))
         env.close()
         rows.append(
             {
                 "impl": "SyncVectorEnv(RotorFrictionEnv)",
                 "workload": "random",
                 "num_envs": n_env,
-                "env_steps_per_s": v,
-                "pendulum_steps_per_s": p,
-                "ratio_vs_pendulum": v / p,
-                "vector_steps_timed": s,
+                **m,
                 "stuck_fraction_at_end": float("nan"),
             }
         )
-        print(f"  sync       N={n_env:5d}: {v:12.4g} env-steps/s ({v / p:7.1f}x)", flush=True)
+        print(
+            f"  sync       N={n_env:5d}: {m['env_steps_per_s']:12.4g} env-steps/s "
+            f"({m['ratio_vs_pendulum']:7.1f}x)",
+            flush=True,
+        )
+    pend.env.close()
     return {
         "rows": rows,
-        "pendulum_steps_per_s_median": float(np.median(pend_all)),
-        "seconds_per_measurement": seconds,
-        "repeats": repeats,
+        "window_seconds": window_s,
+        "windows": windows,
         "machine": {
             "python": platform.python_version(),
             "numpy": np.__version__,
@@ -173,14 +188,15 @@ def run(sizes: list[int], seconds: float, repeats: int, sync: bool) -> dict[str,
 def markdown(result: dict[str, Any]) -> str:
     """Markdown table of ``result`` (rows of :func:`run`)."""
     lines = [
-        "| implementation | workload | N | env-steps/s | Pendulum-v1 steps/s | ratio |",
-        "|---|---|---:|---:|---:|---:|",
+        "| implementation | workload | N | env-steps/s | Pendulum-v1 steps/s | ratio "
+        "| median ratio |",
+        "|---|---|---:|---:|---:|---:|---:|",
     ]
     for r in result["rows"]:
         lines.append(
             f"| {r['impl']} | {r['workload']} | {r['num_envs']} | "
             f"{r['env_steps_per_s']:,.0f} | {r['pendulum_steps_per_s']:,.0f} | "
-            f"{r['ratio_vs_pendulum']:.1f}x |"
+            f"{r['ratio_vs_pendulum']:.1f}x | {r['ratio_median_of_windows']:.1f}x |"
         )
     return "\n".join(lines)
 
@@ -188,19 +204,22 @@ def markdown(result: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 8192])
-    ap.add_argument("--seconds", type=float, default=0.5, help="per measurement")
-    ap.add_argument("--repeats", type=int, default=3, help="best of (interleaved)")
-    ap.add_argument("--quick", action="store_true", help="0.2 s x 2 repeats")
+    ap.add_argument("--window", type=float, default=0.03, help="seconds per window")
+    ap.add_argument("--windows", type=int, default=15, help="interleaved window pairs")
+    ap.add_argument("--quick", action="store_true", help="6 windows")
     ap.add_argument("--sync", action="store_true", help="also SyncVectorEnv, N = 64")
     ap.add_argument("--out", type=Path, default=None, help="write JSON here")
     args = ap.parse_args(argv)
     if any(n < 1 for n in args.sizes):
         ap.error("sizes must be >= 1")
-    seconds, repeats = (0.2, 2) if args.quick else (args.seconds, args.repeats)
-    if seconds <= 0 or repeats < 1:
-        ap.error("--seconds must be > 0 and --repeats >= 1")
-    print(f"RotorFriction-v0 vector env vs Pendulum-v1 (best of {repeats} x {seconds} s)")
-    result = run(args.sizes, seconds, repeats, args.sync)
+    windows = 6 if args.quick else args.windows
+    if args.window <= 0 or windows < 1:
+        ap.error("--window must be > 0 and --windows >= 1")
+    print(
+        f"RotorFriction-v0 vector env vs Pendulum-v1 (fastest of {windows} interleaved "
+        f"windows of ~{args.window} s)"
+    )
+    result = run(args.sizes, args.window, windows, args.sync)
     print()
     print(markdown(result))
     if args.out is not None:
