@@ -164,6 +164,7 @@ class BatchedRotorStepper:
         self.k_theta = p.k_theta
         self.tsl = p.Tsl
         self.x1_limit = p.Tsl / p.k_theta  # |x1| of the static level
+        self._x1_filter = self.x1_limit * (1.0 - 1e-12)
         self.c1 = 0.5 * p.w1
         self.c2 = 0.5 * p.w2
         # Stick subsystem z = (x1, x2): eigenvalues of s^2 - a22 s - a21 = 0 (as RotorStepper)
@@ -395,7 +396,7 @@ class BatchedRotorStepper:
         x1, x2 = X[0], X[1]
         zn = P[:, :2] @ X[:2]
         zn += P[:, 2:3] * u
-        c = np.abs(self.k_theta * zn[0]) > self.tsl
+        c = np.abs(zn[0]) > self._x1_filter  # (superset of |k x1| > Tsl; exact test below)
         # x2 changes sign (x1 has an extremum inside) and the extremum may reach the level:
         # |x1(t)| <= |x1| + t |x2| + (t^2/2) |A| e^{|A| t} |A z + w| on [0, h] (Taylor with
         # the remainder of z' = A z + w, infinity norms); B below is that bound at t = h
@@ -722,7 +723,7 @@ class BatchedRotorStepper:
             if nl <= self.scalar_max:
                 li = np.flatnonzero(~stuck)
                 self._finish_scalar(X, u, mode, li, X[:, li], h)
-            elif 4 * nl >= n:  # dense: integrate all, write the slipping ones
+            elif 2 * nl >= n:  # dense: integrate all, write the slipping ones
                 pend.append(self._slip_set(X, u, mode, h, slipping=~stuck))
             else:
                 pend.append(self._slip_set(X, u, mode, h, idx=np.flatnonzero(~stuck)))
