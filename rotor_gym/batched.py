@@ -36,6 +36,7 @@ from __future__ import annotations
 import cmath
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -57,7 +58,7 @@ SCALAR_MAX = 12
 _ERR = 8.0 * float(np.finfo(np.float64).eps)  # relative rounding-error bound of a short sum
 _NO_IDX: I64 = np.empty(0, dtype=np.intp)
 _NO_REM: F64 = np.empty(0)
-_Coef = NDArray[np.float64] | NDArray[np.complex128]  # modal coefficients (real or complex)
+_Coef = NDArray[Any]  # modal coefficients: float64 (real eigenvalues) or complex128
 
 
 def _newton_time(fun: Callable[[F64], tuple[F64, F64, F64]], lo: F64, hi: F64, t0: F64) -> F64:
@@ -242,7 +243,9 @@ class BatchedRotorStepper:
         c1 = (x2 - self._lam2 * d1) / (self._lam1 - self._lam2)
         return x1eq, c1, d1 - c1
 
-    def _stick_eval(self, x1eq: F64, c1: _Coef, c2: _Coef, t: F64) -> tuple[F64, F64, F64]:
+    def _stick_eval(
+        self, x1eq: F64, c1: _Coef, c2: _Coef, t: F64
+    ) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any]]:
         """``(x1(t), x2(t), x2'(t))`` of the stick solution, element-wise."""
         if self.repeated:
             lam = self._lam1
@@ -264,7 +267,9 @@ class BatchedRotorStepper:
             (l1 * l1 * p1 + l2 * l2 * p2).real,
         )
 
-    def _stick_err(self, x1eq: F64, c1: _Coef, c2: _Coef, t: F64) -> tuple[F64, F64]:
+    def _stick_err(
+        self, x1eq: F64, c1: _Coef, c2: _Coef, t: F64
+    ) -> tuple[NDArray[Any], NDArray[Any]]:
         """Bounds on the rounding errors of ``x1(t)`` and ``x2(t)`` from
         :meth:`_stick_eval` (the modal sum cancels: ``|c_i| >> |x1 - x1eq|`` for large
         ``u``). Generous: 8 ulps of the largest term."""
@@ -320,7 +325,7 @@ class BatchedRotorStepper:
             return np.ones(h.shape, dtype=np.bool_)
         l1, l2 = self._lam1, self._lam2
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            te = np.log(-(l2 * q2) / (l1 * q1)) / (l1 - l2)
+            te: NDArray[Any] = np.log(-(l2 * q2) / (l1 * q1)) / (l1 - l2)
         ok = np.isfinite(te)
         te = np.where(ok, np.minimum(np.maximum(te, 0.0), h), 0.0)
         xe = self._stick_eval(q0, q1, q2, te)[0]

@@ -129,7 +129,8 @@ def run(sizes: list[int], window_s: float, windows: int, sync: bool) -> dict[str
             for i in range(100):  # warm-up: leave the reset transient
                 env.step(acts[i % len(acts)])
             m = _measure(env, acts, pend, window_s, windows)
-            stuck = float(np.mean(env.unwrapped.states[:, 2] == 0.0))
+            states = env.unwrapped.states  # type: ignore[attr-defined]
+            stuck = float(np.mean(states[:, 2] == 0.0))
             env.close()
             rows.append(
                 {

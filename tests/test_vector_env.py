@@ -13,6 +13,7 @@ from __future__ import annotations
 import inspect
 import math
 import pickle
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -34,16 +35,16 @@ COMPLEX = RotorParams(bup=0.1)  # complex stick eigenvalues
 REPEATED = RotorParams(bup=math.sqrt(4.0 * 0.0727 * 0.4765))  # repeated stick eigenvalue
 
 
-def _vector(num_envs: int, **kw: object) -> RotorFrictionVectorEnv:
+def _vector(num_envs: int, **kw: Any) -> RotorFrictionVectorEnv:
     env = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point", **kw)
     assert isinstance(env, RotorFrictionVectorEnv)
     return env
 
 
-def _sync(num_envs: int, **kw: object) -> SyncVectorEnv:
+def _sync(num_envs: int, **kw: Any) -> SyncVectorEnv:
     mode = kw.pop("autoreset_mode", AutoresetMode.NEXT_STEP)
     return SyncVectorEnv(
-        [lambda: RotorFrictionEnv(**kw) for _ in range(num_envs)],  # type: ignore[arg-type]
+        [lambda: RotorFrictionEnv(**kw) for _ in range(num_envs)],
         autoreset_mode=mode,
     )
 
@@ -63,7 +64,7 @@ def _actions(num_envs: int, steps: int, seed: int = 0) -> list[np.ndarray]:
     return out
 
 
-def _compare(num_envs: int, steps: int, seed: int = 7, **kw: object) -> dict[str, float]:
+def _compare(num_envs: int, steps: int, seed: int = 7, **kw: Any) -> dict[str, float]:
     """Step the native and the Sync vector env side by side; assert equality, return the
     largest deviations and coverage counts."""
     ve, se = _vector(num_envs, **kw), _sync(num_envs, **kw)
@@ -143,7 +144,9 @@ def test_batched_stepper_equals_rotor_stepper(params: RotorParams, scalar_max: i
     X[0] = rng.uniform(-3.0, 3.0, n)
     X[1] = rng.uniform(-2.0, 2.0, n)
     X[2] = np.where(rng.random(n) < 0.5, 0.0, rng.uniform(-3.0, 3.0, n))
-    ref = [tuple(float(v) for v in X[:3, i]) for i in range(n)]
+    ref: list[tuple[float, float, float]] = [
+        (float(X[0, i]), float(X[1, i]), float(X[2, i])) for i in range(n)
+    ]
     th_ref = np.zeros(n)
     th = np.zeros(n)
     scalar = RotorStepper(params)
@@ -174,7 +177,8 @@ def test_batched_transition_api() -> None:
     new, dth = batched_transition(states, [2.0, 0.0, -3.0, 5.0], 0.01)
     st = RotorStepper()
     for i in range(4):
-        ref = st.step(*(float(v) for v in states[i]), [2.0, 0.0, -3.0, 5.0][i], 0.01)
+        x = states[i]
+        ref = st.step(float(x[0]), float(x[1]), float(x[2]), [2.0, 0.0, -3.0, 5.0][i], 0.01)
         np.testing.assert_allclose(new[i], ref[:3], rtol=0, atol=1e-13)
         assert dth[i] == pytest.approx(ref[3], abs=1e-14)
     assert new[0, 2] == 0.0 and dth[0] == 0.0  # |k x1| <= Tsl: stays stuck, exactly
@@ -411,7 +415,7 @@ def test_bad_actions_raise_and_leave_state_unchanged() -> None:
     env.reset(seed=0)
     env.step(np.full((4, 1), 0.5, dtype=np.float32))
     snap = (env.states, env.angles, env.time.copy(), env._npos.copy())
-    bad_actions = [
+    bad_actions: list[Any] = [
         np.array([[0.1], [np.nan], [0.0], [0.0]], dtype=np.float32),
         np.array([[0.1], [np.inf], [0.0], [0.0]]),
         np.zeros((3, 1), dtype=np.float32),

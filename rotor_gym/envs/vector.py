@@ -239,7 +239,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
     @property
     def time(self) -> F64:
         """Episode time of each sub-env [s], ``(N,)``."""
-        return self._steps * self.dt
+        return np.asarray(self._steps * self.dt, dtype=np.float64)
 
     @property
     def np_random_seed(self) -> tuple[int | None, ...]:  # type: ignore[override]
@@ -472,7 +472,9 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
                 elif noise and self._npos[i] < self._nlen[i]:
                     # part of the pre-drawn block is unused: rewind the stream to the
                     # position the single env would have (after the used draws)
-                    rng.bit_generator.state = self._nstate[i]
+                    state = self._nstate[i]
+                    assert state is not None  # a block was drawn (npos < nlen)
+                    rng.bit_generator.state = state
                     rng.standard_normal(int(self._npos[i]))
             if x is not None:
                 x[j] = rng.uniform(_RESET_LOW, _RESET_HIGH)
@@ -504,7 +506,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         k = int(self._nleft[i])
         k = self._nblock if k <= 0 else min(k, self._nblock)
         self._nleft[i] -= k
-        self._nstate[i] = rng.bit_generator.state
+        self._nstate[i] = dict(rng.bit_generator.state)
         self._nbuf[i, :k] = rng.standard_normal(k)
         self._nlen[i] = k
         self._npos[i] = 0
