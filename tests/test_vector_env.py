@@ -64,10 +64,15 @@ def _actions(num_envs: int, steps: int, seed: int = 0) -> list[np.ndarray]:
     return out
 
 
-def _compare(num_envs: int, steps: int, seed: int = 7, **kw: Any) -> dict[str, float]:
+def _compare(
+    num_envs: int, steps: int, seed: int = 7, scalar_max: int | None = None, **kw: Any
+) -> dict[str, float]:
     """Step the native and the Sync vector env side by side; assert equality, return the
-    largest deviations and coverage counts."""
+    largest deviations and coverage counts. ``scalar_max=0`` forces the vectorised code
+    everywhere (by default subsets of <= 12 rotors take the scalar code)."""
     ve, se = _vector(num_envs, **kw), _sync(num_envs, **kw)
+    if scalar_max is not None:
+        ve._stepper.scalar_max = scalar_max
     o1, i1 = ve.reset(seed=seed)
     o2, i2 = se.reset(seed=seed)
     np.testing.assert_array_equal(o1, o2)
@@ -110,28 +115,34 @@ def _compare(num_envs: int, steps: int, seed: int = 7, **kw: Any) -> dict[str, f
 
 
 # ------------------------------------------------------------------ equality to single envs
-def test_equals_single_envs_default() -> None:
-    res = _compare(12, 300)
+@pytest.mark.parametrize("scalar_max", [None, 0])
+def test_equals_single_envs_default(scalar_max: int | None) -> None:
+    res = _compare(40, 300, scalar_max=scalar_max)
     # the trajectory exercises stick, slip and reversal (negative lower-disc speeds)
-    assert res["stuck"] > 100 and res["slip"] > 100 and res["negative"] > 100
+    assert res["stuck"] > 1000 and res["slip"] > 1000 and res["negative"] > 300
+    assert res["state"] > 0.0  # (the vectorised RK4 is not bitwise the scalar one)
 
 
 def test_equals_single_envs_noise_quantization_encoders_autoreset() -> None:
     res = _compare(
-        10,
+        24,
         260,
+        scalar_max=0,
         horizon=0.6,  # 60 steps: several autoresets
         noise_std=0.01,
         quantization=2.0 * math.pi / 2000.0,
         observe_encoders=True,
     )
-    assert res["obs"] <= ATOL and res["autoreset"] >= 40
+    assert res["obs"] <= ATOL and res["autoreset"] >= 96
 
 
 def test_equals_single_envs_same_step_multi_substep_params() -> None:
-    _compare(8, 200, horizon=0.5, dt=0.03, noise_std=0.02, autoreset_mode="SameStep")
-    _compare(6, 150, params=COMPLEX)
-    _compare(6, 150, params=REPEATED, max_step=0.004)
+    _compare(16, 200, horizon=0.5, dt=0.03, noise_std=0.02, autoreset_mode="SameStep")
+    _compare(16, 150, scalar_max=0, params=COMPLEX)
+    _compare(16, 150, scalar_max=0, params=REPEATED, max_step=0.004)
+    # small batches take the scalar RotorStepper code: bit-for-bit the single env
+    res = _compare(8, 150, noise_std=0.01)
+    assert res["state"] == 0.0 and res["obs"] == 0.0
 
 
 @pytest.mark.parametrize("scalar_max", [0, 12, 10**9])
