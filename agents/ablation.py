@@ -606,7 +606,7 @@ def estimation_metrics(
     dict
         ``rms_e1..3``, ``peak_e1..3`` (window ``t >= t_transient``), ``convergence_time``
         (``None`` if ``|e|`` ends above ``tolerance``), ``converged`` (1.0/0.0) and
-        ``residual`` (median ``|e|`` over ``t >= t[-1]/2``... precisely the samples with
+        ``residual`` (median ``|e|`` over the last half, the samples with
         ``t >= (t[0] + t[-1])/2``).
 
     Raises
@@ -1299,10 +1299,13 @@ def _plots(result: AblationResult, out: Path) -> dict[str, Path]:
         im = ax.imshow(L, aspect="auto", cmap="viridis")
         ax.set_xticks(range(len(obs)), obs)
         ax.set_yticks(range(len(conds)), conds)
+        lo, hi = float(np.nanmin(L)), float(np.nanmax(L))
         for i in range(len(conds)):
             for j in range(len(obs)):
-                ax.text(j, i, _fmt(None if np.isnan(M[i, j]) else M[i, j], "num"),
-                        ha="center", va="center", fontsize=7, color="w")  # fmt: skip
+                bright = hi > lo and (L[i, j] - lo) / (hi - lo) > 0.6
+                text = _fmt(None if np.isnan(M[i, j]) else M[i, j], "num")
+                ax.text(j, i, text, ha="center", va="center", fontsize=7,
+                        color="k" if bright else "w")  # fmt: skip
         fig.colorbar(im, ax=ax, label="log10")
         ax.set_title(title, fontsize=9)
         files[name] = save_figure(fig, out / f"{name}.png")

@@ -25,7 +25,8 @@ but does not go to zero.
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Sequence
+from typing import Any, Literal
 
 import numpy as np
 import scipy.linalg as sla
@@ -177,7 +178,7 @@ class LuenbergerObserver:
         dt: float = 0.01,
         *,
         design: Design = "place",
-        poles: ArrayLike | None = None,
+        poles: Sequence[Any] | NDArray[Any] | None = None,
         process_std: float | ArrayLike | None = None,
         meas_std: float = 1e-3,
         include_viscous: bool = False,
@@ -222,11 +223,13 @@ class LuenbergerObserver:
         self._Bd_row = self.Bd[:, 0].copy()
         self._L_row = self.L[:, 0].copy()
 
-    def _poles(self, poles: ArrayLike | None) -> NDArray[np.complex128]:
+    def _poles(self, poles: Sequence[Any] | NDArray[Any] | None) -> NDArray[np.complex128]:
         if poles is None:
             return _spr_poles(self.params)
-        raw = list(poles) if not isinstance(poles, np.ndarray) else list(poles.ravel())
-        vals = []
+        if isinstance(poles, (str, bytes)) or not isinstance(poles, (Sequence, np.ndarray)):
+            raise ValueError(f"poles must be a sequence of 3 numbers, got {poles!r}")
+        raw: list[Any] = list(np.ravel(poles)) if isinstance(poles, np.ndarray) else list(poles)
+        vals: list[complex] = []
         for p in raw:
             if isinstance(p, (list, tuple)):
                 if len(p) != 2:

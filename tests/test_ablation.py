@@ -252,30 +252,28 @@ def test_process_pool_equals_serial(tiny_run, tmp_path):
         assert r == serial[r["key"] + r["loop"]]
 
 
-def test_ray_backend_equals_local(tiny_run, tmp_path):
+def test_ray_backend_equals_local(tmp_path):
     if importlib.util.find_spec("ray") is None:
         pytest.skip("ray is not installed (optional extra rotor-gym[ray])")
     import ray
 
-    result, _ = tiny_run
     g = load_grid(TINY).select(observers=["spr", "luenberger"], conditions=["nominal", "noise"])
+    # the local reference right before the Ray run: Ray workers import the code afresh,
+    # so both must see the same source files
+    local = run_ablation(g, tmp_path / "local", jobs=1, progress=False, plots=False)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        res = run_ablation(g, tmp_path, backend="ray", progress=False, plots=False)
+        res = run_ablation(g, tmp_path / "ray", backend="ray", progress=False, plots=False)
         assert ray.is_initialized()  # an initialised Ray is used, not shut down
     finally:
         ray.shutdown()
     assert res.computed == 4
-    local = {r["key"] + r["loop"]: r for r in result.rows()}
-    got = json.loads((tmp_path / "ablation.json").read_text())["rows"]
-    assert len(got) == 8
-    for r in got:
-        assert r == local[r["key"] + r["loop"]]  # exactly equal, every metric
-    records = {c.key: rec for c, rec in result.cells}
-    for cell, _ in res.cells:  # and the per-seed records in the cell files
-        a = json.loads((tmp_path / "cells" / cell.filename).read_text())
-        b = records[cell.key]
-        assert a["open_loop"] == b["open_loop"] and a["closed_loop"] == b["closed_loop"]
+    assert (tmp_path / "ray" / "ablation.csv").read_text() == (
+        tmp_path / "local" / "ablation.csv"
+    ).read_text()  # exactly equal, every metric
+    assert res.rows() == local.rows()
+    for (cell, a), (_, b) in zip(res.cells, local.cells, strict=True):  # per-seed records
+        assert a["open_loop"] == b["open_loop"] and a["closed_loop"] == b["closed_loop"], cell
 
 
 def test_missing_ray_gives_clear_error(monkeypatch, tmp_path):
