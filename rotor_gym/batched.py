@@ -222,14 +222,24 @@ class BatchedRotorStepper:
         ``x3 > 0`` -> ``+1``, ``x3 < 0`` -> ``-1``; ``x3 == 0`` -> stick if
         ``|k_theta x1| <= Tsl``, else breakaway in the direction of ``x1``.
         """
+        return self._modes(X)[0]
+
+    def _modes(self, X: F64) -> tuple[F64, NDArray[np.bool_]]:
+        """:meth:`modes` and the mask of the stuck rotors."""
         mode = np.sign(X[2])  # (-0.0 for x3 == -0.0, which compares equal to 0.0)
-        zi = np.flatnonzero(mode == 0.0)
+        stuck = mode == 0.0
+        # breakaway at the start: |k x1| > Tsl (cheap superset first, then the exact test)
+        near = np.abs(X[0]) > self._x1_filter
+        near &= stuck
+        zi = np.flatnonzero(near)
         if zi.size:
             x1z = X[0, zi]
             brk = np.abs(self.k_theta * x1z) > self.tsl
             if brk.any():
-                mode[zi[brk]] = np.where(x1z[brk] > 0.0, 1.0, -1.0)
-        return mode
+                zb = zi[brk]
+                mode[zb] = np.where(x1z[brk] > 0.0, 1.0, -1.0)
+                stuck[zb] = False
+        return mode, stuck
 
     # ------------------------------------------------------------------ stick phase
     def _modal(self, x1: F64, x2: F64, u: F64) -> tuple[F64, _Coef, _Coef]:
@@ -708,14 +718,17 @@ class BatchedRotorStepper:
             X[3, i] = dtheta
             mode[i] = md
 
-    def _substep(self, X: F64, u: F64, mode: F64, h: float) -> None:
-        """One sub-step ``h`` for all rotors, events included."""
+    def _substep(
+        self, X: F64, u: F64, mode: F64, h: float, stuck: NDArray[np.bool_] | None = None
+    ) -> None:
+        """One sub-step ``h`` for all rotors, events included (``stuck``: ``mode == 0``)."""
         n = X.shape[1]
         if n <= self.scalar_max:
             idx = np.arange(n)
             self._finish_scalar(X, u, mode, idx, X.copy(), h)
             return
-        stuck = mode == 0.0
+        if stuck is None:
+            stuck = mode == 0.0
         ns = int(np.count_nonzero(stuck))
         nl = n - ns
         pend: list[tuple[I64, F64]] = []
@@ -781,9 +794,10 @@ class BatchedRotorStepper:
         """
         n_sub = max(1, math.ceil(dt / self.max_step - 1e-9))
         h = dt / n_sub
-        mode = self.modes(X)
+        mode, stuck = self._modes(X)
         X[3] = 0.0
-        for _ in range(n_sub):
+        self._substep(X, u, mode, h, stuck)
+        for _ in range(n_sub - 1):
             self._substep(X, u, mode, h)
 
 
