@@ -1,8 +1,13 @@
 """The main job: the paper's story on the embedded defaults.
 
-1. Open loop, u = 2 V from x(0) = 0: the rotor stick-slips (exact simulation).
+1. Open loop, u = 2 V from x(0) = 0: the rotor stick-slips (exact simulation, checked
+   against the DOP853 reference).
+2. The SPR observer (LMI gains) converges from the paper's wrong estimate (3, 3, 3).
+3. The LQI baseline on the estimate removes stick-slip at every set-point.
+4. The shipped PPO agent on the same scenarios.
 
-Prints a summary and writes figures to ``--out`` (default ``results/main``).
+Prints the metrics table and writes figures, ``summary.md`` and ``summary.json`` to
+``--out`` (default ``results/main``). ``--full`` evaluates the whole ``default-v1`` suite.
 """
 
 from __future__ import annotations
@@ -12,16 +17,15 @@ import json
 import os
 from pathlib import Path
 
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-
-import matplotlib  # noqa: E402
+import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from rotor_gym import RotorParams  # noqa: E402
-from rotor_gym.simulation import simulate, simulate_reference  # noqa: E402
+from agents.story import run_story
+from rotor_gym import RotorParams
+from rotor_gym.simulation import simulate, simulate_reference
 
 
 def open_loop(out: Path, params: RotorParams) -> dict[str, float]:
@@ -62,16 +66,20 @@ def open_loop(out: Path, params: RotorParams) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("results/main"))
+    ap.add_argument("--full", action="store_true", help="whole default-v1 suite (slower)")
+    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     params = RotorParams()
 
     ol = open_loop(args.out, params)
-    print("== 1. Open loop, u = 2 V, x(0) = 0 (paper, Fig. 5 input) ==")
+    print("== Open loop, u = 2 V, x(0) = 0 (the paper's experiment), exact simulation ==")
     for k, v in ol.items():
         print(f"  {k:34s} {v:.4g}")
-    (args.out / "summary.json").write_text(json.dumps({"open_loop": ol}, indent=2))
-    print(f"\nfigures and summary.json written to {args.out}/")
+    (args.out / "open_loop.json").write_text(json.dumps(ol, indent=2))
+    print("\n== Observer, baseline and agent on the harness scenarios ==")
+    run_story(args.out, quick=not args.full, n_jobs=args.jobs)
+    print(f"\nfigures, summary.md and summary.json written to {args.out}/")
 
 
 if __name__ == "__main__":

@@ -180,6 +180,16 @@ def test_bad_reset_options_and_constructor_args() -> None:
             RotorFrictionEnv(**kwargs)
 
 
+def test_reset_can_change_the_set_point() -> None:
+    env = gym.make("RotorFriction-v0").unwrapped
+    env.reset(options={"state": [0.0, 3.0, 3.0], "omega_ref": 3.0})
+    _, r, _, _, info = env.step(np.array([0.0], np.float32))
+    assert env.omega_ref == 3.0
+    assert r == pytest.approx(np.exp(-0.5 * (info["state"][2] - 3.0) ** 2))
+    with pytest.raises(ValueError, match="omega_ref"):
+        env.reset(options={"omega_ref": "fast"})
+
+
 def test_quantization_models_incremental_encoders() -> None:
     q = 2 * np.pi / 2000
     env = gym.make("RotorFriction-v0", quantization=q, observe_encoders=True).unwrapped

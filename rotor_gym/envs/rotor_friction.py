@@ -80,7 +80,8 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
 
     ## Starting State
 
-    With ``options={"state": [x1, x2, x3]}`` the given true state exactly. Otherwise the
+    With ``options={"state": [x1, x2, x3]}`` the given true state exactly
+    (``options={"omega_ref": w}`` also changes the set-point, from this episode on). Otherwise the
     rotor starts at rest with a random pre-twist: ``x1 ~ U(-1, 1)`` rad,
     ``x2 ~ U(-0.5, 0.5)`` rad/s, ``x3 = 0`` (stuck, as ``|k_theta x1| < Tsl``), drawn from
     the env's seeded ``np_random``. The paper's experiment is ``state = [0, 0, 0]`` with
@@ -209,6 +210,16 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
         super().reset(seed=seed)
+        if options is not None and options.get("omega_ref") is not None:
+            try:
+                w = float(options["omega_ref"])
+            except (TypeError, ValueError):
+                w = math.nan
+            if not math.isfinite(w):
+                raise ValueError(
+                    f"options['omega_ref'] must be finite, got {options['omega_ref']!r}"
+                )
+            self.omega_ref = w
         if options is not None and options.get("state") is not None:
             x = np.asarray(options["state"], dtype=np.float64)
             if x.shape != (3,) or not np.all(np.isfinite(x)):
