@@ -9,6 +9,11 @@ Variants (the suffix of the env key used in ``agents/hyperparams/*.yml``):
 ``framestack`` (``RotorFriction-v0-framestack``)
     The last ``n_frames`` raw measurements ``y`` and the previous actions, plus the
     set-point: no observer; the policy must infer the speeds itself.
+``observer-integral`` (``RotorFriction-v0-observer-integral``)
+    The ``observer`` features plus the integral of the estimated speed error
+    ``z = sum dt (x_hat3 - omega_ref)`` (:class:`IntegralErrorFeature`): the same
+    information, with the memory an integral controller has, so that a memoryless
+    policy can remove a steady offset.
 ``state`` (``RotorFriction-v0-state``)
     The true state from ``info["state"]`` plus the set-point: an upper bound, not
     implementable on the hardware.
@@ -42,6 +47,7 @@ __all__ = [
     "BASE_ENV_ID",
     "VARIANTS",
     "FrameStackFeatures",
+    "IntegralErrorFeature",
     "ObservationScale",
     "SetpointFeatures",
     "SetpointRandomizer",
@@ -55,8 +61,13 @@ __all__ = [
 ]
 
 BASE_ENV_ID = "RotorFriction-v0"
-VARIANTS = ("observer", "framestack", "state")
-_BASE_OF_VARIANT = {"observer": "x_hat", "framestack": "y", "state": "state"}
+VARIANTS = ("observer", "framestack", "state", "observer-integral")
+_BASE_OF_VARIANT = {
+    "observer": "x_hat",
+    "framestack": "y",
+    "state": "state",
+    "observer-integral": "x_hat",
+}
 
 
 def _base(env: gym.Env[Any, Any]) -> Any:
@@ -211,6 +222,76 @@ class SetpointFeatures(gym.ObservationWrapper[NDArray[np.float32], Any, Any]):
         return np.concatenate((s.state(x), (w / s.speed, (x[2] - w) / s.speed))).astype(np.float32)
 
 
+class IntegralErrorFeature(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
+    """Append the scaled, clipped integral of the speed tracking error to the features.
+
+    Wraps :class:`SetpointFeatures` (whose last entry is ``(s - omega_ref)/speed``, ``s``
+    the estimated speed ``x_hat3``). Like the LQI's integrator (:mod:`agents.baselines`),
+    ``z[k+1] = z[k] + dt e[k]`` with ``e[k] = s[k] - omega_ref`` the error of the
+    observation the action was computed from, and ``z = 0`` at every reset. Anti-windup:
+    ``z`` only integrates while ``|e| <= band`` (a stuck or accelerating disc does not
+    wind it up, so the start from rest leaves ``z`` near zero), and it is clipped to
+    ``|z| <= clip * twist``. The appended entry is ``z / twist``: ``z`` is an angle
+    [rad], scaled like ``x1`` by the break-away twist ``Tsl/k_theta``
+    (:class:`ObservationScale`), so it lies in ``[-clip, clip]``.
+
+    Parameters
+    ----------
+    env : gym.Env
+        An env whose observation is the 5-vector of :class:`SetpointFeatures`.
+    params : RotorParams
+        Nominal model (the scales).
+    band : float
+        Integration band as a fraction of the speed scale (default 0.05, i.e.
+        0.45 rad/s for the default model).
+    clip : float
+        Bound of the appended (scaled) entry.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        params: RotorParams,
+        band: float = 0.05,
+        clip: float = 5.0,
+    ) -> None:
+        super().__init__(env)
+        shape = env.observation_space.shape
+        if shape != (5,):
+            raise ValueError(f"IntegralErrorFeature needs the 5 setpoint features, got {shape}")
+        for name, v in (("band", band), ("clip", clip)):
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        self.scale = ObservationScale(params)
+        self.band = float(band) * self.scale.speed
+        self.clip = float(clip)
+        self.z = 0.0
+        self._err = 0.0
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float32)
+
+    def _obs(self, obs: Any) -> NDArray[np.float32]:
+        feats = np.asarray(obs, dtype=np.float32).reshape(-1)
+        self._err = float(feats[4]) * self.scale.speed
+        return np.append(feats, np.float32(self.z / self.scale.twist))
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.z = 0.0
+        return self._obs(obs), info
+
+    def step(
+        self, action: Any
+    ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+        if abs(self._err) <= self.band:
+            lim = self.clip * self.scale.twist
+            dt = float(_base(self.env).dt)
+            self.z = float(np.clip(self.z + dt * self._err, -lim, lim))
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._obs(obs), reward, terminated, truncated, info
+
+
 class FrameStackFeatures(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
     """Last ``n_frames`` pairs ``(y/twist, previous action)`` plus ``omega_ref/speed``.
 
@@ -320,4 +401,6 @@ def make_policy_env(
         env = TrackingShaping(env, nominal, shaping)
     if variant == "framestack":
         return FrameStackFeatures(env, nominal, n_frames)
+    if variant == "observer-integral":
+        return IntegralErrorFeature(SetpointFeatures(env, nominal), nominal)
     return SetpointFeatures(env, nominal)

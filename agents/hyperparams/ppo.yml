@@ -42,3 +42,11 @@ RotorFriction-v0-framestack:
 
 RotorFriction-v0-state:
   <<: *observer
+
+# observer features + the integral of the estimated speed error (agents.envs.
+# IntegralErrorFeature). A sharper training reward than the observer entry's: with
+# reward_width 0.5 the Gaussian is flat within ~0.05 rad/s of the set-point, so a small
+# offset costs almost nothing; the evaluation always uses the scenario's own reward.
+RotorFriction-v0-observer-integral:
+  <<: *observer
+  n_timesteps: 1000000

@@ -35,3 +35,6 @@ RotorFriction-v0-framestack:
 
 RotorFriction-v0-state:
   <<: *observer
+
+RotorFriction-v0-observer-integral:
+  <<: *observer
