@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from observers.bound import certified_rates, error_bound, printed_bound_8
 from observers.discrete import ImplicitLureStep, SPRObserver, lagrange_weights
+from observers.estimator import MEASUREMENTS, Estimator, SPREstimator
+from observers.kalman import SmoothedFrictionEKF
 from observers.lmi import (
     InfeasibleDesignError,
     SolverAccuracyError,
@@ -20,8 +22,11 @@ from observers.lmi import (
     certify_spr_gains,
     design_spr_observer,
 )
+from observers.luenberger import LuenbergerObserver
 from observers.lure import LureSystem
 from observers.monotone import DryFriction, LinearMap, MonotoneMap
+from observers.numdiff import NumDiffEstimator
+from observers.oracle import OracleEstimator
 from observers.rotor import (
     PAPER_K,
     PAPER_L,
@@ -37,22 +42,29 @@ from observers.rotor import (
 from observers.spr import SPRReport, verify_spr
 
 __all__ = [
+    "MEASUREMENTS",
     "PAPER_K",
     "PAPER_L",
     "PAPER_M",
     "PAPER_P",
     "PAPER_Q",
     "DryFriction",
+    "Estimator",
     "ImplicitLureStep",
     "InfeasibleDesignError",
     "LinearMap",
+    "LuenbergerObserver",
     "LureSystem",
     "MonotoneMap",
+    "NumDiffEstimator",
+    "OracleEstimator",
     "PaperConsistency",
     "RotorFriction",
     "SPRDesign",
+    "SPREstimator",
     "SPRObserver",
     "SPRReport",
+    "SmoothedFrictionEKF",
     "SolverAccuracyError",
     "certified_rates",
     "certify_spr_gains",

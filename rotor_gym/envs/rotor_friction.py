@@ -107,7 +107,10 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     * ``omega_ref``: desired lower-disc speed [rad/s], default 3.5 (the equilibrium speed
       for u = 2 V, in the stick-slip range).
     * ``horizon``: episode length [s].
-    * ``noise_std``: standard deviation of additive Gaussian noise on ``y`` [rad] (0: off).
+    * ``noise_std``: standard deviation of additive Gaussian noise on ``y`` [rad] (0: off),
+      drawn from the env's seeded RNG. It models the twist measurement; with
+      ``observe_encoders`` the two angles carry quantization only (so ``y`` then differs
+      from ``theta_u - theta_l`` by the noise).
     * ``quantization``: encoder resolution [rad], e.g. ``2*pi/2000`` (0: off). Like real
       incremental encoders, each disc angle is floored to whole increments and
       ``y = theta_u_q - theta_l_q``.
