@@ -51,6 +51,7 @@ Method = Literal["event", "accurate"]
 
 #: Largest internal step of the RK4 slip integration [s].
 DEFAULT_MAX_STEP = 0.01
+_EPS = 2.220446049250313e-16
 _MAX_EVENTS = 64  # per control period; far above anything physical
 
 
@@ -147,12 +148,18 @@ class RotorStepper:
         lo: float,
         hi: float,
         t0: float,
+        gtol: float = 0.0,
     ) -> float:
         """Root of ``fun`` (returns value, derivative) in ``[lo, hi]`` where it changes sign
-        from ``<= 0`` at ``lo`` to ``> 0`` at ``hi``: safeguarded Newton to round-off."""
+        from ``<= 0`` at ``lo`` to ``> 0`` at ``hi``: safeguarded Newton to round-off.
+
+        ``gtol`` is the rounding error of ``fun`` itself: once ``|g| <= gtol`` the root is
+        as accurate as the function can tell, and iterating further only chases noise."""
         t = min(max(t0, lo), hi)
         for _ in range(60):
             g, dg = fun(t)
+            if abs(g) <= gtol and g != 0.0:
+                return t
             if g > 0.0:
                 hi = t
             elif g < 0.0:
@@ -173,6 +180,8 @@ class RotorStepper:
         k, tsl = self.k_theta, self.tsl
         modal = self._stick_modal(x1, x2, u)
         e1, e2, _ = self._stick_eval(modal, h)
+        # rounding error of the closed form (|x1eq| = km|u|/k_theta can be ~100 rad)
+        scale = abs(modal[0]) + abs(modal[1]) + abs(modal[2])
         # sign of the side on which the threshold is crossed (if any)
         side = 0.0
         if abs(k * e1) > tsl:
@@ -183,7 +192,8 @@ class RotorStepper:
                 _, v, a = self._stick_eval(modal, t)
                 return (v if x2 < 0.0 else -v), (a if x2 < 0.0 else -a)
 
-            te = self._newton_time(dfun, 0.0, h, 0.5 * h)
+            vscale = abs(self.lam1 * modal[1]) + abs(self.lam2 * modal[2])
+            te = self._newton_time(dfun, 0.0, h, 0.5 * h, 8.0 * _EPS * vscale)
             xe, _, _ = self._stick_eval(modal, te)
             if abs(k * xe) > tsl:
                 side = 1.0 if xe > 0.0 else -1.0
@@ -199,7 +209,7 @@ class RotorStepper:
         g0 = side * k * x1 - tsl
         gh = side * k * self._stick_eval(modal, h)[0] - tsl
         t0 = h * (-g0) / (gh - g0) if gh != g0 else 0.0
-        tau = self._newton_time(gfun, 0.0, h, t0)
+        tau = self._newton_time(gfun, 0.0, h, t0, 8.0 * _EPS * (k * scale + tsl))
         a, v, _ = self._stick_eval(modal, tau)
         return a, v, tau
 
