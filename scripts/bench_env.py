@@ -12,17 +12,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-import rotor_gym  # noqa: E402, F401
-from rotor_gym.simulation import simulate, simulate_reference  # noqa: E402
+import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
+from rotor_gym.simulation import simulate, simulate_reference
 
 
 def steps_per_second(env_id: str, n: int, seed: int = 0, **kwargs: object) -> float:
