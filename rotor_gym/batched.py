@@ -681,37 +681,18 @@ class BatchedRotorStepper:
         """Finish the sub-step of rotors ``idx`` with the scalar ``RotorStepper`` code.
 
         ``start (4, m)``: their state at the start of the time ``rem`` that is left (rows
-        ``x1, x2, x3`` and the accumulated angle increment). Exactly the inner event loop of
-        ``RotorStepper.step``, so these rotors get the scalar results bit for bit.
+        ``x1, x2, x3`` and the accumulated angle increment). This is
+        ``RotorStepper.finish``, the inner event loop of ``RotorStepper.step``, so these
+        rotors get the scalar results bit for bit.
         """
-        sc = self._scalar
-        k, tsl = self.k_theta, self.tsl
+        finish = self._scalar.finish
         rems = [rem] * idx.size if isinstance(rem, float) else rem.tolist()
         cols = start.T.tolist()
         us = u[idx].tolist()
         modes = mode[idx].tolist()
         for j, i in enumerate(idx.tolist()):
             x1, x2, x3, dtheta = cols[j]
-            ui, md, r = us[j], modes[j], rems[j]
-            for _event in range(_MAX_EVENTS):
-                if md == 0.0:
-                    x1, x2, tau = sc._stick(x1, x2, ui, r)
-                    if tau < r:
-                        md = 1.0 if x1 > 0.0 else -1.0  # breakaway (13): |k x1| = Tsl
-                else:
-                    x1, x2, x3, dth, tau = sc._slip(x1, x2, x3, ui, md, r)
-                    dtheta += dth
-                    if tau < r:
-                        # x3 reached zero (exactly 0.0): stick, or reverse through zero
-                        if abs(k * x1) <= tsl:
-                            md = 0.0
-                        else:
-                            md = 1.0 if x1 > 0.0 else -1.0
-                if tau >= r or r - tau <= 1e-15:
-                    break
-                r -= tau
-            else:  # pragma: no cover - Zeno guard
-                raise RuntimeError(f"more than {_MAX_EVENTS} stick/slip switches in one step")
+            x1, x2, x3, dtheta, md = finish(x1, x2, x3, dtheta, us[j], modes[j], rems[j])
             X[0, i] = x1
             X[1, i] = x2
             X[2, i] = x3

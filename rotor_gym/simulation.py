@@ -314,6 +314,33 @@ class RotorStepper:
             return 0.0
         return 1.0 if x1 > 0.0 else -1.0  # breakaway: string torque beyond the static level
 
+    def finish(
+        self, x1: float, x2: float, x3: float, dtheta: float, u: float, mode: float, rem: float
+    ) -> tuple[float, float, float, float, float]:
+        """Advance by ``rem`` (at most one sub-step) from a state in ``mode``, handling every
+        stick/slip switch inside. Returns the state, the accumulated angle increment
+        ``dtheta`` and the mode at the end. Shared by :meth:`step` and the batched stepper
+        (which uses it for small subsets of rotors, bit for bit the scalar result)."""
+        k, tsl = self.k_theta, self.tsl
+        for _event in range(_MAX_EVENTS):
+            if mode == 0.0:
+                x1, x2, tau = self._stick(x1, x2, u, rem)
+                if tau < rem:
+                    mode = 1.0 if x1 > 0.0 else -1.0  # breakaway (13): |k x1| = Tsl
+            else:
+                x1, x2, x3, dth, tau = self._slip(x1, x2, x3, u, mode, rem)
+                dtheta += dth
+                if tau < rem:
+                    # x3 reached zero (exactly 0.0): stick, or reverse through zero
+                    if abs(k * x1) <= tsl:
+                        mode = 0.0
+                    else:
+                        mode = 1.0 if x1 > 0.0 else -1.0
+            if tau >= rem or rem - tau <= 1e-15:
+                return x1, x2, x3, dtheta, mode
+            rem -= tau
+        raise RuntimeError(f"more than {_MAX_EVENTS} stick/slip switches in one step")
+
     def step(
         self, x1: float, x2: float, x3: float, u: float, dt: float
     ) -> tuple[float, float, float, float]:
@@ -340,26 +367,7 @@ class RotorStepper:
         mode = self.mode(x1, x3)
         dtheta = 0.0
         for _ in range(n_sub):
-            rem = h_sub
-            for _event in range(_MAX_EVENTS):
-                if mode == 0.0:
-                    x1, x2, tau = self._stick(x1, x2, u, rem)
-                    if tau < rem:
-                        mode = 1.0 if x1 > 0.0 else -1.0  # breakaway (13): |k x1| = Tsl
-                else:
-                    x1, x2, x3, dth, tau = self._slip(x1, x2, x3, u, mode, rem)
-                    dtheta += dth
-                    if tau < rem:
-                        # x3 reached zero (exactly 0.0): stick, or reverse through zero
-                        if abs(self.k_theta * x1) <= self.tsl:
-                            mode = 0.0
-                        else:
-                            mode = 1.0 if x1 > 0.0 else -1.0
-                if tau >= rem or rem - tau <= 1e-15:
-                    break
-                rem -= tau
-            else:  # pragma: no cover - Zeno guard
-                raise RuntimeError(f"more than {_MAX_EVENTS} stick/slip switches in one step")
+            x1, x2, x3, dtheta, mode = self.finish(x1, x2, x3, dtheta, u, mode, h_sub)
         return x1, x2, x3, dtheta
 
 
