@@ -33,7 +33,6 @@ different parameters per rotor.
 
 from __future__ import annotations
 
-import cmath
 import math
 from collections.abc import Callable
 from typing import Any
@@ -157,22 +156,14 @@ class BatchedRotorStepper:
         p = params
         self.params = p
         self.max_step = ms
-        self.a21 = -p.k_theta / p.Ju
-        self.a22 = -p.bup / p.Ju
-        self.b2 = p.km / p.Ju
-        self.a31 = p.k_theta / p.Jl
-        self.inv_jl = 1.0 / p.Jl
-        self.k_theta = p.k_theta
-        self.tsl = p.Tsl
+        # the scalar stepper holds the coefficients (and finishes small subsets, below)
+        sc = self._scalar = RotorStepper(p, ms)
+        self.a21, self.a22, self.b2, self.a31 = sc.a21, sc.a22, sc.b2, sc.a31
+        self.inv_jl, self.k_theta, self.tsl = sc.inv_jl, sc.k_theta, sc.tsl
+        self.c1, self.c2 = sc.c1, sc.c2
         self.x1_limit = p.Tsl / p.k_theta  # |x1| of the static level
         self._x1_filter = self.x1_limit * (1.0 - 1e-12)
-        self.c1 = 0.5 * p.w1
-        self.c2 = 0.5 * p.w2
-        # Stick subsystem z = (x1, x2): eigenvalues of s^2 - a22 s - a21 = 0 (as RotorStepper)
-        disc = cmath.sqrt(self.a22 * self.a22 + 4.0 * self.a21)
-        lam1 = 0.5 * (self.a22 + disc)
-        lam2 = 0.5 * (self.a22 - disc)
-        self.repeated = abs(lam1 - lam2) <= 1e-9 * max(1.0, abs(lam1))
+        lam1, lam2, self.repeated = sc.lam1, sc.lam2, sc.repeated
         # Real distinct roots (Table I): real arithmetic. Otherwise complex arithmetic.
         self.real_modes = (not self.repeated) and lam1.imag == 0.0 and lam2.imag == 0.0
         self._lam1: float | complex = lam1.real if self.real_modes else lam1
@@ -189,7 +180,6 @@ class BatchedRotorStepper:
             ]
         )
         self._C = np.array(((self.c1,), (self.c2,)))
-        self._scalar = RotorStepper(p, ms)
         #: subsets of at most this many rotors take the scalar code (0: never)
         self.scalar_max = SCALAR_MAX
         self._stick_maps: dict[float, F64] = {}

@@ -11,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from rotor_gym._validation import real_number
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 from rotor_gym.rewards import stick_slip_reward
 from rotor_gym.simulation import DEFAULT_MAX_STEP, get_stepper, simulate_reference
@@ -23,17 +24,6 @@ Y_MAX = 50.0
 #: Range of the encoder angles when they are observed [rad] (~16000 turns).
 THETA_MAX = 1.0e5
 _OMEGA_REF_DEFAULT = 3.5  # rad/s: the open loop stick-slips for 1.3 <~ omega <~ 8 rad/s
-
-
-def _check_positive(name: str, value: float, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
-        op = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be finite and {op}, got {value!r}")
-    return v
 
 
 class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
@@ -151,22 +141,17 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         if not isinstance(params, RotorParams):
             raise ValueError(f"params must be a RotorParams, got {type(params).__name__}")
         self.params = params
-        self.dt = _check_positive("dt", dt)
-        try:
-            self.omega_ref = float(omega_ref)
-        except (TypeError, ValueError):
-            raise ValueError(f"omega_ref must be a real number, got {omega_ref!r}") from None
-        if not math.isfinite(self.omega_ref):
-            raise ValueError(f"omega_ref must be finite, got {omega_ref!r}")
-        self.horizon = _check_positive("horizon", horizon)
-        self.noise_std = _check_positive("noise_std", noise_std, allow_zero=True)
-        self.quantization = _check_positive("quantization", quantization, allow_zero=True)
-        self.reward_width = _check_positive("reward_width", reward_width)
-        self.effort_weight = _check_positive("effort_weight", effort_weight, allow_zero=True)
+        self.dt = real_number("dt", dt, positive=True)
+        self.omega_ref = real_number("omega_ref", omega_ref)
+        self.horizon = real_number("horizon", horizon, positive=True)
+        self.noise_std = real_number("noise_std", noise_std, nonneg=True)
+        self.quantization = real_number("quantization", quantization, nonneg=True)
+        self.reward_width = real_number("reward_width", reward_width, positive=True)
+        self.effort_weight = real_number("effort_weight", effort_weight, nonneg=True)
         if integrator not in ("event", "accurate"):
             raise ValueError(f"integrator must be 'event' or 'accurate', got {integrator!r}")
         self.integrator = integrator
-        self.max_step = _check_positive("max_step", max_step)
+        self.max_step = real_number("max_step", max_step, positive=True)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"

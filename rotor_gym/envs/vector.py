@@ -22,6 +22,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from rotor_gym._validation import real_number
 from rotor_gym.batched import BatchedRotorStepper
 from rotor_gym.envs.rotor_friction import THETA_MAX, Y_MAX
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
@@ -34,23 +35,6 @@ _OMEGA_REF_DEFAULT = 3.5  # as RotorFrictionEnv (a test checks the defaults agre
 _RESET_LOW = np.array((-1.0, -0.5))  # x1 ~ U(-1, 1), x2 ~ U(-0.5, 0.5), as the single env
 _RESET_HIGH = np.array((1.0, 0.5))
 _NOISE_BUDGET = 1 << 22  # doubles in the pre-drawn noise blocks of all sub-envs (32 MiB)
-
-
-def _real(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
-    """Validated finite float (``positive``: > 0, ``nonneg``: >= 0)."""
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and v <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if nonneg and v < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return v
 
 
 class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
@@ -143,14 +127,14 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             raise ValueError(f"params must be a RotorParams, got {type(params).__name__}")
         self.num_envs = n
         self.params = params
-        self.dt = _real("dt", dt, positive=True)
-        self.omega_ref = _real("omega_ref", omega_ref)
-        self.horizon = _real("horizon", horizon, positive=True)
-        self.noise_std = _real("noise_std", noise_std, nonneg=True)
-        self.quantization = _real("quantization", quantization, nonneg=True)
-        self.reward_width = _real("reward_width", reward_width, positive=True)
-        self.effort_weight = _real("effort_weight", effort_weight, nonneg=True)
-        self.max_step = _real("max_step", max_step, positive=True)
+        self.dt = real_number("dt", dt, positive=True)
+        self.omega_ref = real_number("omega_ref", omega_ref)
+        self.horizon = real_number("horizon", horizon, positive=True)
+        self.noise_std = real_number("noise_std", noise_std, nonneg=True)
+        self.quantization = real_number("quantization", quantization, nonneg=True)
+        self.reward_width = real_number("reward_width", reward_width, positive=True)
+        self.effort_weight = real_number("effort_weight", effort_weight, nonneg=True)
+        self.max_step = real_number("max_step", max_step, positive=True)
         if integrator != "event":
             raise ValueError(
                 f"integrator must be 'event' for the vector env (the 'accurate' reference "
