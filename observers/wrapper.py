@@ -19,9 +19,13 @@ from numpy.typing import ArrayLike, NDArray
 from observers.discrete import Interpolation, Method, SPRObserver
 from observers.lmi import SPRDesign
 from observers.rotor import rotor_design, rotor_lure_system
+from rotor_gym.envs.rotor_friction import RotorFrictionEnv
 from rotor_gym.params import RotorParams
 
-__all__ = ["ESTIMATE_BOUND", "ObserverWrapper"]
+__all__ = ["ESTIMATE_BOUND", "OBSERVED_ENV_ID", "ObservedRotorEnv", "ObserverWrapper"]
+
+#: Gymnasium id of :class:`ObservedRotorEnv` (registered by ``import observers``).
+OBSERVED_ENV_ID = "RotorFrictionObserved-v0"
 
 #: Bound of the observation space of the estimate (wide: a sane estimate is far inside).
 ESTIMATE_BOUND = 1e6
@@ -185,3 +189,49 @@ class ObserverWrapper(
             u = self._u_max * a
         x_hat = self.observer.update([u], self._y(obs))
         return x_hat.copy(), reward, terminated, truncated, self._augment(info, x_hat)
+
+
+class ObservedRotorEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
+    """``RotorFriction-v0`` with the SPR observer in the loop, as one unwrapped env.
+
+    Registered as ``RotorFrictionObserved-v0`` by ``import observers``. It is exactly
+    ``ObserverWrapper(RotorFrictionEnv(**env_kwargs), **observer_kwargs)`` behind a plain
+    ``gymnasium.Env`` (``env.unwrapped is env``), so Gymnasium's and SB3's env checkers
+    run on it without the "this is a wrapper" notice and ``gym.make`` can build it from
+    an id.
+
+    Parameters
+    ----------
+    observer_kwargs : dict, optional
+        Keyword arguments of :class:`ObserverWrapper` (``gains``, ``nominal_params``,
+        ``x0_hat``, ``substeps``, ``method``, ``y_interp``, ``decay_rate``).
+    **env_kwargs
+        Keyword arguments of ``RotorFriction-v0`` (``params``, ``dt``, ``omega_ref``, ...,
+        ``render_mode``).
+    """
+
+    metadata: dict[str, Any] = RotorFrictionEnv.metadata
+
+    def __init__(self, observer_kwargs: dict[str, Any] | None = None, **env_kwargs: Any):
+        self.plant = RotorFrictionEnv(**env_kwargs)
+        self.wrapper = ObserverWrapper(self.plant, **(observer_kwargs or {}))
+        self.observation_space = self.wrapper.observation_space
+        self.action_space = self.plant.action_space
+        self.render_mode = self.plant.render_mode
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        super().reset(seed=seed)  # mirrors the seed; the plant's RNG drives noise and starts
+        return self.wrapper.reset(seed=seed, options=options)
+
+    def step(
+        self, action: Any
+    ) -> tuple[NDArray[np.float64], SupportsFloat, bool, bool, dict[str, Any]]:
+        return self.wrapper.step(action)
+
+    def render(self) -> Any:
+        return self.plant.render()
+
+    def close(self) -> None:
+        self.plant.close()

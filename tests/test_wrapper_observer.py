@@ -108,3 +108,32 @@ def test_wrapper_bad_arguments():
         _make(nominal_params={"Jl": 1.0})
     with pytest.raises(ValueError, match="params"):
         ObserverWrapper(gym.make("CartPole-v1"))
+
+
+def test_observed_env_id_passes_checkers_with_zero_warnings() -> None:
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    import observers  # noqa: F401  (registers RotorFrictionObserved-v0)
+    from observers.wrapper import ObservedRotorEnv, ObserverWrapper
+
+    env = gym.make("RotorFrictionObserved-v0", observer_kwargs={"substeps": 4})
+    assert isinstance(env.unwrapped, ObservedRotorEnv)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not a single warning, not even the wrapper notice
+        gym_check(env.unwrapped)
+        sb3_check(env, warn=True)
+    # the same numbers as the wrapper on the same plant
+    a = np.array([0.4], np.float32)
+    wrapped = ObserverWrapper(gym.make("RotorFriction-v0"), substeps=4)
+    o1, _ = env.reset(seed=5)
+    o2, _ = wrapped.reset(seed=5)
+    np.testing.assert_array_equal(o1, o2)
+    for _ in range(50):
+        o1, r1, _, _, i1 = env.step(a)
+        o2, r2, _, _, i2 = wrapped.step(a)
+    np.testing.assert_array_equal(o1, o2)
+    np.testing.assert_array_equal(i1["estimation_error"], i2["estimation_error"])
+    assert r1 == r2
