@@ -231,28 +231,38 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float64], SupportsFloat, bool, bool, dict[str, Any]]:
-        a = self._action_value(action)
+        # fast path for the usual (1,) array; anything else is validated in _action_value
+        if type(action) is np.ndarray and action.shape == (1,):
+            a = float(action[0])
+            if not -1.0 <= a <= 1.0:
+                a = self._action_value(action)  # NaN/inf raise here, before any change
+        else:
+            a = self._action_value(action)
         u = self.u_max * a
         if self.integrator == "event":
-            self._x1, self._x2, self._x3, dth = self._stepper.step(
-                self._x1, self._x2, self._x3, u, self.dt
-            )
+            x1, x2, x3, dth = self._stepper.step(self._x1, self._x2, self._x3, u, self.dt)
             self._theta_l += dth
         else:
             x = simulate_reference(self.state, (u,), self.dt, self.params)[-1]
             self._theta_l += 0.5 * self.dt * (self._x3 + float(x[2]))  # angle: trapezoid
-            self._x1, self._x2, self._x3 = float(x[0]), float(x[1]), float(x[2])
+            x1, x2, x3 = float(x[0]), float(x[1]), float(x[2])
+        self._x1, self._x2, self._x3 = x1, x2, x3
         self._u = u
         self._steps += 1
-        reward = stick_slip_reward(
-            self._x3, self.omega_ref, a, self.reward_width, self.effort_weight
-        )
+        t = self._steps * self.dt
+        reward = stick_slip_reward(x3, self.omega_ref, a, self.reward_width, self.effort_weight)
         truncated = self._steps >= self.max_steps
         if self.render_mode is not None:
-            self._trace.append((self._steps * self.dt, self._x2, self._x3, u))
+            self._trace.append((t, x2, x3, u))
             if self.render_mode == "human":
                 self.render()
-        return self._observe(), reward, False, truncated, self._info()
+        if self._plain_y:
+            obs = np.array([Y_MAX if x1 > Y_MAX else (-Y_MAX if x1 < -Y_MAX else x1)])
+        else:
+            obs = self._observe()
+        # info built inline (hot path); same keys as _info()
+        info = {"state": np.array([x1, x2, x3]), "stuck": x3 == 0.0, "u": u, "time": t}
+        return obs, reward, False, truncated, info
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
