@@ -228,3 +228,13 @@ def test_import_is_light_and_string_id_registers() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert rotor_gym.ENV_ID in gym.registry
+
+
+def test_render_human_on_a_dummy_display(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # no screen on CI: SDL's dummy video
+    env = gym.make("RotorFriction-v0", render_mode="human")
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(A_PAPER)
+    assert env.render() is None  # human mode draws to the window, returns nothing
+    env.close()
