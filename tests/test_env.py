@@ -238,3 +238,20 @@ def test_render_human_on_a_dummy_display(monkeypatch: pytest.MonkeyPatch) -> Non
         env.step(A_PAPER)
     assert env.render() is None  # human mode draws to the window, returns nothing
     env.close()
+
+
+@pytest.mark.parametrize(
+    ("module", "forbidden"),
+    [
+        ("rotor_gym", ("observers", "agents", "torch", "cvxpy", "stable_baselines3")),
+        ("observers", ("agents", "torch", "stable_baselines3", "rotor_gym.envs.rotor_friction")),
+    ],
+)
+def test_package_arrows_point_one_way(module: str, forbidden: tuple[str, ...]) -> None:
+    code = (
+        f"import sys, {module}\n"
+        f"bad = [m for m in {forbidden!r} if m in sys.modules]\n"
+        "assert not bad, bad\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
