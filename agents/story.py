@@ -32,7 +32,7 @@ from rotor_gym import DEFAULT_PARAMS
 __all__ = ["PRETRAINED", "StoryResult", "pretrained_agent_path", "run_story"]
 
 #: Folder name of the shipped agent inside the ``agents`` package.
-PRETRAINED = "pretrained/ppo-observer"
+PRETRAINED = "pretrained/ppo-observer-integral"
 
 
 @dataclass(frozen=True, eq=False)
