@@ -82,6 +82,11 @@ def env_key(variant: str) -> str:
     return f"{BASE_ENV_ID}-{variant}"
 
 
+def base_observation(variant: str) -> str:
+    """What the base env of an RL ``variant`` observes: ``"x_hat"``, ``"y"`` or ``"state"``."""
+    return _BASE_OF_VARIANT[split_env_key(variant)]
+
+
 def split_env_key(key: str) -> str:
     """Variant of an env key (``"RotorFriction-v0-observer"`` -> ``"observer"``); a bare
     variant name is accepted too."""

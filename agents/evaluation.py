@@ -38,7 +38,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents import metrics
-from agents.envs import VARIANTS, make_base_env, make_policy_env, split_env_key
+from agents.envs import (
+    VARIANTS,
+    base_observation,
+    make_base_env,
+    make_policy_env,
+    split_env_key,
+)
 from agents.io import atomic_write_json, atomic_write_text
 from agents.policies import OBSERVATIONS, ScenarioContext, as_policy
 from agents.scenarios import Scenario, Suite, load_suite
@@ -270,7 +276,7 @@ def run_scenario(
             observer_kwargs=okw,
             n_frames=n_frames,
         )
-        has_observer = what == "observer"
+        has_observer = base_observation(what) == "x_hat"
     else:
         env = make_base_env(
             what, env_kwargs=kwargs, nominal_params=nominal_params, observer_kwargs=okw
