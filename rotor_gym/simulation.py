@@ -86,6 +86,9 @@ class RotorStepper:
         self.c1 = 0.5 * p.w1
         self.c2 = 0.5 * p.w2
         self.bl = p.bl
+        # friction coefficients of the slip branch s = +1, divided by Jl (RK4 hot path)
+        self._g0, self._g1, self._g2 = p.Tsl / p.Jl, p.T1 / p.Jl, p.T2 / p.Jl
+        self._gb = p.bl / p.Jl
         # Stick subsystem z = (x1, x2): z' = [[0, 1], [a21, a22]] z + [0, b2] u.
         # Eigenvalues of s^2 - a22 s - a21 = 0 (a21 < 0, so never zero).
         disc = cmath.sqrt(self.a22 * self.a22 + 4.0 * self.a21)
@@ -222,30 +225,35 @@ class RotorStepper:
         Returns the new state ``(x1, x2, x3)``, the last-stage derivative estimate
         ``(x1', x2', x3')`` at the end (for Newton and the event correction) and the
         increment of the lower-disc angle ``theta_l`` (its derivative is ``x3``)."""
-        a21, a22, bu, a31, ij = self.a21, self.a22, self.b2 * u, self.a31, self.inv_jl
-        tsl, t1, t2, c1, c2, bl = self.tsl, self.t1, self.t2, self.c1, self.c2, self.bl
+        a21, a22, bu, a31 = self.a21, self.a22, self.b2 * u, self.a31
+        # Tfl(x)/Jl of (13) on the branch sign(x) = s: g0 + g1 tanh + g2 tanh + gb x
+        c1, c2, gb = self.c1, self.c2, self._gb
+        if s > 0.0:
+            g0, g1, g2 = self._g0, self._g1, self._g2
+        else:
+            g0, g1, g2 = -self._g0, -self._g1, -self._g2
         th = math.tanh
-        # (12) with Tfl from (13) on the branch sign(x3) = s
+        # (12): x1' = x2 - x3, x2' = a21 x1 + a22 x2 + b2 u, x3' = a31 x1 - Tfl(x3)/Jl
         k1a = x2 - x3
         k1b = a21 * x1 + a22 * x2 + bu
         v = s * x3
-        k1c = a31 * x1 - ij * ((tsl + t1 * th(c1 * v) + t2 * th(c2 * v)) * s + bl * x3)
+        k1c = a31 * x1 - (g0 + g1 * th(c1 * v) + g2 * th(c2 * v) + gb * x3)
         hh = 0.5 * h
         y1, y2, y3 = x1 + hh * k1a, x2 + hh * k1b, x3 + hh * k1c
         k2a = y2 - y3
         k2b = a21 * y1 + a22 * y2 + bu
         v = s * y3
-        k2c = a31 * y1 - ij * ((tsl + t1 * th(c1 * v) + t2 * th(c2 * v)) * s + bl * y3)
+        k2c = a31 * y1 - (g0 + g1 * th(c1 * v) + g2 * th(c2 * v) + gb * y3)
         y1, y2, y3 = x1 + hh * k2a, x2 + hh * k2b, x3 + hh * k2c
         k3a = y2 - y3
         k3b = a21 * y1 + a22 * y2 + bu
         v = s * y3
-        k3c = a31 * y1 - ij * ((tsl + t1 * th(c1 * v) + t2 * th(c2 * v)) * s + bl * y3)
+        k3c = a31 * y1 - (g0 + g1 * th(c1 * v) + g2 * th(c2 * v) + gb * y3)
         y1, y2, y3 = x1 + h * k3a, x2 + h * k3b, x3 + h * k3c
         k4a = y2 - y3
         k4b = a21 * y1 + a22 * y2 + bu
         v = s * y3
-        k4c = a31 * y1 - ij * ((tsl + t1 * th(c1 * v) + t2 * th(c2 * v)) * s + bl * y3)
+        k4c = a31 * y1 - (g0 + g1 * th(c1 * v) + g2 * th(c2 * v) + gb * y3)
         h6 = h / 6.0
         return (
             x1 + h6 * (k1a + 2.0 * (k2a + k3a) + k4a),
