@@ -42,6 +42,7 @@ __all__ = [
     "RotorStepper",
     "get_stepper",
     "is_stuck",
+    "reference_step",
     "simulate",
     "simulate_reference",
     "transition",
@@ -447,6 +448,7 @@ def _reference_interval(
 
     The mode is read off the state once, at ``t0``; inside the interval every switch is
     an explicit transition, so round-off at a switching instant cannot re-trigger it.
+    ``x`` is ``(x1, x2, x3, theta_l)``: the lower-disc angle is integrated alongside.
     """
     x = x.astype(np.float64).copy()
     t = t0
@@ -500,6 +502,7 @@ def _reference_interval(
                 z[1] - z[2],
                 (p.km * u - kt * z[0] - p.bup * z[1]) / p.Ju,
                 (kt * z[0] - tf - p.bl * z[2]) / p.Jl,
+                z[2],  # theta_l' = x3
             ]
 
         if lead_in:
@@ -539,6 +542,22 @@ def _reference_interval(
     return x
 
 
+def reference_step(
+    state: ArrayLike,
+    u: float,
+    dt: float,
+    params: RotorParams = DEFAULT_PARAMS,
+    rtol: float = 1e-12,
+    atol: float = 1e-13,
+) -> tuple[NDArray[np.float64], float]:
+    """One control period of :func:`simulate_reference`: the state after ``dt`` and the
+    increment of the lower-disc angle ``theta_l`` (integrated with the state)."""
+    x = np.zeros(4)
+    x[:3] = np.asarray(state, dtype=np.float64).reshape(3)
+    x = _reference_interval(x, float(u), 0.0, float(dt), params, rtol, atol)
+    return x[:3].copy(), float(x[3])
+
+
 def simulate_reference(
     x0: ArrayLike,
     u: ArrayLike,
@@ -552,15 +571,16 @@ def simulate_reference(
 
     ``u`` holds one input per control period (zero-order hold). Returns the states at the
     control instants, shape ``(len(u) + 1, 3)``. Slow (milliseconds per period); for
-    validation, and the env's ``integrator="accurate"`` mode.
+    validation, and the env's ``integrator="accurate"`` mode (:func:`reference_step`).
     """
-    x = np.asarray(x0, dtype=np.float64).reshape(3)
+    x = np.zeros(4)
+    x[:3] = np.asarray(x0, dtype=np.float64).reshape(3)
     uu = np.asarray(u, dtype=np.float64).reshape(-1)
     out = np.empty((uu.size + 1, 3))
-    out[0] = x
+    out[0] = x[:3]
     for i, ui in enumerate(uu):
         x = _reference_interval(x, float(ui), i * dt, (i + 1) * dt, params, rtol, atol)
-        out[i + 1] = x
+        out[i + 1] = x[:3]
     return out
 
 

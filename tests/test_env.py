@@ -57,6 +57,8 @@ def test_accurate_integrator_passes_checker_and_matches_event_mode() -> None:
         _, _, _, _, i1 = env.step(A_PAPER)
         _, _, _, _, i2 = fast.step(A_PAPER)
     np.testing.assert_allclose(i1["state"], i2["state"], atol=1e-6)
+    np.testing.assert_allclose(env.angles, fast.angles, atol=1e-6)  # theta_l integrated too
+    assert fast.angles[1] > 0.1  # the lower disc has turned
 
 
 def test_spaces_and_observation_is_only_y() -> None:

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from rotor_gym._validation import real_number
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 from rotor_gym.rewards import stick_slip_reward
-from rotor_gym.simulation import DEFAULT_MAX_STEP, get_stepper, simulate_reference
+from rotor_gym.simulation import DEFAULT_MAX_STEP, get_stepper, reference_step
 
 __all__ = ["THETA_MAX", "Y_MAX", "RotorFrictionEnv"]
 
@@ -243,8 +243,8 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
             x1, x2, x3, dth = self._stepper.step(self._x1, self._x2, self._x3, u, self.dt)
             self._theta_l += dth
         else:
-            x = simulate_reference(self.state, (u,), self.dt, self.params)[-1]
-            self._theta_l += 0.5 * self.dt * (self._x3 + float(x[2]))  # angle: trapezoid
+            x, dth = reference_step(self.state, u, self.dt, self.params)
+            self._theta_l += dth
             x1, x2, x3 = float(x[0]), float(x[1]), float(x[2])
         self._x1, self._x2, self._x3 = x1, x2, x3
         self._u = u
