@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from agents.policies import ScenarioContext
 from rotor_gym import RotorParams, friction_slope, friction_torque, lure_matrices
+from rotor_gym.validation import real_number
 
 __all__ = [
     "DEFAULT_LQI_Q",
@@ -50,16 +51,6 @@ __all__ = [
 #: docs/agents.md): a fast, well-damped speed loop that stays inside +-5 V from rest.
 DEFAULT_LQI_Q: tuple[float, float, float, float] = (1.0, 0.1, 10.0, 10.0)
 DEFAULT_LQI_R: float = 1.0
-
-
-def _finite(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -94,7 +85,7 @@ def slip_equilibrium(params: RotorParams, omega: float) -> SlipEquilibrium:
         If ``omega`` is not finite or zero (at zero speed the friction is set valued and
         there is no slip equilibrium).
     """
-    w = _finite("omega", omega)
+    w = real_number("omega", omega)
     if w == 0.0:
         raise ValueError("omega must be non-zero: there is no slip equilibrium at rest")
     p = params
@@ -124,7 +115,7 @@ def discretize_zoh(
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A
     M[:n, n:] = B
-    E = sla.expm(M * _finite("dt", dt))
+    E = sla.expm(M * real_number("dt", dt))
     return E[:n, :n], E[:n, n:]
 
 
@@ -251,10 +242,10 @@ def design_lqi(
         For a bad ``omega_ref``/``dt``/``Q``/``R``, if the feed-forward ``u*`` exceeds
         ``params.u_max``, or if the Riccati solution does not stabilise.
     """
-    dt = _finite("dt", dt)
+    dt = real_number("dt", dt)
     if dt <= 0.0:
         raise ValueError(f"dt must be > 0, got {dt}")
-    R = _finite("R", R)
+    R = real_number("R", R)
     if R <= 0.0:
         raise ValueError(f"R must be > 0, got {R}")
     Qm = np.asarray(Q, dtype=np.float64)

@@ -11,10 +11,10 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from rotor_gym._validation import real_number
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 from rotor_gym.rewards import stick_slip_reward
 from rotor_gym.simulation import DEFAULT_MAX_STEP, get_stepper, reference_step
+from rotor_gym.validation import real_number
 
 __all__ = ["THETA_MAX", "Y_MAX", "RotorFrictionEnv"]
 

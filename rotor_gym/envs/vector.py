@@ -22,11 +22,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from rotor_gym._validation import real_number
 from rotor_gym.batched import BatchedRotorStepper
 from rotor_gym.envs.rotor_friction import THETA_MAX, Y_MAX
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 from rotor_gym.simulation import DEFAULT_MAX_STEP
+from rotor_gym.validation import real_number
 
 __all__ = ["RotorFrictionVectorEnv"]
 
