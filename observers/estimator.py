@@ -33,7 +33,6 @@ nonsmooth observer (:class:`observers.SPRObserver`, designed by
 from __future__ import annotations
 
 import inspect
-import math
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -43,6 +42,7 @@ from observers.discrete import SPRObserver
 from observers.lmi import SPRDesign
 from observers.rotor import rotor_design, rotor_lure_system
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.validation import real_number
 
 __all__ = [
     "MEASUREMENTS",
@@ -138,13 +138,7 @@ def check_dt(dt: float) -> float:
     ValueError
         If it is not.
     """
-    try:
-        v = float(dt)
-    except (TypeError, ValueError):
-        raise ValueError(f"dt must be a real number, got {dt!r}") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"dt must be finite and > 0, got {dt!r}")
-    return v
+    return real_number("dt", dt, positive=True)
 
 
 def check_params(params: Any) -> RotorParams:

@@ -32,6 +32,7 @@ from observers.estimator import (
     check_state,
 )
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.validation import real_number
 
 __all__ = ["SmoothedFrictionEKF", "smoothed_friction", "smoothed_friction_slope"]
 
@@ -61,16 +62,6 @@ def smoothed_friction_slope(
     dmag = 0.5 * p.T1 * p.w1 * (1.0 - t1 * t1) + 0.5 * p.T2 * p.w2 * (1.0 - t2 * t2)
     s = np.tanh(vv / epsilon)
     return np.asarray(dmag * np.abs(s) + mag * (1.0 - s * s) / epsilon + p.bl)
-
-
-def _positive(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    return v
 
 
 def _stds(name: str, value: float | ArrayLike) -> NDArray[np.float64]:
@@ -133,7 +124,7 @@ class SmoothedFrictionEKF:
         p = check_params(params)
         self.params = p
         self.dt = check_dt(dt)
-        self.epsilon = _positive("epsilon", epsilon)
+        self.epsilon = real_number("epsilon", epsilon, positive=True)
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
             raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
         if substeps < 1:
@@ -150,7 +141,7 @@ class SmoothedFrictionEKF:
         if process_std is None:
             process_std = (1e-3, 0.1, p.Tsl / p.Jl)
         self.process_std = _stds("process_std", process_std)
-        self.meas_std = _positive("meas_std", meas_std)
+        self.meas_std = real_number("meas_std", meas_std, positive=True)
         self.P0_std = _stds("P0", P0)
         self.Qd = np.diag(self.process_std**2) * self.dt
         self._a21 = -p.k_theta / p.Ju

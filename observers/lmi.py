@@ -48,6 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from observers.lure import LureSystem
 from observers.spr import SPRReport, observer_matrices, verify_spr
+from rotor_gym.validation import real_number
 
 __all__ = [
     "InfeasibleDesignError",
@@ -240,14 +241,6 @@ class _Problem:
         return _Outcome("inaccurate", f"{status} (verification failed)", report, Lv, Kv)
 
 
-def _check_positive(name: str, value: float, *, allow_zero: bool = False) -> float:
-    v = float(value)
-    if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
-        op = ">=" if allow_zero else ">"
-        raise ValueError(f"{name} must be finite and {op} 0, got {value!r}")
-    return v
-
-
 def _first_solve(prob: _Problem, alpha: float, what: str, meaning: str) -> _Outcome:
     out = prob.solve(alpha)
     if out.kind == "infeasible":
@@ -388,7 +381,7 @@ def design_spr_observer(
     if not isinstance(system, LureSystem):
         raise ValueError(f"system must be a LureSystem, got {type(system).__name__}")
     if decay_rate is not None:
-        decay_rate = _check_positive("decay_rate", decay_rate, allow_zero=True)
+        decay_rate = real_number("decay_rate", decay_rate, nonneg=True)
     backoff = float(backoff)
     if not (0.0 <= backoff < 1.0):
         raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")
@@ -398,8 +391,8 @@ def design_spr_observer(
         ("kappa_tol", kappa_tol),
         ("rate_cap", rate_cap),
     ):
-        _check_positive(name, value)
-    _check_positive("verify_tol", verify_tol, allow_zero=True)
+        real_number(name, value, positive=True)
+    real_number("verify_tol", verify_tol, nonneg=True)
     prob = _Problem(
         system,
         gains=None,
@@ -499,7 +492,7 @@ def certify_spr_gains(
     if not isinstance(system, LureSystem):
         raise ValueError(f"system must be a LureSystem, got {type(system).__name__}")
     for name, value in (("eps", eps), ("rate_tol", rate_tol), ("rate_cap", rate_cap)):
-        _check_positive(name, value)
+        real_number(name, value, positive=True)
     L_, K_, _, _ = observer_matrices(system.A, L, system.C, system.H, K)
     prob = _Problem(
         system,
