@@ -78,13 +78,4 @@ __all__ = [
     "verify_spr",
 ]
 
-from gymnasium.envs.registration import register as _register
-from gymnasium.envs.registration import registry as _registry
-
-if "RotorFrictionObserved-v0" not in _registry:
-    # the observer in the loop as an unwrapped env (observers.wrapper.ObservedRotorEnv);
-    # the string entry point keeps `import observers` from importing the env module
-    _register(
-        id="RotorFrictionObserved-v0",
-        entry_point="observers.wrapper:ObservedRotorEnv",
-    )
+import rotor_gym  # noqa: F401  (registers every id, RotorFrictionObserved-v0 included)

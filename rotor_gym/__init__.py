@@ -7,8 +7,6 @@ or stable-baselines3.
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register, registry
-
 from rotor_gym.friction import (
     StribeckSlope,
     friction_interval,
@@ -21,6 +19,7 @@ from rotor_gym.friction import (
 )
 from rotor_gym.lure import LureMatrices, lure_matrices
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.registration import register_envs
 
 __version__ = "0.1.0"
 
@@ -41,10 +40,4 @@ __all__ = [
 
 ENV_ID = "RotorFriction-v0"
 
-if ENV_ID not in registry:
-    register(
-        id=ENV_ID,
-        entry_point="rotor_gym.envs.rotor_friction:RotorFrictionEnv",
-        vector_entry_point="rotor_gym.envs.vector:RotorFrictionVectorEnv",
-        max_episode_steps=None,  # the env truncates itself at its horizon (20 s default)
-    )
+register_envs()
