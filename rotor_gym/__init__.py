@@ -8,12 +8,18 @@ or stable-baselines3.
 from __future__ import annotations
 
 from rotor_gym.friction import (
+    SlipBranch,
+    StribeckCoefficients,
     StribeckSlope,
     friction_interval,
     friction_resolvent,
     friction_slope,
     friction_torque,
     loop_transform,
+    slip_branch,
+    stribeck_coefficients,
+    stribeck_magnitude,
+    stribeck_magnitude_slope,
     stribeck_min_slope,
     transformed_friction,
 )
@@ -27,6 +33,8 @@ __all__ = [
     "DEFAULT_PARAMS",
     "LureMatrices",
     "RotorParams",
+    "SlipBranch",
+    "StribeckCoefficients",
     "StribeckSlope",
     "friction_interval",
     "friction_resolvent",
@@ -34,6 +42,10 @@ __all__ = [
     "friction_torque",
     "loop_transform",
     "lure_matrices",
+    "slip_branch",
+    "stribeck_coefficients",
+    "stribeck_magnitude",
+    "stribeck_magnitude_slope",
     "stribeck_min_slope",
     "transformed_friction",
 ]

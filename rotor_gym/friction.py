@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,21 +26,117 @@ from scipy.optimize import minimize_scalar
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 
 __all__ = [
+    "SlipBranch",
+    "StribeckCoefficients",
     "StribeckSlope",
     "friction_interval",
     "friction_resolvent",
     "friction_slope",
     "friction_torque",
     "loop_transform",
+    "slip_branch",
+    "stribeck_coefficients",
+    "stribeck_magnitude",
+    "stribeck_magnitude_slope",
     "stribeck_min_slope",
     "transformed_friction",
 ]
 
 
-def _magnitude(speed: NDArray[np.float64], p: RotorParams) -> NDArray[np.float64]:
-    """``Tsl + T1 tanh(w1|v|/2) + T2 tanh(w2|v|/2)``: the slip friction magnitude (13)."""
-    a = np.abs(speed)
-    return p.Tsl + p.T1 * np.tanh(0.5 * p.w1 * a) + p.T2 * np.tanh(0.5 * p.w2 * a)
+class StribeckCoefficients(NamedTuple):
+    """The law (13) in its overflow-free ``tanh`` form, for ``w != 0``::
+
+        Tfl(w) = (tsl + t1 tanh(c1 |w|) + t2 tanh(c2 |w|)) sign(w) + bl w
+
+    with ``c1 = w1/2``, ``c2 = w2/2`` (``1 - 2/(1+exp(z)) = tanh(z/2)``). The one place where
+    the law's coefficients are formed; the steppers and estimators read them from here.
+    """
+
+    tsl: float
+    t1: float
+    t2: float
+    c1: float
+    c2: float
+    bl: float
+
+    def magnitude(self, speed: float) -> float:
+        """Scalar slip magnitude ``tsl + t1 tanh(c1 |v|) + t2 tanh(c2 |v|)`` (13) [Nm]."""
+        a = abs(speed)
+        return self.tsl + self.t1 * math.tanh(self.c1 * a) + self.t2 * math.tanh(self.c2 * a)
+
+    def slip_torque(self, speed: float, s: float) -> float:
+        """Scalar ``Tfl(speed)`` on the slip branch ``sign(speed) = s`` (13) [Nm].
+
+        Evaluated with ``|speed| = s*speed``, so it is also defined at ``speed = 0`` (the
+        limit of the branch, used when a disc leaves rest in direction ``s``)."""
+        v = s * speed
+        return (
+            self.tsl + self.t1 * math.tanh(self.c1 * v) + self.t2 * math.tanh(self.c2 * v)
+        ) * s + self.bl * speed
+
+
+def stribeck_coefficients(params: RotorParams = DEFAULT_PARAMS) -> StribeckCoefficients:
+    """Coefficients of (13) in ``tanh`` form, see :class:`StribeckCoefficients`."""
+    p = params
+    return StribeckCoefficients(p.Tsl, p.T1, p.T2, 0.5 * p.w1, 0.5 * p.w2, p.bl)
+
+
+class SlipBranch(NamedTuple):
+    """Coefficients of ``Tfl(w)/J`` on the slip branch ``sign(w) = s`` (13)::
+
+        Tfl(w)/J = g0 + g1 tanh(c1 s w) + g2 tanh(c2 s w) + gb w
+
+    ``g0 = s Tsl/J``, ``g1 = s T1/J``, ``g2 = s T2/J``, ``c1 = w1/2``, ``c2 = w2/2``,
+    ``gb = bl/J``: what a Runge-Kutta stage of the slip phase evaluates (``J = Jl`` for
+    the lower disc, ``J = 1`` for the torque itself).
+    """
+
+    g0: float
+    g1: float
+    g2: float
+    c1: float
+    c2: float
+    gb: float
+
+
+def slip_branch(
+    params: RotorParams = DEFAULT_PARAMS, s: float = 1.0, inertia: float = 1.0
+) -> SlipBranch:
+    """Per-branch coefficients of ``Tfl/inertia`` for ``s = +1`` or ``-1``, see
+    :class:`SlipBranch`."""
+    if s not in (1.0, -1.0):
+        raise ValueError(f"slip direction s must be +1 or -1, got {s!r}")
+    c = stribeck_coefficients(params)
+    return SlipBranch(
+        s * (c.tsl / inertia),
+        s * (c.t1 / inertia),
+        s * (c.t2 / inertia),
+        c.c1,
+        c.c2,
+        c.bl / inertia,
+    )
+
+
+def stribeck_magnitude(
+    speed: ArrayLike, params: RotorParams = DEFAULT_PARAMS
+) -> NDArray[np.float64]:
+    """``Tsl + T1 tanh(w1|v|/2) + T2 tanh(w2|v|/2)``: the slip friction magnitude (13) [Nm],
+    so that ``Tfl(v) = magnitude * sign(v) + bl v`` for ``v != 0``. Vectorised."""
+    c = stribeck_coefficients(params)
+    a = np.abs(np.asarray(speed, dtype=np.float64))
+    return np.asarray(c.tsl + c.t1 * np.tanh(c.c1 * a) + c.t2 * np.tanh(c.c2 * a))
+
+
+def stribeck_magnitude_slope(
+    speed: ArrayLike, params: RotorParams = DEFAULT_PARAMS
+) -> NDArray[np.float64]:
+    """Derivative of :func:`stribeck_magnitude` with respect to ``|v|``:
+    ``T1 (w1/2)(1 - tanh^2(w1|v|/2)) + T2 (w2/2)(1 - tanh^2(w2|v|/2))``. Vectorised."""
+    p = params
+    a = np.abs(np.asarray(speed, dtype=np.float64))
+    t1 = np.tanh(0.5 * p.w1 * a)
+    t2 = np.tanh(0.5 * p.w2 * a)
+    return np.asarray(0.5 * p.T1 * p.w1 * (1.0 - t1 * t1) + 0.5 * p.T2 * p.w2 * (1.0 - t2 * t2))
 
 
 def friction_torque(
@@ -51,7 +148,7 @@ def friction_torque(
     the whole interval ``[-Tsl, Tsl]`` (see :func:`friction_interval`).
     """
     w = np.asarray(omega, dtype=np.float64)
-    out = _magnitude(w, params) * np.sign(w) + params.bl * w
+    out = stribeck_magnitude(w, params) * np.sign(w) + params.bl * w
     return float(out) if out.ndim == 0 else out
 
 
@@ -70,11 +167,7 @@ def friction_slope(
     omega: ArrayLike, params: RotorParams = DEFAULT_PARAMS
 ) -> NDArray[np.float64] | float:
     """Derivative ``dTfl/domega`` for ``omega != 0`` (even in ``omega``)."""
-    p = params
-    a = np.abs(np.asarray(omega, dtype=np.float64))
-    t1 = np.tanh(0.5 * p.w1 * a)
-    t2 = np.tanh(0.5 * p.w2 * a)
-    out = 0.5 * p.T1 * p.w1 * (1.0 - t1 * t1) + 0.5 * p.T2 * p.w2 * (1.0 - t2 * t2) + p.bl
+    out = stribeck_magnitude_slope(omega, params) + params.bl
     return float(out) if out.ndim == 0 else out
 
 

@@ -144,3 +144,32 @@ def test_lure_matrices() -> None:
     xdot = A @ x + B.ravel() * u - G.ravel() * friction_torque(x[2])
     xdot_t = At @ x + B.ravel() * u - G.ravel() * transformed_friction(x[2], P, M)
     np.testing.assert_allclose(xdot, xdot_t, rtol=1e-14)
+
+
+def test_friction_exports_write_the_law_once() -> None:
+    """The coefficients exported for the steppers reproduce the printed law (13)."""
+    from rotor_gym import (
+        slip_branch,
+        stribeck_coefficients,
+        stribeck_magnitude,
+        stribeck_magnitude_slope,
+    )
+
+    w = np.array([-7.0, -1.3, -1e-3, 1e-9, 0.5, 3.5, 12.0])
+    expected = [tfl_slip(v, math.copysign(1.0, v), TABLE_I) for v in w]
+    mag = stribeck_magnitude(w, P)
+    np.testing.assert_allclose(mag * np.sign(w) + P.bl * w, expected, rtol=1e-12, atol=1e-15)
+    c = stribeck_coefficients(P)
+    for v, e in zip(w, expected, strict=True):
+        s = math.copysign(1.0, v)
+        assert c.slip_torque(v, s) == pytest.approx(e, rel=1e-12, abs=1e-15)
+        assert c.magnitude(v) == pytest.approx(float(stribeck_magnitude(v, P)), rel=1e-15)
+        b = slip_branch(P, s, P.Jl)
+        tb = b.g0 + b.g1 * math.tanh(b.c1 * s * v) + b.g2 * math.tanh(b.c2 * s * v) + b.gb * v
+        assert tb * P.Jl == pytest.approx(e, rel=1e-12, abs=1e-15)
+    # the magnitude slope is the derivative in |v| (central difference)
+    v, h = np.array([0.3, 1.34, 5.0]), 1e-6
+    fd = (stribeck_magnitude(v + h, P) - stribeck_magnitude(v - h, P)) / (2 * h)
+    np.testing.assert_allclose(stribeck_magnitude_slope(v, P), fd, rtol=1e-7, atol=1e-9)
+    with pytest.raises(ValueError, match="slip direction"):
+        slip_branch(P, 0.0)
