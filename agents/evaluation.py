@@ -49,6 +49,7 @@ from agents.io import atomic_write_json, atomic_write_text
 from agents.policies import OBSERVATIONS, ScenarioContext, as_policy
 from agents.scenarios import Scenario, Suite, load_suite
 from rotor_gym import DEFAULT_PARAMS, RotorParams
+from rotor_gym.extras import requires_extra
 
 __all__ = [
     "METRIC_COLUMNS",
@@ -181,7 +182,8 @@ class EvaluationResult:
 
     def rich_table(self) -> Any:
         """The same table as a :class:`rich.table.Table` (for consoles)."""
-        from rich.table import Table
+        with requires_extra("EvaluationResult.rich_table"):
+            from rich.table import Table
 
         rows = self.rows()
         tab = Table(title=f"{self.policy} on {self.suite} ({self.observation})")

@@ -38,7 +38,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from agents.envs import env_key, make_policy_env, split_env_key
@@ -50,6 +49,12 @@ from agents.io import (
     check_zip,
     read_json,
 )
+from rotor_gym.extras import require, requires_extra
+
+with requires_extra("agents.training (training and loading SB3 agents)"):
+    import yaml
+# torch and SB3 are imported where used (slow imports); check up front that they exist
+require("agents.training (training and loading SB3 agents)", "torch", "stable_baselines3")
 
 __all__ = [
     "ALGOS",

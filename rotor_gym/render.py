@@ -11,6 +11,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rotor_gym.extras import requires_extra
+
 __all__ = ["RotorRenderer"]
 
 _W, _H = 640, 400
@@ -27,10 +29,8 @@ class RotorRenderer:
     """Draws one frame per call; keeps a short history for the speed traces."""
 
     def __init__(self, render_mode: str, fps: int = 50) -> None:
-        try:
+        with requires_extra("rendering RotorFriction-v0"):
             import pygame
-        except ImportError as exc:  # pragma: no cover - pygame is a dependency
-            raise ImportError("rendering needs pygame: pip install pygame") from exc
         if render_mode == "rgb_array":
             os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
         self._pg = pygame
