@@ -23,11 +23,11 @@ A grid is a versioned JSON file in ``agents/ablation/<name>.json`` (``default-v1
      "conditions": {"nominal": {}, "noise-1e-3": {"noise_std": 0.001}, ...}}
 
 Observers (:data:`OBSERVERS`, options = keyword arguments of the class): ``spr``
-(:class:`observers.estimator.SPREstimator`), ``luenberger``
-(:class:`observers.luenberger.LuenbergerObserver`), ``numdiff``
-(:class:`observers.numdiff.NumDiffEstimator`), ``ekf``
-(:class:`observers.kalman.SmoothedFrictionEKF`), ``oracle``
-(:class:`observers.oracle.OracleEstimator`). All are built on the *nominal* model
+(:class:`observers.rotor.SPREstimator`), ``luenberger``
+(:class:`observers.rotor.LuenbergerObserver`), ``numdiff``
+(:class:`observers.rotor.NumDiffEstimator`), ``ekf``
+(:class:`observers.rotor.SmoothedFrictionEKF`), ``oracle``
+(:class:`observers.rotor.OracleEstimator`). All are built on the *nominal* model
 (Table I); only the plant changes. An entry whose name is not an observer type is a
 *variant* and names its type: ``"ekf-r14": {"type": "ekf", "meas_std": 0.014}``.
 
@@ -115,11 +115,15 @@ import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
 from agents.io import CorruptFileError, atomic_write_json, atomic_write_text, read_json
 from agents.policies import ScenarioContext
 from agents.scenarios import Scenario
-from observers.estimator import Estimator, SPREstimator, measurement_width
-from observers.kalman import SmoothedFrictionEKF
-from observers.luenberger import LuenbergerObserver
-from observers.numdiff import NumDiffEstimator
-from observers.oracle import OracleEstimator
+from observers.rotor import (
+    Estimator,
+    LuenbergerObserver,
+    NumDiffEstimator,
+    OracleEstimator,
+    SmoothedFrictionEKF,
+    SPREstimator,
+    measurement_width,
+)
 from rotor_gym import DEFAULT_PARAMS, RotorParams
 
 __all__ = [
@@ -672,7 +676,7 @@ class MeasurementChannel:
 
     Fed, every sample, the encoder observation ``(y, theta_u, theta_l)`` (env with
     ``observe_encoders=True``; quantization is done by the env) and the true state, it
-    returns the measurement of kind ``kind`` (:data:`observers.estimator.MEASUREMENTS`):
+    returns the measurement of kind ``kind`` (:data:`observers.rotor.MEASUREMENTS`):
     independent ``N(0, noise_std^2)`` noise on each encoder angle (``y`` recomputed as
     their difference), then a delay line of ``delay`` samples. ``kind="state"`` (the
     oracle) returns the true state unchanged; the noise is drawn anyway so that every

@@ -1,20 +1,30 @@
 """State estimation for Lur'e systems with maximal monotone nonlinearities (SPR observers).
 
 Implements the observer of Juloski et al., *Observer Design for an Experimental Rotor
-System with Discontinuous Friction*: the Lur'e class (4) (:mod:`observers.lure`), monotone
-maps and resolvents (:mod:`observers.monotone`), the SPR conditions (3)/(6)
-(:mod:`observers.spr`), their LMI design (:mod:`observers.lmi`), the error bound of
-Theorem III.4 / (8) (:mod:`observers.bound`), the chattering-free implicit discretisation
-(10) (:mod:`observers.discrete`) and the rotor instance (:mod:`observers.rotor`).
-The Gymnasium wrapper lives in :mod:`observers.wrapper` (imported on demand).
+System with Discontinuous Friction*, in two layers:
+
+* the generic library, which depends on no plant (``import observers`` imports neither
+  :mod:`rotor_gym` nor cvxpy): the Lur'e class (4) (:mod:`observers.lure`), monotone maps
+  and resolvents (:mod:`observers.monotone`), the SPR conditions (3)/(6)
+  (:mod:`observers.spr`), their LMI design (:mod:`observers.lmi`), the error bound of
+  Theorem III.4 / (8) (:mod:`observers.bound`) and the chattering-free implicit
+  discretisation (10) (:mod:`observers.discrete`);
+* the rotor of the paper, :mod:`observers.rotor`: the rotor instance and the paper's
+  gains, the :class:`Estimator` protocol with the SPR and comparison estimators, and the
+  Gymnasium wrapper. Its names are re-exported here and imported on first use, e.g.
+  ``from observers import rotor_lure_system, ObserverWrapper``.
+
+Environment ids (``RotorFrictionObserved-v0`` included) are registered by
+``import rotor_gym``, not here.
 """
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from observers.bound import certified_rates, error_bound, printed_bound_8
 from observers.discrete import ImplicitLureStep, SPRObserver, lagrange_weights
-from observers.estimator import MEASUREMENTS, Estimator, SPREstimator
-from observers.kalman import SmoothedFrictionEKF
 from observers.lmi import (
     InfeasibleDesignError,
     SolverAccuracyError,
@@ -22,24 +32,59 @@ from observers.lmi import (
     certify_spr_gains,
     design_spr_observer,
 )
-from observers.luenberger import LuenbergerObserver
 from observers.lure import LureSystem
 from observers.monotone import DryFriction, LinearMap, MonotoneMap
-from observers.numdiff import NumDiffEstimator
-from observers.oracle import OracleEstimator
-from observers.rotor import (
-    PAPER_K,
-    PAPER_L,
-    PAPER_M,
-    PAPER_P,
-    PAPER_Q,
-    PaperConsistency,
-    RotorFriction,
-    paper_consistency,
-    rotor_design,
-    rotor_lure_system,
-)
 from observers.spr import SPRReport, verify_spr
+
+if TYPE_CHECKING:
+    from observers.rotor import (
+        MEASUREMENTS,
+        PAPER_K,
+        PAPER_L,
+        PAPER_M,
+        PAPER_P,
+        PAPER_Q,
+        Estimator,
+        LuenbergerObserver,
+        NumDiffEstimator,
+        ObservedRotorEnv,
+        ObserverWrapper,
+        OracleEstimator,
+        PaperConsistency,
+        RotorFriction,
+        SmoothedFrictionEKF,
+        SPREstimator,
+        measurement_width,
+        paper_consistency,
+        rotor_design,
+        rotor_lure_system,
+    )
+
+#: Names of :mod:`observers.rotor` re-exported here (imported on first use).
+_ROTOR_NAMES = frozenset(
+    {
+        "MEASUREMENTS",
+        "PAPER_K",
+        "PAPER_L",
+        "PAPER_M",
+        "PAPER_P",
+        "PAPER_Q",
+        "Estimator",
+        "LuenbergerObserver",
+        "NumDiffEstimator",
+        "ObservedRotorEnv",
+        "ObserverWrapper",
+        "OracleEstimator",
+        "PaperConsistency",
+        "RotorFriction",
+        "SPREstimator",
+        "SmoothedFrictionEKF",
+        "measurement_width",
+        "paper_consistency",
+        "rotor_design",
+        "rotor_lure_system",
+    }
+)
 
 __all__ = [
     "MEASUREMENTS",
@@ -57,6 +102,8 @@ __all__ = [
     "LureSystem",
     "MonotoneMap",
     "NumDiffEstimator",
+    "ObservedRotorEnv",
+    "ObserverWrapper",
     "OracleEstimator",
     "PaperConsistency",
     "RotorFriction",
@@ -71,6 +118,7 @@ __all__ = [
     "design_spr_observer",
     "error_bound",
     "lagrange_weights",
+    "measurement_width",
     "paper_consistency",
     "printed_bound_8",
     "rotor_design",
@@ -78,4 +126,15 @@ __all__ = [
     "verify_spr",
 ]
 
-import rotor_gym  # noqa: F401  (registers every id, RotorFrictionObserved-v0 included)
+
+def __getattr__(name: str) -> Any:
+    """Import the rotor names from :mod:`observers.rotor` on first use (PEP 562)."""
+    if name in _ROTOR_NAMES:
+        value = getattr(importlib.import_module("observers.rotor"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

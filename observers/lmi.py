@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from observers.lure import LureSystem
 from observers.spr import SPRReport, observer_matrices, verify_spr
-from rotor_gym.validation import real_number
+from observers.validation import real_number
 
 __all__ = [
     "InfeasibleDesignError",

@@ -20,7 +20,7 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
         "vector_entry_point": "rotor_gym.envs.vector:RotorFrictionVectorEnv",
     },
     "RotorFrictionObserved-v0": {
-        "entry_point": "observers.wrapper:ObservedRotorEnv",
+        "entry_point": "observers.rotor.wrapper:ObservedRotorEnv",
     },
 }
 

@@ -26,8 +26,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
-from observers import error_bound, paper_consistency, printed_bound_8
-from observers.wrapper import ObserverWrapper
+from observers import ObserverWrapper, error_bound, paper_consistency, printed_bound_8
 from rotor_gym import (
     RotorParams,
     friction_torque,

@@ -1,4 +1,6 @@
-"""Tests of the estimators compared in the ablation (observers.estimator and friends).
+"""Tests of the rotor estimators compared in the ablation (observers.rotor).
+
+The Estimator protocol, SPREstimator and the comparison estimators.
 
 The paper case throughout: u = 2 V, x(0) = 0, x_hat(0) = (3, 3, 3), dt = 0.01 s, 20 s,
 noise-free, simulated by ``RotorFriction-v0`` with ``observe_encoders=True``.
@@ -13,11 +15,17 @@ import scipy.linalg as sla
 from scipy.signal import cont2discrete
 
 import rotor_gym  # noqa: F401
-from observers.estimator import MEASUREMENTS, Estimator, SPREstimator
-from observers.kalman import SmoothedFrictionEKF, smoothed_friction, smoothed_friction_slope
-from observers.luenberger import LuenbergerObserver, frictionless_model, zoh
-from observers.numdiff import NumDiffEstimator
-from observers.oracle import OracleEstimator
+from observers.rotor import (
+    MEASUREMENTS,
+    Estimator,
+    LuenbergerObserver,
+    NumDiffEstimator,
+    OracleEstimator,
+    SmoothedFrictionEKF,
+    SPREstimator,
+)
+from observers.rotor.kalman import smoothed_friction, smoothed_friction_slope
+from observers.rotor.luenberger import frictionless_model, zoh
 from rotor_gym import DEFAULT_PARAMS, RotorParams, friction_torque
 
 DT = 0.01

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -330,3 +332,49 @@ def test_printed_bound_8_is_not_implied():
     assert true <= error_bound(t, e0, P, r.Q)
     assert true <= error_bound(t, e0, P, r.Q, rate="generalized")
     assert true > 5 * printed_bound_8(t, e0, P, r.Q)
+
+
+_GENERIC = ("lure", "monotone", "spr", "lmi", "bound", "discrete", "validation")
+
+
+def _run_python(code: str) -> str:
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def test_generic_library_imports_no_plant_and_registers_nothing():
+    # the generic library is usable without the rotor: no rotor_gym, no env registration
+    mods = ", ".join(f"observers.{m}" for m in _GENERIC)
+    code = (
+        f"import sys, gymnasium as gym, observers, {mods}\n"
+        "bad = [m for m in sys.modules if m.split('.')[0] in ('rotor_gym', 'agents', 'cvxpy')]\n"
+        "bad += [m for m in sys.modules if m.startswith('observers.rotor')]\n"
+        "assert not bad, bad\n"
+        "assert 'RotorFrictionObserved-v0' not in gym.registry\n"
+        "print('ok')\n"
+    )
+    assert _run_python(code).strip() == "ok"
+
+
+def test_rotor_names_are_reexported_lazily_and_ids_come_from_rotor_gym():
+    import observers
+    import observers.rotor
+    import observers.wrapper
+
+    for name in observers.__all__:  # every documented top-level name resolves
+        assert getattr(observers, name) is not None
+    assert observers.ObserverWrapper is observers.rotor.wrapper.ObserverWrapper
+    assert observers.wrapper.ObserverWrapper is observers.ObserverWrapper
+    assert observers.rotor_lure_system is observers.rotor.model.rotor_lure_system
+    assert set(observers.rotor.__all__) <= set(observers.__all__)
+    with pytest.raises(AttributeError, match="no_such_name"):
+        _ = observers.no_such_name
+    # `import rotor_gym` alone is enough to make the observed env (string entry point)
+    code = (
+        "import sys, gymnasium as gym, rotor_gym\n"
+        "assert 'observers' not in sys.modules\n"
+        "env = gym.make('RotorFrictionObserved-v0', observer_kwargs={'substeps': 2})\n"
+        "print(type(env.unwrapped).__module__)\n"
+    )
+    assert _run_python(code).strip() == "observers.rotor.wrapper"

@@ -1,4 +1,4 @@
-"""Tests of observers.wrapper.ObserverWrapper on RotorFriction-v0."""
+"""Tests of observers.rotor.wrapper (ObserverWrapper, ObservedRotorEnv) on RotorFriction-v0."""
 
 from __future__ import annotations
 
@@ -10,8 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
-from observers import PAPER_K, PAPER_L, rotor_design
-from observers.wrapper import ObserverWrapper
+from observers import PAPER_K, PAPER_L, ObserverWrapper, rotor_design
 from rotor_gym import RotorParams
 
 PAPER_ACTION = np.array([0.4], dtype=np.float32)  # u = 2 V
@@ -116,8 +115,7 @@ def test_observed_env_id_passes_checkers_with_zero_warnings() -> None:
     from gymnasium.utils.env_checker import check_env as gym_check
     from stable_baselines3.common.env_checker import check_env as sb3_check
 
-    import observers  # noqa: F401  (registers RotorFrictionObserved-v0)
-    from observers.wrapper import ObservedRotorEnv, ObserverWrapper
+    from observers import ObservedRotorEnv, ObserverWrapper
 
     env = gym.make("RotorFrictionObserved-v0", observer_kwargs={"substeps": 4})
     assert isinstance(env.unwrapped, ObservedRotorEnv)

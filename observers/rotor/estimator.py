@@ -23,31 +23,26 @@ What an estimator consumes is named by its ``measurement`` attribute:
 ``"state"``
     the true state ``info["state"]`` (``(..., 3)``): only the oracle upper bound.
 
-This module also holds the thin adapter :class:`SPREstimator` that puts the paper's
-nonsmooth observer (:class:`observers.SPRObserver`, designed by
-:func:`observers.rotor_design`) behind the protocol. The comparison observers live in
-:mod:`observers.luenberger`, :mod:`observers.numdiff`, :mod:`observers.kalman` and
-:mod:`observers.oracle`.
+The estimators behind the protocol live beside this module: the paper's observer
+(:mod:`observers.rotor.spr_estimator`) and the comparison observers
+(:mod:`observers.rotor.luenberger`, :mod:`observers.rotor.numdiff`,
+:mod:`observers.rotor.kalman`, :mod:`observers.rotor.oracle`). This module also holds the
+argument checks they share.
 """
 
 from __future__ import annotations
 
-import inspect
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from observers.discrete import SPRObserver
-from observers.lmi import SPRDesign
-from observers.rotor import rotor_design, rotor_lure_system
-from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.params import RotorParams
 from rotor_gym.validation import real_number
 
 __all__ = [
     "MEASUREMENTS",
     "Estimator",
-    "SPREstimator",
     "check_batch_signal",
     "check_dt",
     "check_params",
@@ -200,85 +195,3 @@ def check_batch_signal(
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite")
     return arr
-
-
-_SPR_OPTIONS = frozenset(
-    p
-    for p in inspect.signature(SPRObserver.__init__).parameters
-    if p not in ("self", "system", "L", "K", "x0_hat", "dt", "y0")
-)
-
-
-class SPREstimator:
-    """The paper's SPR nonsmooth observer (5) behind the :class:`Estimator` protocol.
-
-    A thin adapter over :class:`observers.SPRObserver` with the gains of
-    :func:`observers.rotor_design` (LMI (6), cached per parameter set) on the
-    loop-transformed model (14) of ``params``; it consumes ``y`` only.
-
-    Parameters
-    ----------
-    params : RotorParams
-        The observer's model (the plant may differ: parameter mismatch).
-    dt : float
-        Sampling period [s].
-    design : SPRDesign, optional
-        Gains to use (default: ``rotor_design(params)``).
-    **options
-        Keyword arguments of :class:`observers.SPRObserver` (``substeps``, ``method``,
-        ``y_interp``, ...; unknown names raise ``ValueError``).
-
-    Raises
-    ------
-    ValueError
-        On a bad ``params``/``dt``, an unknown option or a bad option value.
-    """
-
-    name = "spr"
-    measurement = "y"
-    #: Accepted keyword options (those of :class:`observers.SPRObserver`).
-    observer_options: frozenset[str] = _SPR_OPTIONS
-
-    def __init__(
-        self,
-        params: RotorParams = DEFAULT_PARAMS,
-        dt: float = 0.01,
-        *,
-        design: SPRDesign | None = None,
-        **options: Any,
-    ) -> None:
-        self.params = check_params(params)
-        self.dt = check_dt(dt)
-        unknown = sorted(set(options) - _SPR_OPTIONS)
-        if unknown:
-            raise ValueError(
-                f"unknown SPRObserver option(s) {unknown}; allowed: {sorted(_SPR_OPTIONS)}"
-            )
-        if design is not None and not isinstance(design, SPRDesign):
-            raise ValueError(f"design must be an SPRDesign, got {type(design).__name__}")
-        self.system = rotor_lure_system(params)
-        self.design = design if design is not None else rotor_design(params)
-        self.options = dict(options)
-        self._obs = SPRObserver(
-            self.system, self.design.L, self.design.K, np.zeros(_N), self.dt, **options
-        )
-
-    @property
-    def observer(self) -> SPRObserver:
-        """The wrapped :class:`observers.SPRObserver`."""
-        return self._obs
-
-    @property
-    def x_hat(self) -> NDArray[np.float64]:
-        """Current estimate (a copy)."""
-        return self._obs.x_hat
-
-    def reset(self, x0_hat: ArrayLike, first_measurement: ArrayLike) -> NDArray[np.float64]:
-        """Restart at ``x0_hat`` with the output sample ``y(t_0)``; see :class:`Estimator`."""
-        x = check_state(x0_hat)
-        y0 = check_batch_signal(first_measurement, "first_measurement", x.shape[:-1], 1)
-        return self._obs.reset(x, y0)
-
-    def update(self, u: ArrayLike, measurement: ArrayLike) -> NDArray[np.float64]:
-        """One period of the implicit scheme (10); see :class:`Estimator`."""
-        return self._obs.update(u, measurement)

@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from observers.estimator import (
+from observers.rotor.estimator import (
     check_batch_signal,
     check_dt,
     check_params,

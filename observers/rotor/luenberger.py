@@ -33,7 +33,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import place_poles
 
-from observers.estimator import (
+from observers.rotor.estimator import (
     check_batch_signal,
     check_dt,
     check_params,
@@ -116,7 +116,7 @@ def _van_loan(A: NDArray[np.float64], Qc: NDArray[np.float64], dt: float) -> NDA
 
 def _spr_poles(params: RotorParams) -> NDArray[np.complex128]:
     """Eigenvalues of the SPR observer's linear error dynamics ``A~ - L C``."""
-    from observers.rotor import rotor_design, rotor_lure_system
+    from observers.rotor.model import rotor_design, rotor_lure_system
 
     system = rotor_lure_system(params)
     design = rotor_design(params)

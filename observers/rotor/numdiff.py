@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import signal
 
-from observers.estimator import check_batch_signal, check_dt, check_state
+from observers.rotor.estimator import check_batch_signal, check_dt, check_state
 
 __all__ = ["NumDiffEstimator"]
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from observers.estimator import check_batch_signal, check_dt, check_state
+from observers.rotor.estimator import check_batch_signal, check_dt, check_state
 
 __all__ = ["OracleEstimator"]
 
@@ -22,7 +22,7 @@ class OracleEstimator:
     Parameters
     ----------
     dt : float
-        Sampling period [s] (only recorded, for the :class:`~observers.estimator.Estimator`
+        Sampling period [s] (only recorded, for the :class:`~observers.rotor.estimator.Estimator`
         interface).
     """
 

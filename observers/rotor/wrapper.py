@@ -18,13 +18,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from observers.discrete import Interpolation, Method, SPRObserver
 from observers.lmi import SPRDesign
-from observers.rotor import rotor_design, rotor_lure_system
+from observers.rotor.model import rotor_design, rotor_lure_system
 from rotor_gym.envs.rotor_friction import RotorFrictionEnv
 from rotor_gym.params import RotorParams
 
 __all__ = ["ESTIMATE_BOUND", "OBSERVED_ENV_ID", "ObservedRotorEnv", "ObserverWrapper"]
 
-#: Gymnasium id of :class:`ObservedRotorEnv` (registered by ``import observers``).
+#: Gymnasium id of :class:`ObservedRotorEnv` (registered by ``import rotor_gym``).
 OBSERVED_ENV_ID = "RotorFrictionObserved-v0"
 
 #: Bound of the observation space of the estimate (wide: a sane estimate is far inside).
@@ -53,7 +53,7 @@ class ObserverWrapper(
         have ``params`` and ``dt``. Its observation's first entry is taken as ``y``.
     gains : tuple (L, K), optional
         Observer gains; default: the LMI design (6) for ``nominal_params``
-        (:func:`observers.rotor.rotor_design`, cached per parameter set).
+        (:func:`observers.rotor.model.rotor_design`, cached per parameter set).
     nominal_params : RotorParams, optional
         Model used by the observer; default: the environment's parameters. A different
         value simulates model mismatch.
@@ -194,7 +194,7 @@ class ObserverWrapper(
 class ObservedRotorEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     """``RotorFriction-v0`` with the SPR observer in the loop, as one unwrapped env.
 
-    Registered as ``RotorFrictionObserved-v0`` by ``import observers``. It is exactly
+    Registered as ``RotorFrictionObserved-v0`` by ``import rotor_gym``. It is exactly
     ``ObserverWrapper(RotorFrictionEnv(**env_kwargs), **observer_kwargs)`` behind a plain
     ``gymnasium.Env`` (``env.unwrapped is env``), so Gymnasium's and SB3's env checkers
     run on it without the "this is a wrapper" notice and ``gym.make`` can build it from
