@@ -1,7 +1,8 @@
 """An extended Kalman filter on a *smoothed* friction model (comparison observer).
 
 The EKF needs a differentiable model, so its friction law is the law (13) with the
-set-valued ``sign`` replaced by ``tanh(x3/epsilon)``::
+set-valued ``sign`` replaced by ``tanh(x3/epsilon)`` (the magnitude and its slope are
+:func:`rotor_gym.friction.stribeck_magnitude` and ``stribeck_magnitude_slope``)::
 
     Tfl_eps(v) = (Tsl + T1 tanh(w1|v|/2) + T2 tanh(w2|v|/2)) tanh(v/epsilon) + bl v.
 
@@ -31,6 +32,7 @@ from observers.rotor.estimator import (
     check_params,
     check_state,
 )
+from rotor_gym.friction import stribeck_magnitude, stribeck_magnitude_slope
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 from rotor_gym.validation import real_number
 
@@ -41,11 +43,8 @@ def smoothed_friction(
     v: ArrayLike, params: RotorParams = DEFAULT_PARAMS, epsilon: float = 0.05
 ) -> NDArray[np.float64]:
     """``Tfl_eps(v)``: the law (13) with ``sign(v)`` replaced by ``tanh(v/epsilon)`` [Nm]."""
-    p = params
     vv = np.asarray(v, dtype=np.float64)
-    a = np.abs(vv)
-    mag = p.Tsl + p.T1 * np.tanh(0.5 * p.w1 * a) + p.T2 * np.tanh(0.5 * p.w2 * a)
-    return np.asarray(mag * np.tanh(vv / epsilon) + p.bl * vv)
+    return np.asarray(stribeck_magnitude(vv, params) * np.tanh(vv / epsilon) + params.bl * vv)
 
 
 def smoothed_friction_slope(
@@ -53,15 +52,11 @@ def smoothed_friction_slope(
 ) -> NDArray[np.float64]:
     """``d Tfl_eps / dv`` (continuous: the ``|v|`` kink of the magnitude is multiplied by
     ``tanh(v/epsilon)``, which vanishes at 0)."""
-    p = params
     vv = np.asarray(v, dtype=np.float64)
-    a = np.abs(vv)
-    t1 = np.tanh(0.5 * p.w1 * a)
-    t2 = np.tanh(0.5 * p.w2 * a)
-    mag = p.Tsl + p.T1 * t1 + p.T2 * t2
-    dmag = 0.5 * p.T1 * p.w1 * (1.0 - t1 * t1) + 0.5 * p.T2 * p.w2 * (1.0 - t2 * t2)
+    mag = stribeck_magnitude(vv, params)
+    dmag = stribeck_magnitude_slope(vv, params)
     s = np.tanh(vv / epsilon)
-    return np.asarray(dmag * np.abs(s) + mag * (1.0 - s * s) / epsilon + p.bl)
+    return np.asarray(dmag * np.abs(s) + mag * (1.0 - s * s) / epsilon + params.bl)
 
 
 def _stds(name: str, value: float | ArrayLike) -> NDArray[np.float64]:
