@@ -1,0 +1,91 @@
+"""``rotor-gym bench env``: single-env throughput beside Pendulum-v1, and accuracy.
+
+Both envs are made with ``gym.make`` (the same wrapper stack) and stepped in the same
+process, interleaved over several rounds; the ratio of the medians is printed (machines
+are noisy: absolute steps/s are not comparable across runs, the ratio is). Then the
+simulator's largest state error at every control instant of the paper's 20 s stick-slip
+run (u = 2 V, x(0) = 0, dt = 0.01 s) against the DOP853 reference (rtol 1e-12).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from agents.cli._common import describe, positive_int
+
+HELP = "single-env steps/s as a ratio to Pendulum-v1, and accuracy vs the reference"
+DESCRIPTION = describe(__doc__)
+EPILOG = """examples:
+  rotor-gym bench env                       # 5 rounds of 20000 steps per env
+  rotor-gym bench env --quick               # 2 rounds of 2000 steps (a few seconds)
+  rotor-gym bench env --json bench_env.json
+"""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``bench env``."""
+    p.add_argument("--steps", type=positive_int, default=20000, help="steps per env per round")
+    p.add_argument("--rounds", type=positive_int, default=5, help="interleaved rounds")
+    p.add_argument("--quick", action="store_true", help="2 rounds of 2000 steps")
+    p.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+
+
+def steps_per_second(env_id: str, n: int, seed: int = 0, **kwargs: Any) -> float:
+    """Random-action steps per second of ``gym.make(env_id)`` over ``n`` steps."""
+    import gymnasium as gym
+
+    import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
+
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(256)]
+    step = env.step
+    t0 = time.perf_counter()
+    for i in range(n):
+        _, _, term, trunc, _ = step(actions[i & 255])
+        if term or trunc:
+            env.reset()
+    return n / (time.perf_counter() - t0)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``bench env``; returns the exit status."""
+    import numpy as np
+
+    from rotor_gym.simulation import simulate, simulate_reference
+
+    steps, rounds = (2000, 2) if args.quick else (args.steps, args.rounds)
+    rotor, pend = [], []
+    for _ in range(rounds):
+        rotor.append(steps_per_second("RotorFriction-v0", steps))
+        pend.append(steps_per_second("Pendulum-v1", steps))
+    r, p = float(np.median(rotor)), float(np.median(pend))
+
+    # accuracy at the default settings: the paper's 20 s stick-slip run, every instant
+    u = np.full(2000, 2.0)
+    X = simulate(np.zeros(3), u, 0.01)
+    R = simulate_reference(np.zeros(3), u, 0.01, rtol=1e-12, atol=1e-13)
+    err = float(np.abs(X - R).max())
+
+    out: dict[str, Any] = {
+        "rotor_steps_per_s": r,
+        "pendulum_steps_per_s": p,
+        "ratio": r / p,
+        "max_state_error_paper_run": err,
+        "rounds": rounds,
+        "steps": steps,
+    }
+    print("| env (gym.make, 1 env) | steps/s (median) |")
+    print("|---|---|")
+    print(f"| RotorFriction-v0 | {r:,.0f} |")
+    print(f"| Pendulum-v1 | {p:,.0f} |")
+    print(f"\nratio RotorFriction-v0 / Pendulum-v1 = {r / p:.2f}  (required >= 1, goal >= 3)")
+    print(f"max state error vs DOP853 reference, paper run, 2000 instants = {err:.2e}")
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2))
+    return 0

@@ -1,0 +1,232 @@
+"""``rotor-gym bench vector``: the native vector env against ``Pendulum-v1``.
+
+Measures env-steps per second of :class:`rotor_gym.envs.vector.RotorFrictionVectorEnv`
+(``gym.make_vec(..., vectorization_mode="vector_entry_point")``) for several batch sizes N
+and two action workloads, beside single-env ``Pendulum-v1`` steps per second (``gym.make``,
+default wrappers) measured in the same run, interleaved with the vector-env measurements so
+that both see the same machine load. Prints a markdown table of the ratios
+``vector env-steps/s / Pendulum steps/s``; ``--out`` writes the numbers as JSON.
+
+Workloads:
+
+* ``random``: i.i.d. uniform actions in ``[-1, 1]`` each step (the rotors mostly stick,
+  with frequent breakaways: the event path is exercised every step);
+* ``stick-slip``: the paper's constant ``u = 2 V`` (``a = 0.4``): the lower discs slip
+  with periodic stops, so the RK4 slip path dominates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
+from agents.cli._common import describe, positive_float, positive_int
+
+HELP = "vector-env env-steps/s for several N as ratios to single-env Pendulum-v1"
+DESCRIPTION = describe(__doc__)
+EPILOG = """examples:
+  rotor-gym bench vector                    # N = 1, 64, 1024, 8192
+  rotor-gym bench vector --quick --out bench_vector.json
+  rotor-gym bench vector --sync             # also SyncVectorEnv of single envs, N = 64
+"""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``bench vector``."""
+    p.add_argument(
+        "--sizes", type=positive_int, nargs="+", default=[1, 64, 1024, 8192], help="batch sizes N"
+    )
+    p.add_argument("--window", type=positive_float, default=0.03, help="seconds per window")
+    p.add_argument("--windows", type=positive_int, default=15, help="interleaved window pairs")
+    p.add_argument("--quick", action="store_true", help="6 windows")
+    p.add_argument("--sync", action="store_true", help="also SyncVectorEnv, N = 64")
+    p.add_argument("--out", type=Path, default=None, help="write the numbers as JSON here")
+
+
+WORKLOADS = ("random", "stick-slip")
+
+
+class _Pendulum:
+    """Single-env ``Pendulum-v1`` (``gym.make``: default wrappers), stepped in windows."""
+
+    def __init__(self) -> None:
+        self.env = gym.make("Pendulum-v1")
+        self.env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        self.actions = rng.uniform(-2.0, 2.0, (256, 1)).astype(np.float32)
+        self.k = 0
+        self.window(500)  # warm-up
+
+    def window(self, steps: int) -> float:
+        """Seconds for ``steps`` steps (resets at episode ends included)."""
+        env, acts = self.env, self.actions
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            _, _, term, trunc, _ = env.step(acts[self.k & 255])
+            self.k += 1
+            if term or trunc:
+                env.reset()
+        return time.perf_counter() - t0
+
+
+def _actions(workload: str, num_envs: int) -> list[np.ndarray]:
+    if workload == "random":
+        rng = np.random.default_rng(1)
+        return [rng.uniform(-1.0, 1.0, (num_envs, 1)).astype(np.float32) for _ in range(64)]
+    return [np.full((num_envs, 1), 0.4, dtype=np.float32)]
+
+
+def _make(num_envs: int, mode: str) -> gym.vector.VectorEnv:
+    return gym.make_vec("RotorFriction-v0", num_envs=num_envs, vectorization_mode=mode)
+
+
+def _measure(
+    env: gym.vector.VectorEnv,
+    acts: list[np.ndarray],
+    pend: _Pendulum,
+    window_s: float,
+    windows: int,
+) -> dict[str, float]:
+    """Interleaved windows of vector-env and Pendulum steps (same machine load for both).
+
+    Returns the best (fastest-window) rates, the ratio of the best rates and the median of
+    the per-window-pair ratios; the best is the least disturbed by other processes on a
+    shared machine, windows are long enough to contain the (bursty) stick/slip events.
+    """
+    n_env, k = env.num_envs, len(acts)
+    t0 = time.perf_counter()
+    for i in range(20):
+        env.step(acts[i % k])
+    per_step = (time.perf_counter() - t0) / 20
+    steps = max(20, int(window_s / per_step))
+    p_steps = 2000
+    best_v = best_p = 0.0
+    ratios = []
+    count = 0
+    for _ in range(windows):
+        t0 = time.perf_counter()
+        for i in range(steps):
+            env.step(acts[(count + i) % k])
+        v = steps * n_env / (time.perf_counter() - t0)
+        count += steps
+        p = p_steps / pend.window(p_steps)
+        best_v, best_p = max(best_v, v), max(best_p, p)
+        ratios.append(v / p)
+    return {
+        "env_steps_per_s": best_v,
+        "pendulum_steps_per_s": best_p,
+        "ratio_vs_pendulum": best_v / best_p,
+        "ratio_median_of_windows": float(np.median(ratios)),
+        "vector_steps_timed": count,
+        "steps_per_window": steps,
+    }
+
+
+def run_bench(sizes: list[int], window_s: float, windows: int, sync: bool) -> dict[str, Any]:
+    """All measurements (see :func:`_measure`)."""
+    rows: list[dict[str, Any]] = []
+    pend = _Pendulum()
+    for workload in WORKLOADS:
+        for n_env in sizes:
+            env = _make(n_env, "vector_entry_point")
+            env.reset(seed=0)
+            acts = _actions(workload, n_env)
+            for i in range(100):  # warm-up: leave the reset transient
+                env.step(acts[i % len(acts)])
+            m = _measure(env, acts, pend, window_s, windows)
+            states = env.unwrapped.states  # type: ignore[attr-defined]
+            stuck = float(np.mean(states[:, 2] == 0.0))
+            env.close()
+            rows.append(
+                {
+                    "impl": "native vector env",
+                    "workload": workload,
+                    "num_envs": n_env,
+                    **m,
+                    "stuck_fraction_at_end": stuck,
+                }
+            )
+            print(
+                f"  {workload:10s} N={n_env:5d}: {m['env_steps_per_s']:12.4g} env-steps/s "
+                f"({m['ratio_vs_pendulum']:7.1f}x Pendulum {m['pendulum_steps_per_s']:.4g}/s;"
+                f" median {m['ratio_median_of_windows']:.1f}x)",
+                flush=True,
+            )
+    if sync:
+        n_env = 64
+        env = _make(n_env, "sync")
+        env.reset(seed=0)
+        acts = _actions("random", n_env)
+        for i in range(20):
+            env.step(acts[i % len(acts)])
+        m = _measure(env, acts, pend, window_s, max(2, windows // 3))
+        env.close()
+        rows.append(
+            {
+                "impl": "SyncVectorEnv(RotorFrictionEnv)",
+                "workload": "random",
+                "num_envs": n_env,
+                **m,
+                "stuck_fraction_at_end": float("nan"),
+            }
+        )
+        print(
+            f"  sync       N={n_env:5d}: {m['env_steps_per_s']:12.4g} env-steps/s "
+            f"({m['ratio_vs_pendulum']:7.1f}x)",
+            flush=True,
+        )
+    pend.env.close()
+    return {
+        "rows": rows,
+        "window_seconds": window_s,
+        "windows": windows,
+        "machine": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "gymnasium": gym.__version__,
+            "cpu": platform.processor() or platform.machine(),
+            "cpu_count": os.cpu_count(),
+            "loadavg": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        },
+    }
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """Markdown table of ``result`` (rows of :func:`run_bench`)."""
+    lines = [
+        "| implementation | workload | N | env-steps/s | Pendulum-v1 steps/s | ratio "
+        "| median ratio |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for r in result["rows"]:
+        lines.append(
+            f"| {r['impl']} | {r['workload']} | {r['num_envs']} | "
+            f"{r['env_steps_per_s']:,.0f} | {r['pendulum_steps_per_s']:,.0f} | "
+            f"{r['ratio_vs_pendulum']:.1f}x | {r['ratio_median_of_windows']:.1f}x |"
+        )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``bench vector``; returns the exit status."""
+    windows = 6 if args.quick else args.windows
+    print(
+        f"RotorFriction-v0 vector env vs Pendulum-v1 (fastest of {windows} interleaved "
+        f"windows of ~{args.window} s)"
+    )
+    result = run_bench(args.sizes, args.window, windows, args.sync)
+    print()
+    print(markdown(result))
+    if args.out is not None:
+        args.out.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"\nwrote {args.out}")
+    return 0

@@ -1,0 +1,110 @@
+"""``rotor-gym train``: train an SB3 agent on a rotor env, crash-safe and resumable.
+
+Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (keyed by env id); ``-p``
+overrides single entries. Ctrl-C saves a checkpoint and exits with status 130; ``--resume``
+continues the run. The final agent (``<out>/final``) loads with ``rotor-gym evaluate
+--load <out>`` or ``agents.load_agent``. Needs the [agents] extra.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from agents.cli._common import CommandError, describe, positive_int
+
+#: agents.training.ALGOS, repeated so that --help works without torch (a test keeps them equal)
+ALGOS = ("ppo", "sac", "td3", "a2c")
+HELP = "train an SB3 agent (PPO, SAC, ...) from the shipped hyperparameter files"
+DESCRIPTION = describe(__doc__)
+EPILOG = """examples:
+  rotor-gym train --algo ppo --env RotorFrictionObservedTracking-v0 --out runs/ppo-obs
+  rotor-gym train --algo ppo --env RotorFrictionObservedTracking-v0 --out runs/ppo-obs --resume
+  rotor-gym train --algo sac --env RotorFrictionState-v0 -n 20000 --out runs/sac-state \\
+      -p learning_rate:0.0005 -p batch_size:128
+"""
+
+
+def _override(text: str) -> tuple[str, Any]:
+    """argparse type of ``-p KEY:VALUE`` (VALUE parsed as YAML)."""
+    if ":" not in text:
+        raise argparse.ArgumentTypeError(f"expected KEY:VALUE, got {text!r}")
+    from rotor_gym.extras import requires_extra
+
+    with requires_extra("rotor-gym train"):
+        import yaml
+
+    key, value = text.split(":", 1)
+    return key.strip(), yaml.safe_load(value)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``train``."""
+    from agents.envs import VARIANTS, env_key
+
+    p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
+    p.add_argument(
+        "--env",
+        default=env_key("observer"),
+        help=f"env key of the hyperparameter file, one of {[env_key(v) for v in VARIANTS]}",
+    )
+    p.add_argument("--out", type=Path, required=True, help="run folder")
+    p.add_argument(
+        "-n",
+        "--n-timesteps",
+        type=positive_int,
+        default=None,
+        help="total env steps (default: from the hyperparameter file)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument(
+        "--resume", action="store_true", help="continue from the last checkpoint in --out"
+    )
+    p.add_argument(
+        "-p",
+        "--param",
+        type=_override,
+        action="append",
+        default=[],
+        metavar="KEY:VALUE",
+        help="override a hyperparameter (VALUE is YAML); repeatable",
+    )
+    p.add_argument(
+        "--hyperparams", type=Path, default=None, help="another hyperparameter YAML file"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-eval", action="store_true", help="no periodic harness evaluation")
+    p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
+    p.add_argument("-v", "--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``train``; returns the exit status."""
+    if (args.out / "config.json").exists() and not args.resume:
+        raise CommandError(
+            f"{args.out} already holds a run (config.json): continue it with --resume, "
+            "or choose another --out"
+        )
+    from agents.training import train
+
+    try:
+        result = train(
+            args.algo, args.env, args.out, seed=args.seed, n_timesteps=args.n_timesteps,
+            overrides=dict(args.param), hyperparams_path=args.hyperparams,
+            resume=args.resume, progress_bar=not args.no_progress,
+            tensorboard=not args.no_tensorboard, evaluate_during_training=not args.no_eval,
+            verbose=args.verbose,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        print(
+            f"\ninterrupted: checkpoint saved in {args.out}/checkpoints; continue with --resume",
+            file=sys.stderr,
+        )
+        return 130
+    print(
+        f"trained {result.num_timesteps} steps in {result.wall_time:.1f} s "
+        f"(resumed from {result.resumed_from}); final agent: {result.final_model}"
+    )
+    return 0

@@ -1,0 +1,147 @@
+"""The ``rotor-gym`` command (agents.cli): help, bad input, a fast run, pipe output."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from agents.cli import COMMANDS, build_parser, main
+
+ROOT = Path(__file__).resolve().parents[1]
+SUBCOMMANDS = [name.split() for name in COMMANDS]
+
+
+def _help(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--help"])
+    assert exc.value.code == 0
+    return capsys.readouterr().out
+
+
+def test_top_level_help_lists_every_subcommand(capsys: pytest.CaptureFixture[str]) -> None:
+    out = _help(capsys)
+    for name in ("demo", "reproduce-paper", "train", "evaluate", "ablation", "bench"):
+        assert f"\n    {name}" in out
+    assert "examples:" in out
+
+
+@pytest.mark.parametrize("argv", SUBCOMMANDS, ids=[" ".join(a) for a in SUBCOMMANDS])
+def test_subcommand_help_shows_defaults_and_examples(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = _help(capsys, *argv)
+    assert out.startswith(f"usage: rotor-gym {' '.join(argv)}")
+    assert "(default: " in out
+    assert "examples:" in out
+    examples = out.split("examples:", 1)[1]
+    assert f"rotor-gym {' '.join(argv)}" in examples
+    # the description is whole sentences: its first paragraph ends with a full stop
+    description = out.split("\n\n", 2)[1]
+    assert description.rstrip().endswith("."), description
+
+
+def test_help_texts_name_the_current_options(capsys: pytest.CaptureFixture[str]) -> None:
+    """Every option in an example exists (examples do not rot when options change)."""
+    parser = build_parser()
+    for argv in SUBCOMMANDS:
+        out = _help(capsys, *argv)
+        examples = out.split("examples:", 1)[1].replace("\\\n", " ")
+        for line in examples.splitlines():
+            line = line.split("#", 1)[0].strip()
+            if not line.startswith("rotor-gym "):
+                continue
+            ns = parser.parse_args(line.split()[1:])  # SystemExit(2) on an unknown option
+            assert ns._run is not None
+
+
+def test_algorithms_match_the_trainer() -> None:
+    pytest.importorskip("torch")
+    from agents.cli.train import ALGOS
+    from agents.training import ALGOS as TRAINER_ALGOS
+
+    assert ALGOS == TRAINER_ALGOS
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["demo", "--jobs", "0"], "--jobs: expected an integer >= 1, got 0"),
+        (["bench", "env", "--steps", "ten"], "--steps: expected an integer >= 1, got 'ten'"),
+        (["bench", "vector", "--window", "-1"], "--window: expected a finite number > 0"),
+        (["reproduce-paper", "--dt", "nan"], "--dt: expected a finite number > 0, got nan"),
+        (["train", "--algo", "dqn", "--out", "x"], "argument --algo: invalid choice: 'dqn'"),
+        (["train", "--out", "x", "-p", "gamma"], "expected KEY:VALUE, got 'gamma'"),
+        (["evaluate", "--policy", "pid", "--out", "x"], "argument --policy: invalid choice"),
+        (["bench"], "the following arguments are required: BENCH"),
+        ([], "the following arguments are required: COMMAND"),
+    ],
+)
+def test_bad_arguments_exit_2_naming_the_argument(
+    argv: list[str], fragment: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert fragment in capsys.readouterr().err
+
+
+def test_evaluate_without_policy_is_an_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["evaluate", "--out", str(tmp_path / "e")]) == 2
+    assert "give at least one --policy or --load" in capsys.readouterr().err
+    assert not (tmp_path / "e").exists()
+
+
+def test_train_into_an_existing_run_says_resume(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text("{}")
+    assert main(["train", "--out", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert "--resume" in err and "resume=True" not in err
+    assert sorted(p.name for p in run.iterdir()) == ["config.json"]
+
+
+def test_bench_env_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "bench.json"
+    assert main(["bench", "env", "--quick", "--json", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "ratio RotorFriction-v0 / Pendulum-v1 = " in out
+    res = json.loads(path.read_text())
+    assert res["rounds"] == 2 and res["steps"] == 2000
+    assert res["ratio"] > 0
+    assert res["max_state_error_paper_run"] <= 1e-6  # README: 7.0e-8
+
+
+def test_evaluate_table_to_a_pipe_is_not_truncated(tmp_path: Path) -> None:
+    """Printed to a pipe (not a terminal), the table keeps whole scenario names."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "agents.cli", "evaluate", "--policy", "open-loop",
+         "--scenarios", "paper-w3.5", "noise-w3.5", "--no-plots", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+        env={**os.environ, "COLUMNS": "40"},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "| paper-w3.5 |" in proc.stdout
+    assert "| noise-w3.5 |" in proc.stdout
+    assert "…" not in proc.stdout
+    assert (tmp_path / "summary.md").is_file()
+
+
+def test_console_script_is_installed() -> None:
+    """``pip install`` puts ``rotor-gym`` beside the interpreter (pyproject [project.scripts])."""
+    exe = Path(sys.executable).parent / "rotor-gym"
+    if not exe.exists():
+        exe = Path(shutil.which("rotor-gym") or "rotor-gym")
+    proc = subprocess.run([str(exe), "--version"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("rotor-gym ")
