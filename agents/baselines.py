@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
+from scipy.signal import cont2discrete
 
 from agents.policies import ScenarioContext
 from rotor_gym import RotorParams, friction_slope, friction_torque, lure_matrices
@@ -108,15 +109,13 @@ def linearize_slip(
 def discretize_zoh(
     A: ArrayLike, B: ArrayLike, dt: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Exact zero-order-hold discretisation ``(Ad, Bd)`` via the block matrix exponential."""
+    """Exact zero-order-hold discretisation ``(Ad, Bd)`` (``scipy.signal.cont2discrete``)."""
     A = np.asarray(A, dtype=np.float64)
     B = np.asarray(B, dtype=np.float64)
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A
-    M[:n, n:] = B
-    E = sla.expm(M * real_number("dt", dt))
-    return E[:n, :n], E[:n, n:]
+    C = np.zeros((1, A.shape[0]))
+    D = np.zeros((1, B.shape[1]))
+    Ad, Bd, _, _, _ = cont2discrete((A, B, C, D), real_number("dt", dt, positive=True))
+    return np.asarray(Ad, dtype=np.float64), np.asarray(Bd, dtype=np.float64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,8 +184,10 @@ class LQIDesign:
     stable: bool
 
     def __iter__(self) -> Iterator[Any]:
-        """Unpack as ``K, Ki, x_eq, u_eq, certificate`` (``certificate`` is ``self``)."""
-        return iter((self.K, self.Ki, self.x_eq, self.u_eq, self))
+        """Unpack as ``(K, Ki), P, E`` like python-control's ``K, S, E = dlqr(...)``
+        (gains, Riccati solution, closed-loop eigenvalues), the convention of
+        :class:`observers.SPRDesign` too."""
+        return iter(((self.K, self.Ki), self.P, self.closed_loop_poles))
 
     def summary(self) -> dict[str, float | list[float]]:
         """JSON-friendly digest of the design."""
@@ -234,7 +235,7 @@ def design_lqi(
     Returns
     -------
     LQIDesign
-        Gains and certificate; unpacks as ``K, Ki, x_eq, u_eq, certificate``.
+        Gains and certificate; unpacks as ``(K, Ki), P, E`` (see :class:`LQIDesign`).
 
     Raises
     ------

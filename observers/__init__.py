@@ -30,6 +30,7 @@ from observers.lmi import (
     SolverAccuracyError,
     SPRDesign,
     certify_spr_gains,
+    default_rate_cap,
     design_spr_observer,
 )
 from observers.lure import LureSystem
@@ -115,6 +116,7 @@ __all__ = [
     "SolverAccuracyError",
     "certified_rates",
     "certify_spr_gains",
+    "default_rate_cap",
     "design_spr_observer",
     "error_bound",
     "lagrange_weights",

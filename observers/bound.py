@@ -103,7 +103,7 @@ def error_bound(
     P: ArrayLike,
     Q: ArrayLike,
     *,
-    rate: RateKind = "eigenvalue",
+    rate: RateKind = "generalized",
     squared: bool = False,
 ) -> NDArray[np.float64] | float:
     """Guaranteed bound on the observation error implied by Theorem III.4.
@@ -112,10 +112,15 @@ def error_bound(
 
         |e(t)|^2 \\le \\frac{e(0)^T P e(0)}{\\lambda_{min}(P)} \\exp(-\\sigma t),
 
-    with ``sigma = lambda_min(Q)/lambda_max(P)`` (``rate="eigenvalue"``) or the tighter
-    ``sigma = lambda_min(Q, P)`` (``rate="generalized"``); see the module docstring for
-    the derivation from ``V = e^T P e`` and ``V' <= -e^T Q e``. This is the corrected form
-    of the paper's (8).
+    with ``sigma = lambda_min(Q, P)`` (``rate="generalized"``, the default) or the more
+    conservative ``sigma = lambda_min(Q)/lambda_max(P)`` (``rate="eigenvalue"``); see the
+    module docstring for the derivation from ``V = e^T P e`` and ``V' <= -e^T Q e``. This
+    is the corrected form of the paper's (8).
+
+    ``|e(t)|`` decays at ``sigma/2``: with the default that is exactly the certified rate
+    ``SPRDesign.decay_rate`` of :func:`observers.design_spr_observer` (4.20 1/s for the
+    rotor); with ``rate="eigenvalue"`` it is ``SPRDesign.eigenvalue_rate/2``, which can be
+    far smaller when ``P`` is ill-conditioned (0.0996 1/s for the rotor, ``cond P = 99``).
 
     Parameters
     ----------
@@ -125,8 +130,9 @@ def error_bound(
         Initial error ``x(0) - x^(0)``.
     P, Q : array_like, shape (n, n)
         SPR certificate (3)/(6), symmetric positive definite.
-    rate : {"eigenvalue", "generalized"}
-        Which certified rate to use.
+    rate : {"generalized", "eigenvalue"}
+        Which certified rate to use (default ``"generalized"``, consistent with
+        ``SPRDesign.decay_rate``).
     squared : bool
         Return the bound on ``|e(t)|^2`` instead of on ``|e(t)|``.
 

@@ -12,16 +12,28 @@ With ``Lbar = P L`` the conditions (6) are linear in ``(P, Lbar, K)``::
 The largest such ``alpha`` is a generalized-eigenvalue problem: quasi-convex, solved by
 bisection over LMI feasibility problems.
 
-Design procedure of :func:`design_spr_observer`:
+Design procedure of :func:`design_spr_observer` (the *balanced* default):
 
 1. feasibility at ``alpha = 0`` (are there SPR gains at all?);
-2. unless a rate is given, bisection for the supremum ``alpha_max`` of certified rates;
-   at the supremum the feasible set degenerates (gains and the condition number of ``P``
-   blow up), so the design rate is ``alpha_d = (1 - backoff) alpha_max``;
+2. unless a rate is given, the design rate is
+   ``alpha_d = min((1 - backoff) alpha_max, rate_cap)``. ``alpha_max`` is the supremum of
+   certified rates (bisection); at the supremum the feasible set degenerates (gains and
+   the condition number of ``P`` blow up), hence the back-off. ``rate_cap`` defaults to
+   ``2 ||A||_2``: twice the fastest rate at which the free linear part moves
+   (``|x'| <= ||A|| |x|``). Without it, systems whose rate is unbounded (most 2-state
+   examples: any rate is certifiable with large enough ``L``) would get gains that grow
+   with the rate (``||L|| ~ alpha^2``, ``cond(P) ~ alpha^2``) up to where the solver
+   loses accuracy;
 3. at ``alpha_d``, bisection on the condition number ``kappa`` of ``P``
    (``t I <= P <= kappa t I``): the result is the best-conditioned certificate for that
-   rate, not an arbitrary feasible point. (The equality (6b) fixes the scale of ``P``:
-   for the rotor it forces ``P[2, 2] = Jl`` and ``P[2, 0] = -K Jl``, ``P[2, 1] = 0``.)
+   rate (the smallest transient peaking ``sqrt(cond P)`` of the bound
+   ``|e(t)| <= sqrt(cond P) |e(0)| exp(-alpha t)``), not an arbitrary feasible point.
+   (The equality (6b) fixes the scale of ``P``: for the rotor it forces
+   ``P[2, 2] = Jl`` and ``P[2, 0] = -K Jl``, ``P[2, 1] = 0``.)
+
+So the default optimises, in this order: the certified rate up to ``rate_cap`` (backed off
+from the supremum), then the conditioning of the certificate. For the rotor the supremum
+(4.67 1/s) is below the cap (9.56 1/s), so the cap does not act there.
 
 Exact feasibility. Solvers satisfy (6b) only to their tolerance. Every solver point is
 post-processed: ``L = P^-1 Lbar`` and ``K`` are kept as the gains, and ``P`` is replaced by
@@ -33,12 +45,15 @@ the solver status said: a point is accepted only if ``lambda_min(P) >= eps/2`` a
 ``lambda_min(Q - 2 alpha P) >= eps/2`` hold for the recomputed matrices (half the
 strictness margin it was asked for). A verified point is accepted even when the solver
 reported ``optimal_inaccurate`` (the certificate is what counts), and an unverifiable
-point is rejected even when it reported ``optimal``.
+point is rejected even when it reported ``optimal``. Solver warnings (cvxpy's "Solution
+may be inaccurate") never reach the user: they are recorded in the point's status, and a
+point that cannot be verified raises :class:`SolverAccuracyError`.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -51,12 +66,17 @@ from observers.spr import SPRReport, observer_matrices, verify_spr
 from observers.validation import real_number
 
 __all__ = [
+    "RATE_CAP_FACTOR",
     "InfeasibleDesignError",
     "SPRDesign",
     "SolverAccuracyError",
     "certify_spr_gains",
+    "default_rate_cap",
     "design_spr_observer",
 ]
+
+#: Default cap of the designed rate, in units of ``||A||_2`` (see :func:`default_rate_cap`).
+RATE_CAP_FACTOR = 2.0
 
 
 class InfeasibleDesignError(ValueError):
@@ -71,8 +91,13 @@ class SolverAccuracyError(RuntimeError):
 class SPRDesign:
     """Observer gains with their verified SPR certificate.
 
-    Iterating yields ``(L, K, P)``, so ``L, K, P = design_spr_observer(system)`` works
-    (in the style of ``python-control``'s ``lqe``).
+    Unpacks like python-control's ``L, P, E = lqe(...)`` (gain, certificate matrix,
+    eigenvalues); the observer (5) has two gains, so the first item is the pair::
+
+        (L, K), P, E = design_spr_observer(system)
+
+    with ``E = eig(A - L C)``, the poles of the linear part of the error dynamics (7).
+    :class:`agents.baselines.LQIDesign` unpacks the same way, ``(K, Ki), P, E``.
 
     Attributes
     ----------
@@ -87,14 +112,21 @@ class SPRDesign:
     decay_rate : float
         Certified exponential rate ``alpha = lambda_min(Q, P)/2`` of ``|e(t)|``:
         ``|e(t)| <= sqrt(e(0)^T P e(0)/lambda_min(P)) exp(-alpha t)``.
+        It is the rate of :func:`observers.bound.error_bound` (default
+        ``rate="generalized"``).
     eigenvalue_rate : float
-        ``lambda_min(Q)/lambda_max(P)``, the (more conservative) rate of ``|e|^2`` used by
-        :func:`observers.bound.error_bound` by default.
+        ``lambda_min(Q)/lambda_max(P)``, the (more conservative) rate of ``|e|^2``, used by
+        :func:`observers.bound.error_bound` with ``rate="eigenvalue"`` (``|e|`` then decays
+        at half of it).
     target_rate : float
         The ``alpha`` imposed in the LMI (6a) (``decay_rate >= target_rate``).
     max_rate : float or None
         Bisection estimate of the supremum of certified rates (``None`` when a rate was
-        requested).
+        requested); a lower bound of it when ``rate_capped``.
+    rate_capped : bool
+        ``True`` when the design rate is ``rate_cap`` rather than the backed-off supremum.
+    poles : ndarray of complex, shape (n,)
+        ``eig(A - L C)``.
     condition_number : float
         ``lambda_max(P)/lambda_min(P)``.
     solver : str
@@ -115,14 +147,17 @@ class SPRDesign:
     eigenvalue_rate: float
     target_rate: float
     max_rate: float | None
+    rate_capped: bool
+    poles: NDArray[np.complex128]
     condition_number: float
     solver: str
     status: str
     n_solves: int
     report: SPRReport
 
-    def __iter__(self) -> Iterator[NDArray[np.float64]]:
-        return iter((self.L, self.K, self.P))
+    def __iter__(self) -> Iterator[Any]:
+        """Unpack as ``(L, K), P, E`` (python-control style, see the class docstring)."""
+        return iter(((self.L, self.K), self.P, self.poles))
 
 
 @dataclass
@@ -206,13 +241,17 @@ class _Problem:
             objective = cp.Maximize(t)
         prob = cp.Problem(objective, cons)
         self.n_solves += 1
-        try:
-            prob.solve(solver=self.solver, **self.solver_options)
-        except cp.error.SolverError as exc:
-            return _Outcome("inaccurate", f"solver_error: {exc}")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")  # kept here, reported in the status
+            try:
+                prob.solve(solver=self.solver, **self.solver_options)
+            except cp.error.SolverError as exc:
+                return _Outcome("inaccurate", f"solver_error: {exc}")
         status = str(prob.status)
         if status == "infeasible":
             return _Outcome("infeasible", status)
+        if caught:
+            status += " (solver warning: " + "; ".join(str(w.message) for w in caught) + ")"
         if P.value is None:
             return _Outcome("inaccurate", status)
         if self.gains is None:
@@ -262,21 +301,32 @@ def _first_solve(prob: _Problem, alpha: float, what: str, meaning: str) -> _Outc
     return out
 
 
-def _max_rate(prob: _Problem, base: _Outcome, rate_tol: float, rate_cap: float) -> tuple:
-    """Bisection for the supremum of certified rates; returns (alpha_lo, alpha_hi, best)."""
-    lo, best = 0.0, base
+def _max_rate(
+    prob: _Problem, base: _Outcome, rate_tol: float, limit: float
+) -> tuple[float, float, _Outcome]:
+    """Bisection for the supremum of certified rates up to ``limit``.
+
+    Returns ``(alpha_lo, alpha_hi, best)``: ``alpha_lo`` certified (by ``best``),
+    ``alpha_hi`` not; ``alpha_hi = inf`` when a rate ``>= limit`` is certified.
+    """
     assert base.report is not None
-    lo = max(lo, base.report.decay_rate)
+    best = base
+    lo = max(0.0, base.report.decay_rate)
+    if lo >= limit:
+        return lo, math.inf, best
     hi = max(1.0, 2.0 * lo)
-    while hi <= rate_cap:
+    while True:  # doubling, the last try clamped to the limit
+        clamped = hi >= limit
+        if clamped:
+            hi = limit
         out = prob.solve(hi)
         if out.kind != "ok":
             break
         assert out.report is not None
         best, lo = out, max(hi, out.report.decay_rate)
+        if clamped or lo >= limit:
+            return lo, math.inf, best
         hi = 2.0 * lo
-    else:
-        return lo, math.inf, best
     for _ in range(200):
         if hi - lo <= rate_tol * hi:
             break
@@ -295,11 +345,14 @@ def _design(
     prob: _Problem,
     target: float,
     max_rate: float | None,
+    rate_capped: bool = False,
 ) -> SPRDesign:
     assert out.report is not None and out.L is not None and out.K is not None
     r = out.report
     arrays = [np.array(a, dtype=np.float64) for a in (out.L, out.K, r.P, r.Q)]
-    for a in arrays:
+    s = prob.sys
+    poles = np.linalg.eigvals(s.A - arrays[0] @ s.C).astype(np.complex128)
+    for a in (*arrays, poles):
         a.setflags(write=False)
     return SPRDesign(
         L=arrays[0],
@@ -310,6 +363,8 @@ def _design(
         eigenvalue_rate=r.eigenvalue_rate,
         target_rate=target,
         max_rate=max_rate,
+        rate_capped=rate_capped,
+        poles=poles,
         condition_number=float(r.eig_P[-1] / r.eig_P[0]),
         solver=prob.solver,
         status=out.status,
@@ -318,32 +373,62 @@ def _design(
     )
 
 
+def default_rate_cap(system: LureSystem) -> float:
+    """``RATE_CAP_FACTOR * ||A||_2`` [1/s] (``RATE_CAP_FACTOR`` 1/s if ``A = 0``).
+
+    The default cap of the rate that :func:`design_spr_observer` maximises: twice the
+    fastest rate at which the free linear part moves (``|x'| <= ||A||_2 |x|``).
+
+    Parameters
+    ----------
+    system : LureSystem
+        The (loop-transformed) system.
+
+    Returns
+    -------
+    float
+        The cap [1/s], ``> 0``.
+    """
+    if not isinstance(system, LureSystem):
+        raise ValueError(f"system must be a LureSystem, got {type(system).__name__}")
+    scale = float(np.linalg.norm(system.A, 2))
+    return RATE_CAP_FACTOR * (scale if scale > 0.0 else 1.0)
+
+
 def design_spr_observer(
     system: LureSystem,
     *,
     decay_rate: float | None = None,
     backoff: float = 0.1,
+    rate_cap: float | None = None,
     minimize_condition: bool = True,
     eps: float = 1e-7,
     rate_tol: float = 1e-3,
     kappa_tol: float = 0.02,
-    rate_cap: float = 1e6,
     solver: str = "CLARABEL",
     solver_options: Mapping[str, Any] | None = None,
     verify_tol: float = 1e-8,
 ) -> SPRDesign:
     """Design SPR observer gains ``L, K`` for the Lur'e system (4) by the LMI (6).
 
+    The default is a balanced design (module docstring): the certified rate
+    ``alpha = min((1 - backoff) alpha_max, rate_cap)``, then at that rate the certificate
+    ``P`` of smallest condition number.
+
     Parameters
     ----------
     system : LureSystem
         The (loop-transformed) system; ``system.A`` plays the role of ``A~`` of (14).
     decay_rate : float, optional
-        Certified rate ``alpha >= 0`` of ``|e(t)|`` to impose. ``None`` (default)
-        maximises it: bisection for the supremum ``alpha_max``, then
-        ``alpha = (1 - backoff) alpha_max``.
+        Certified rate ``alpha >= 0`` of ``|e(t)|`` to impose. ``None`` (default): the
+        balanced rate ``min((1 - backoff) alpha_max, rate_cap)``, ``alpha_max`` the
+        supremum of certified rates found by bisection.
     backoff : float
         Relative back-off from the supremum, in ``[0, 1)`` (only with ``decay_rate=None``).
+    rate_cap : float, optional
+        Largest rate the default design aims for [1/s] (only with ``decay_rate=None``);
+        ``None``: :func:`default_rate_cap`, ``2 ||A||_2``. Pass a larger value for a
+        faster observer with larger gains.
     minimize_condition : bool
         Minimise the condition number of ``P`` at the design rate (bisection); otherwise
         return the first feasible point.
@@ -353,8 +438,6 @@ def design_spr_observer(
         Relative tolerance of the rate bisection.
     kappa_tol : float
         Relative tolerance of the condition-number bisection.
-    rate_cap : float
-        Largest rate tried; if still feasible the design uses it (rate unbounded).
     solver : str
         A cvxpy SDP solver (``"CLARABEL"``, ``"SCS"``, ...).
     solver_options : mapping, optional
@@ -365,7 +448,7 @@ def design_spr_observer(
     Returns
     -------
     SPRDesign
-        Gains, certificate and certified rates; iterating yields ``(L, K, P)``.
+        Gains, certificate and certified rates; unpacks as ``(L, K), P, E``.
 
     Raises
     ------
@@ -382,16 +465,16 @@ def design_spr_observer(
         raise ValueError(f"system must be a LureSystem, got {type(system).__name__}")
     if decay_rate is not None:
         decay_rate = real_number("decay_rate", decay_rate, nonneg=True)
-    backoff = float(backoff)
+    backoff = real_number("backoff", backoff)
     if not (0.0 <= backoff < 1.0):
         raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")
-    for name, value in (
-        ("eps", eps),
-        ("rate_tol", rate_tol),
-        ("kappa_tol", kappa_tol),
-        ("rate_cap", rate_cap),
-    ):
+    for name, value in (("eps", eps), ("rate_tol", rate_tol), ("kappa_tol", kappa_tol)):
         real_number(name, value, positive=True)
+    cap = (
+        default_rate_cap(system)
+        if rate_cap is None
+        else real_number("rate_cap", rate_cap, positive=True)
+    )
     real_number("verify_tol", verify_tol, nonneg=True)
     prob = _Problem(
         system,
@@ -403,10 +486,13 @@ def design_spr_observer(
     )
     base = _first_solve(prob, 0.0, "at decay rate 0", "no SPR observer gains exist")
     alpha_max: float | None = None
+    capped = False
     if decay_rate is None:
-        lo, hi, _ = _max_rate(prob, base, rate_tol, rate_cap)
+        # the supremum is needed only up to where the back-off reaches the cap
+        lo, hi, _ = _max_rate(prob, base, rate_tol, cap / (1.0 - backoff))
         alpha_max = lo if math.isinf(hi) else 0.5 * (lo + hi)
-        target = (1.0 - backoff) * lo
+        capped = (1.0 - backoff) * lo >= cap
+        target = cap if capped else (1.0 - backoff) * lo
     else:
         target = decay_rate
     out = (
@@ -418,7 +504,7 @@ def design_spr_observer(
     )
     if minimize_condition:
         out = _min_condition(prob, out, target, kappa_tol)
-    return _design(out, prob, target, alpha_max)
+    return _design(out, prob, target, alpha_max, capped)
 
 
 def _min_condition(prob: _Problem, out: _Outcome, alpha: float, kappa_tol: float) -> _Outcome:
@@ -471,7 +557,9 @@ def certify_spr_gains(
         Output-injection gain.
     K : array_like, shape (l, p)
         Gain inside the nonlinearity.
-    eps, rate_tol, rate_cap, solver, solver_options, verify_tol
+    rate_cap : float
+        Largest rate tried; if it is certified the search stops there.
+    eps, rate_tol, solver, solver_options, verify_tol
         As in :func:`design_spr_observer`.
 
     Returns
@@ -507,4 +595,6 @@ def certify_spr_gains(
     )
     lo, hi, best = _max_rate(prob, base, rate_tol, rate_cap)
     assert best.report is not None
-    return _design(best, prob, lo, lo if math.isinf(hi) else 0.5 * (lo + hi))
+    return _design(
+        best, prob, lo, lo if math.isinf(hi) else 0.5 * (lo + hi), rate_capped=math.isinf(hi)
+    )

@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     err = np.linalg.norm(X - Xh, axis=1)
     e0 = X[0] - Xh[0]
     bounds = {
-        "eigenvalue": np.asarray(error_bound(t, e0, d.P, d.Q)),
+        "eigenvalue": np.asarray(error_bound(t, e0, d.P, d.Q, rate="eigenvalue")),
         "generalized": np.asarray(error_bound(t, e0, d.P, d.Q, rate="generalized")),
         "printed (8)": np.asarray(printed_bound_8(t, e0, d.P, d.Q)),
     }

@@ -57,7 +57,10 @@ def test_zoh_of_a_scalar_integrator() -> None:
 
 
 def test_lqi_design_certificate() -> None:
-    K, Ki, x_eq, u_eq, cert = design_lqi(P, 3.5, 0.01)
+    cert = design_lqi(P, 3.5, 0.01)
+    (K, Ki), S, E = cert  # python-control style: gains, Riccati solution, eigenvalues
+    x_eq, u_eq = cert.x_eq, cert.u_eq
+    assert S is cert.P and E is cert.closed_loop_poles
     assert K.shape == (3,) and cert.stable and cert.spectral_radius < 1.0
     assert cert.riccati_residual < 1e-9 and np.all(np.linalg.eigvalsh(cert.P) > 0)
     assert np.max(cert.open_loop_poles.real) > 0.0  # what the feedback has to fix

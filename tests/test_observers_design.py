@@ -23,6 +23,7 @@ from observers import (
     RotorFriction,
     SolverAccuracyError,
     certify_spr_gains,
+    default_rate_cap,
     design_spr_observer,
     error_bound,
     paper_consistency,
@@ -184,9 +185,13 @@ def test_design_is_verified_spr(design):
     assert design.P[2, 2] == pytest.approx(JL, rel=1e-14)
     assert abs(design.P[2, 1]) < 1e-15
     assert design.P[2, 0] == pytest.approx(-design.K[0, 0] * JL, rel=1e-13)
-    L, K, P = design
+    (L, K), P, E = design  # python-control style: gains, certificate, eigenvalues
+    assert L is design.L and K is design.K and P is design.P
     assert L.shape == (3, 1) and K.shape == (1, 1) and P.shape == (3, 3)
-    assert not L.flags.writeable
+    assert not L.flags.writeable and not E.flags.writeable
+    np.testing.assert_allclose(
+        np.sort_complex(E), np.sort_complex(np.linalg.eigvals(s.A - L @ s.C))
+    )
 
 
 def test_design_rate_beats_paper(design, paper):
@@ -301,10 +306,15 @@ def test_error_bound_formula():
     V0 = 5.0  # e0^T P e0; lambda_min(P) = 1
     t = np.array([0.0, 2.0])
     # eigenvalue rate lambda_min(Q)/lambda_max(P) = 1/4
-    np.testing.assert_allclose(error_bound(t, e0, P, Q, squared=True), V0 * np.exp(-t / 4))
-    # generalized rate lambda_min(Q, P) = min(1/1, 8/4) = 1
+    np.testing.assert_allclose(
+        error_bound(t, e0, P, Q, rate="eigenvalue", squared=True), V0 * np.exp(-t / 4)
+    )
+    # generalized rate lambda_min(Q, P) = min(1/1, 8/4) = 1 (the default)
     np.testing.assert_allclose(
         error_bound(t, e0, P, Q, rate="generalized"), np.sqrt(V0 * np.exp(-t))
+    )
+    np.testing.assert_array_equal(
+        error_bound(t, e0, P, Q), error_bound(t, e0, P, Q, rate="generalized")
     )
     with pytest.raises(ValueError, match="t must"):
         error_bound(-1.0, e0, P, Q)
@@ -378,3 +388,71 @@ def test_rotor_names_are_reexported_lazily_and_ids_come_from_rotor_gym():
         "print(type(env.unwrapped).__module__)\n"
     )
     assert _run_python(code).strip() == "observers.rotor.wrapper"
+
+
+# ---------------------------------------------------- balanced default design
+def _two_state(A: list[list[float]]) -> LureSystem:
+    """A benign 2-state Lur'e system: y = x1, Coulomb friction on x2."""
+    return LureSystem(
+        np.array(A), np.zeros((2, 1)), [[1.0, 0.0]], [[0.0], [1.0]], [[0.0, 1.0]], DryFriction()
+    )
+
+
+def test_error_bound_default_decays_at_the_design_rate(design):
+    # |e(t)| bound / |e(0)| bound = exp(-decay_rate t) exactly, with the default rate
+    e0 = np.array([3.0, 3.0, 3.0])
+    t = np.array([0.0, 0.5, 2.0])
+    b = np.asarray(error_bound(t, e0, design.P, design.Q))
+    np.testing.assert_allclose(b / b[0], np.exp(-design.decay_rate * t), rtol=1e-12)
+    b_e = np.asarray(error_bound(t, e0, design.P, design.Q, rate="eigenvalue"))
+    np.testing.assert_allclose(b_e / b_e[0], np.exp(-0.5 * design.eigenvalue_rate * t))
+
+
+def test_rotor_default_design_is_not_capped(design):
+    # the rotor's supremum (4.67 1/s) is below the cap 2 ||A~|| (9.56 1/s): the paper
+    # figures (rate 4.20, L = (10.83, 0.590, -58.56), K = -4.848) are unchanged
+    s = rotor_lure_system(TABLE_I)
+    assert default_rate_cap(s) == pytest.approx(2.0 * np.linalg.norm(s.A, 2), rel=1e-15)
+    assert not design.rate_capped and design.max_rate < default_rate_cap(s)
+    assert design.decay_rate == pytest.approx(4.199, abs=1e-3)
+    np.testing.assert_allclose(design.L.ravel(), [10.834, 0.590, -58.559], atol=1e-3)
+    assert design.K[0, 0] == pytest.approx(-4.848, abs=1e-3)
+
+
+def test_balanced_default_gives_sane_gains_on_a_benign_system():
+    # x'' = -x - x' - Sign(x'): any rate is certifiable, with ||L|| ~ alpha^2; the
+    # default caps the rate at 2 ||A||_2 = 1 + sqrt(5) (||A||_2 = golden ratio here)
+    s = _two_state([[0.0, 1.0], [-1.0, -1.0]])
+    assert default_rate_cap(s) == pytest.approx(1.0 + np.sqrt(5.0), rel=1e-14)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not one solver warning reaches the user
+        d = design_spr_observer(s)
+    assert d.rate_capped and d.target_rate == pytest.approx(1.0 + np.sqrt(5.0), rel=1e-14)
+    assert d.decay_rate >= d.target_rate and d.report.is_spr
+    assert np.linalg.norm(d.L) < 50.0 and d.condition_number < 100.0  # measured 16.0, 22
+    assert np.all(d.poles.real < -d.decay_rate)  # linear part at least as fast
+    # the fast design the cap guards against: gains grow with the rate
+    fast = design_spr_observer(s, decay_rate=20.0)
+    assert np.linalg.norm(fast.L) > 20 * np.linalg.norm(d.L)
+    assert fast.condition_number > 20 * d.condition_number
+
+
+def test_rate_cap_option_and_no_solver_warning_at_the_numerical_limit():
+    s = _two_state([[0.0, 1.0], [-2.0, -3.0]])
+    d = design_spr_observer(s, rate_cap=4.0)
+    assert d.rate_capped and d.target_rate == 4.0
+    # a cap far beyond what the solver resolves (accuracy is lost near 2.6e4 1/s):
+    # the design either verifies or raises SolverAccuracyError, and never warns
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            fast = design_spr_observer(s, rate_cap=1e6, minimize_condition=False)
+        except SolverAccuracyError:
+            pass
+        else:
+            assert fast.report.is_spr and fast.decay_rate > 1e3
+    for bad in (0.0, -1.0, np.inf, "fast"):
+        with pytest.raises(ValueError, match="rate_cap"):
+            design_spr_observer(s, rate_cap=bad)
+    with pytest.raises(ValueError, match="backoff"):
+        design_spr_observer(s, backoff="some")

@@ -240,7 +240,7 @@ def test_paper_run_accuracy(paper_run):
 def test_paper_run_bound_holds(paper_run, design):
     t, X, Xh = paper_run
     err = np.linalg.norm(X - Xh, axis=1)
-    bound = error_bound(t, X[0] - Xh[0], design.P, design.Q)
+    bound = error_bound(t, X[0] - Xh[0], design.P, design.Q, rate="eigenvalue")
     assert np.all(err <= bound)
     # the tighter generalized-rate bound holds until the error reaches the numerical floor
     tight = error_bound(t, X[0] - Xh[0], design.P, design.Q, rate="generalized")

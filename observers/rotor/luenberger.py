@@ -31,7 +31,7 @@ from typing import Any, Literal
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import place_poles
+from scipy.signal import cont2discrete, place_poles
 
 from observers.rotor.estimator import (
     check_batch_signal,
@@ -75,7 +75,7 @@ def frictionless_model(
 
 
 def zoh(A: ArrayLike, B: ArrayLike, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Exact zero-order-hold discretisation ``(Ad, Bd)`` by the block matrix exponential.
+    """Exact zero-order-hold discretisation ``(Ad, Bd)`` (``scipy.signal.cont2discrete``).
 
     Parameters
     ----------
@@ -93,12 +93,10 @@ def zoh(A: ArrayLike, B: ArrayLike, dt: float) -> tuple[NDArray[np.float64], NDA
     """
     A_ = np.asarray(A, dtype=np.float64)
     B_ = np.asarray(B, dtype=np.float64)
-    n, m = B_.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A_
-    M[:n, n:] = B_
-    E = sla.expm(M * check_dt(dt))
-    return E[:n, :n], E[:n, n:]
+    C0 = np.zeros((1, A_.shape[0]))
+    D0 = np.zeros((1, B_.shape[1]))
+    Ad, Bd, _, _, _ = cont2discrete((A_, B_, C0, D0), check_dt(dt), method="zoh")
+    return np.asarray(Ad, dtype=np.float64), np.asarray(Bd, dtype=np.float64)
 
 
 def _van_loan(A: NDArray[np.float64], Qc: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
