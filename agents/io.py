@@ -12,7 +12,7 @@ import json
 import os
 import tempfile
 import zipfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
@@ -24,6 +24,7 @@ __all__ = [
     "atomic_write_text",
     "check_zip",
     "read_json",
+    "remove_stale_temporaries",
 ]
 
 
@@ -148,15 +149,24 @@ def read_json(path: str | os.PathLike[str]) -> Any:
         ) from None
 
 
-def check_zip(path: str | os.PathLike[str]) -> Path:
+def check_zip(path: str | os.PathLike[str], members: Iterable[str] = ()) -> Path:
     """Check that ``path`` is an intact zip archive (SB3 models are zips).
+
+    Parameters
+    ----------
+    path : path-like
+        The archive.
+    members : iterable of str, optional
+        Names the archive must hold. A truncated SB3 model can still look like a valid
+        zip: its ``.pth`` members are zips themselves, and the reader finds the end
+        record of the last intact one; checking for ``data`` catches that.
 
     Raises
     ------
     FileNotFoundError
         If it does not exist.
     CorruptFileError
-        If it is not a zip or a member fails its CRC check.
+        If it is not a zip, a member fails its CRC check or a required member is missing.
     """
     p = Path(path)
     if not p.is_file():
@@ -164,8 +174,37 @@ def check_zip(path: str | os.PathLike[str]) -> Path:
     try:
         with zipfile.ZipFile(p) as zf:
             bad = zf.testzip()
-    except zipfile.BadZipFile as exc:
+            names = set(zf.namelist())
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
         raise CorruptFileError(f"{p} is not a valid zip archive (corrupt?): {exc}") from None
     if bad is not None:
         raise CorruptFileError(f"{p} is corrupt: member {bad!r} fails its CRC check")
+    missing = sorted(set(members) - names)
+    if missing:
+        raise CorruptFileError(
+            f"{p} is corrupt or truncated: it lacks the member(s) {missing} "
+            f"(holds {sorted(names)})"
+        )
     return p
+
+
+def remove_stale_temporaries(folder: str | os.PathLike[str]) -> list[Path]:
+    """Delete the temporary files that :func:`atomic_path` leaves when a process is killed
+    while writing (``.<name>.<random>[suffix].tmp`` in ``folder``, not recursive).
+
+    Call it only while no other process writes into ``folder``.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files removed.
+    """
+    d = Path(folder)
+    if not d.is_dir():
+        return []
+    removed = []
+    for tmp in sorted(d.glob(".*.tmp")):
+        if tmp.is_file() and not tmp.is_symlink():
+            tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+    return removed

@@ -95,7 +95,14 @@ def test_periodic_eval_best_model_and_corrupt_checkpoint(tmp_path: Path) -> None
     latest = json.loads((out / "checkpoints" / "latest.json").read_text())
     ckpt = out / "checkpoints" / latest["model"]
     ckpt.write_bytes(ckpt.read_bytes()[:100])  # a crash cannot do this, a disk fault can
-    with pytest.raises(CorruptFileError, match=latest["model"]):
+    # the newest checkpoint is damaged: resume falls back to the one before, with a warning
+    with pytest.warns(UserWarning, match=latest["model"]):
+        res = train("ppo", "state", out, n_timesteps=384, overrides=over, resume=True)
+    assert res.resumed_from == 128 and res.num_timesteps >= 384
+    # every checkpoint damaged: a clear error naming the files, nothing trained
+    for zf in (out / "checkpoints").glob("model_*.zip"):
+        zf.write_bytes(zf.read_bytes()[:100])
+    with pytest.warns(UserWarning), pytest.raises(CorruptFileError, match=r"model_\d+\.zip"):
         train("ppo", "state", out, n_timesteps=512, overrides=over, resume=True)
 
 

@@ -1,0 +1,167 @@
+"""Trained agents as folders: ``model.zip`` (SB3) plus ``agent.json`` (what it observes).
+
+:func:`load_agent` accepts a run folder, an agent folder, a ``model.zip`` or the name of
+a shipped agent (:func:`list_pretrained`). Loading runs no code from the files: the
+model goes through :func:`agents.safe_load.load_sb3_model` (no unpickling; weights with
+``torch.load(weights_only=True)``) and ``agent.json`` is validated JSON.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.envs import VARIANTS, split_env_key
+from agents.io import CorruptFileError, atomic_path, atomic_write_json, read_json
+from agents.safe_load import ALGOS, load_sb3_model
+
+__all__ = ["Agent", "list_pretrained", "load_agent", "pretrained_path"]
+
+#: Folder of the shipped agents inside the ``agents`` package.
+PRETRAINED_DIR = "pretrained"
+
+
+@dataclass
+class Agent:
+    """A trained SB3 model with what the harness needs to run it.
+
+    Callable ``obs -> action`` (deterministic), with ``variant`` and ``n_frames`` telling
+    :func:`agents.evaluate` which observation to build.
+    """
+
+    model: Any
+    variant: str
+    n_frames: int = 8
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        """Display name, e.g. ``PPO (observer)``."""
+        return f"{type(self.model).__name__} ({self.variant})"
+
+    @property
+    def __name__(self) -> str:  # used by agents.policies.as_policy for labels
+        return self.name
+
+    def __call__(self, obs: NDArray[Any]) -> NDArray[np.float32]:
+        """Deterministic action of the model."""
+        action, _ = self.model.predict(obs, deterministic=True)
+        return np.asarray(action, dtype=np.float32)
+
+    def save(self, path: str | Path) -> Path:
+        """Save ``model.zip`` and ``agent.json`` to the folder ``path`` (atomically)."""
+        folder = Path(path)
+        folder.mkdir(parents=True, exist_ok=True)
+        with atomic_path(folder / "model.zip") as tmp:
+            self.model.save(tmp)
+        atomic_write_json(
+            folder / "agent.json",
+            {**self.meta, "variant": self.variant, "n_frames": self.n_frames},
+        )
+        return folder / "model.zip"
+
+
+def _pretrained_root() -> Path:
+    return Path(str(resources.files("agents") / PRETRAINED_DIR))
+
+
+def list_pretrained() -> list[str]:
+    """Names of the shipped agents, for :func:`load_agent` (e.g. ``"ppo-observer-integral"``)."""
+    root = _pretrained_root()
+    if not root.is_dir():
+        return []
+    return sorted(
+        p.name
+        for p in root.iterdir()
+        if (p / "model.zip").is_file() and (p / "agent.json").is_file()
+    )
+
+
+def pretrained_path(name: str) -> Path:
+    """Folder of the shipped agent ``name``.
+
+    Raises
+    ------
+    ValueError
+        If no shipped agent has that name (the message lists them).
+    """
+    names = list_pretrained()
+    if name not in names:
+        raise ValueError(f"no shipped agent {name!r}; shipped: {names}")
+    return _pretrained_root() / name
+
+
+def _validated_meta(meta_path: Path) -> tuple[dict[str, Any], str, str, int, dict[str, Any]]:
+    """``agent.json`` as (meta, algo, variant, n_frames, algo kwargs); errors name the file."""
+    meta = read_json(meta_path)
+    if not isinstance(meta, dict):
+        raise CorruptFileError(f"{meta_path} holds a JSON {type(meta).__name__}, not an object")
+    algo = meta.get("algo")
+    if not isinstance(algo, str) or algo.lower() not in ALGOS:
+        raise ValueError(f"{meta_path}: algo {algo!r} is not one of {ALGOS}")
+    variant = meta.get("variant")
+    try:
+        variant = split_env_key(variant) if isinstance(variant, str) else None
+    except ValueError:
+        variant = None
+    if variant is None:
+        raise ValueError(f"{meta_path}: variant {meta.get('variant')!r} is not one of {VARIANTS}")
+    n_frames = meta.get("n_frames", 8)
+    if type(n_frames) is not int or n_frames < 1:
+        raise ValueError(f"{meta_path}: n_frames {n_frames!r} is not a positive integer")
+    config = meta.get("config", {})
+    if not isinstance(config, dict):
+        raise ValueError(f"{meta_path}: config is a {type(config).__name__}, not an object")
+    kwargs = config.get("algo_kwargs", {})
+    if not isinstance(kwargs, dict):
+        raise ValueError(f"{meta_path}: config.algo_kwargs is not an object")
+    if "policy" in config:
+        kwargs = {**kwargs, "policy": config["policy"]}
+    return meta, algo.lower(), variant, n_frames, kwargs
+
+
+def load_agent(path: str | Path, device: str = "cpu") -> Agent:
+    """Load an agent saved by :func:`agents.train` / :meth:`Agent.save`, or a shipped one.
+
+    Loading executes no code from the files (see :mod:`agents.safe_load`).
+
+    Parameters
+    ----------
+    path : path or str
+        A run folder (loads ``final/``), an agent folder (with ``model.zip`` and
+        ``agent.json``), the ``model.zip`` itself (``agent.json`` beside it), or the name
+        of a shipped agent (:func:`list_pretrained`) where no such path exists.
+    device : str
+        Torch device.
+
+    Raises
+    ------
+    FileNotFoundError
+        If nothing loadable is there (the message lists the shipped names).
+    CorruptFileError
+        If the zip or the JSON is damaged, the zip holds another algorithm than
+        ``agent.json`` says, or it could only be loaded by running code.
+    ValueError
+        If ``agent.json`` names an unknown algorithm or variant, or a bad ``n_frames``.
+    """
+    p = Path(path)
+    if not p.exists() and isinstance(path, str) and path in list_pretrained():
+        p = pretrained_path(path)
+    if p.is_dir() and (p / "final").is_dir() and not (p / "model.zip").exists():
+        p = p / "final"
+    model_path = p if p.suffix == ".zip" else p / "model.zip"
+    meta_path = model_path.parent / "agent.json"
+    if not model_path.is_file():
+        raise FileNotFoundError(
+            f"no agent at {path!s} (no {model_path}); shipped agents: {list_pretrained()}"
+        )
+    if not meta_path.is_file():
+        raise FileNotFoundError(f"no agent.json beside {model_path}")
+    meta, algo, variant, n_frames, kwargs = _validated_meta(meta_path)
+    model = load_sb3_model(model_path, algo, algo_kwargs=kwargs, device=device)
+    return Agent(model, variant, n_frames, dict(meta))

@@ -1,0 +1,154 @@
+"""SB3 callbacks of :func:`agents.train`, in the style of SB3's ``CheckpointCallback`` and
+``EvalCallback``, with what those lack: RNG state and kill-safe files in the checkpoints,
+and the project's harness (:func:`agents.evaluate`) as the evaluation.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from agents.artifacts import Agent
+from agents.checkpoints import Checkpointer
+from agents.io import atomic_write_json
+from rotor_gym.extras import requires_extra
+
+with requires_extra("agents.callbacks (training SB3 agents)"):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+__all__ = ["CheckpointCallback", "EvalCallback", "RunClock", "score"]
+
+#: Aggregates of the periodic evaluation that go to TensorBoard as ``eval/<name>``.
+_LOGGED = (
+    "stuck_fraction", "tracking_rms", "peak_to_peak", "effort_rms", "episode_return", "n_settled",
+)  # fmt: skip
+
+
+class RunClock:
+    """Training wall time, carried over a resume (``offset`` = time before it)."""
+
+    def __init__(self, offset: float = 0.0) -> None:
+        self.offset = float(offset)
+        self._start = time.perf_counter()
+
+    def elapsed(self) -> float:
+        """Seconds of training so far, resumed parts included."""
+        return self.offset + time.perf_counter() - self._start
+
+
+def score(aggregate: Mapping[str, float]) -> tuple[float, float, float]:
+    """Ranking of periodic evaluations: settled count, then low stuck time, then return."""
+    return (aggregate["n_settled"], -aggregate["stuck_fraction"], aggregate["episode_return"])
+
+
+class CheckpointCallback(BaseCallback):
+    """Every ``save_freq`` env steps, write a checkpoint with :class:`Checkpointer`
+    (model, replay buffer, RNG states; atomic, so a kill leaves the previous one).
+
+    Parameters
+    ----------
+    checkpointer : Checkpointer
+        Where and how to write.
+    save_freq : int
+        Interval in env steps (all envs together, like ``num_timesteps``).
+    clock : RunClock
+        Elapsed time recorded with each checkpoint.
+    """
+
+    def __init__(self, checkpointer: Checkpointer, save_freq: int, clock: RunClock) -> None:
+        super().__init__(verbose=0)
+        self.checkpointer = checkpointer
+        self.save_freq = int(save_freq)
+        self.clock = clock
+        self.last = 0
+
+    def _init_callback(self) -> None:
+        self.last = int(self.model.num_timesteps)
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last >= self.save_freq:
+            self.checkpointer.save(self.model, self.clock.elapsed())
+            self.last = self.num_timesteps
+        return True
+
+
+class EvalCallback(BaseCallback):
+    """Every ``eval_freq`` env steps, run the harness on ``suite`` and keep the best model.
+
+    Writes ``<out>/evals/step_<n>.json`` and ``<out>/evals/history.json``, logs
+    ``eval/*`` to TensorBoard, and saves the best model so far (by :func:`score`) to
+    ``<out>/best`` as an agent folder.
+
+    Parameters
+    ----------
+    out_dir : path
+        The run folder.
+    eval_freq : int
+        Interval in env steps.
+    suite : str
+        Scenario suite of the evaluation.
+    variant, n_frames : str, int
+        What the policy observes (for :class:`Agent`).
+    history : list of dict
+        Earlier evaluations of the run (appended to; the best of them is the bar).
+    meta : callable
+        ``meta(steps, elapsed)`` -> the ``agent.json`` record of the best model.
+    clock : RunClock
+        Elapsed time recorded with each evaluation.
+    agent_meta : mapping
+        ``meta`` of the evaluated :class:`Agent` (algorithm and env key).
+    """
+
+    def __init__(
+        self,
+        out_dir: str | Path,
+        eval_freq: int,
+        suite: str,
+        variant: str,
+        n_frames: int,
+        history: list[dict[str, Any]],
+        meta: Callable[[int, float], dict[str, Any]],
+        clock: RunClock,
+        agent_meta: Mapping[str, Any],
+    ) -> None:
+        super().__init__(verbose=0)
+        self.out = Path(out_dir)
+        self.eval_freq = int(eval_freq)
+        self.suite = suite
+        self.variant = variant
+        self.n_frames = int(n_frames)
+        self.history = history
+        self.meta = meta
+        self.clock = clock
+        self.agent_meta = dict(agent_meta)
+        self.best = max((score(h["aggregate"]) for h in history), default=None)
+        self.last = 0
+
+    def _init_callback(self) -> None:
+        self.last = int(self.model.num_timesteps)
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last >= self.eval_freq:
+            self.evaluate()
+            self.last = self.num_timesteps
+        return True
+
+    def evaluate(self) -> None:
+        """One evaluation of the current model (see the class docstring)."""
+        from agents.evaluation import evaluate
+
+        agent = Agent(self.model, self.variant, self.n_frames, dict(self.agent_meta))
+        res = evaluate(agent, self.suite, record=False)
+        agg = res.aggregate
+        for k in _LOGGED:
+            self.logger.record(f"eval/{k}", agg[k])
+        n = int(self.num_timesteps)
+        self.history.append({"step": n, "elapsed": self.clock.elapsed(), "aggregate": agg})
+        atomic_write_json(self.out / "evals" / f"step_{n}.json", res.to_dict())
+        atomic_write_json(self.out / "evals" / "history.json", self.history)
+        if self.best is None or score(agg) > self.best:
+            self.best = score(agg)
+            agent.meta.update(self.meta(n, self.clock.elapsed()))
+            agent.save(self.out / "best")
