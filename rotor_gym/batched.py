@@ -34,14 +34,15 @@ different parameters per rotor.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.roots import hermite_root_batched, newton_time_batched
 from rotor_gym.simulation import DEFAULT_MAX_STEP, RotorStepper
+from rotor_gym.validation import check_params, real_number
 
 __all__ = ["BatchedRotorStepper", "batched_transition"]
 
@@ -58,62 +59,6 @@ _ERR = 8.0 * float(np.finfo(np.float64).eps)  # relative rounding-error bound of
 _NO_IDX: I64 = np.empty(0, dtype=np.intp)
 _NO_REM: F64 = np.empty(0)
 _Coef = NDArray[Any]  # modal coefficients: float64 (real eigenvalues) or complex128
-
-
-def _newton_time(fun: Callable[[F64], tuple[F64, F64, F64]], lo: F64, hi: F64, t0: F64) -> F64:
-    """Vectorised safeguarded Newton: roots of ``fun`` in ``[lo, hi]``.
-
-    ``fun(t)`` returns the value, its derivative and a bound on the rounding error of the
-    value. Element-wise the iteration of ``RotorStepper._newton_time``: ``fun`` changes sign
-    from ``<= 0`` at ``lo`` to ``> 0`` at ``hi``; a Newton step leaving the bracket is
-    replaced by bisection; an element stops at an exact zero, or with the Newton iterate
-    once the update or the bracket is at round-off, or once the value is within its own
-    rounding error (then no iteration can improve the root, which is determined to
-    ``error / |derivative|``; the scalar version keeps bisecting inside that band).
-    ``fun`` is evaluated on the whole set (it is small: the rotors with an event);
-    finished elements are frozen.
-    """
-    lo = lo.copy()
-    hi = hi.copy()
-    t = np.minimum(np.maximum(t0, lo), hi)
-    active = np.ones(t.shape, dtype=np.bool_)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for _ in range(60):
-            g, dg, gerr = fun(t)
-            pos = g > 0.0
-            neg = g < 0.0
-            hi = np.where(active & pos, t, hi)
-            lo = np.where(active & neg, t, lo)
-            moving = active & (pos | neg)  # g == 0: the root itself
-            mid = 0.5 * (lo + hi)
-            tn = np.where(dg != 0.0, t - g / dg, mid)
-            tn = np.where((lo < tn) & (tn < hi), tn, mid)
-            done = np.abs(tn - t) <= 2e-16 * np.maximum(1.0, t)
-            done |= hi - lo <= 1e-15 * np.maximum(1.0, hi)
-            done |= np.abs(g) <= gerr
-            t = np.where(moving, tn, t)
-            active = moving & ~done
-            if not active.any():
-                break
-    return t
-
-
-def _hermite_start(p0: F64, m0: F64, p1: F64, m1: F64) -> F64:
-    """Approximate root in ``[0, 1]`` of the cubic Hermite interpolant with values ``p0``,
-    ``p1`` (of opposite sign, or ``p1 == 0``) and scaled slopes ``m0``, ``m1``.
-
-    Three clipped Newton steps from the secant guess: only a start for the event Newton
-    iteration, whose own stopping rule decides the result (to round-off)."""
-    a3 = 2.0 * (p0 - p1) + m0 + m1
-    a2 = 3.0 * (p1 - p0) - 2.0 * m0 - m1
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(p0 != p1, p0 / (p0 - p1), 1.0)
-        for _ in range(3):
-            g = ((a3 * t + a2) * t + m0) * t + p0
-            dg = (3.0 * a3 * t + 2.0 * a2) * t + m0
-            tn = t - g / dg
-            t = np.where(np.isfinite(tn), np.minimum(np.maximum(tn, 0.0), 1.0), t)
-    return t
 
 
 class BatchedRotorStepper:
@@ -145,15 +90,8 @@ class BatchedRotorStepper:
     def __init__(
         self, params: RotorParams = DEFAULT_PARAMS, max_step: float = DEFAULT_MAX_STEP
     ) -> None:
-        if not isinstance(params, RotorParams):
-            raise ValueError(f"params must be a RotorParams, got {type(params).__name__}")
-        try:
-            ms = float(max_step)
-        except (TypeError, ValueError):
-            raise ValueError(f"max_step must be a real number, got {max_step!r}") from None
-        if not (math.isfinite(ms) and ms > 0.0):
-            raise ValueError(f"max_step must be finite and > 0, got {max_step!r}")
-        p = params
+        p = check_params(params)
+        ms = real_number("max_step", max_step, positive=True)
         self.params = p
         self.max_step = ms
         # the scalar stepper holds the coefficients (and finishes small subsets, below)
@@ -170,12 +108,13 @@ class BatchedRotorStepper:
         self._lam2: float | complex = lam2.real if self.real_modes else lam2
         self._cdtype = np.float64 if self.real_modes else np.complex128
         ij = self.inv_jl
+        f = sc.friction  # the law (13) in tanh form, from rotor_gym.friction
         # d/dt (x1, x2, x3, theta_l) = M @ (x1, x2, x3, u, s, tanh(c1 x3), tanh(c2 x3))
         self._M = np.array(
             [
                 [0.0, 1.0, -1.0, 0.0, 0.0, 0.0, 0.0],
                 [self.a21, self.a22, 0.0, self.b2, 0.0, 0.0, 0.0],
-                [self.a31, 0.0, -ij * p.bl, 0.0, -ij * p.Tsl, -ij * p.T1, -ij * p.T2],
+                [self.a31, 0.0, -ij * f.bl, 0.0, -ij * f.tsl, -ij * f.t1, -ij * f.t2],
                 [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
             ]
         )
@@ -206,16 +145,10 @@ class BatchedRotorStepper:
         )
 
     # ------------------------------------------------------------------ modes
-    def modes(self, X: F64) -> F64:
-        """Mode of each rotor: ``0.0`` stick, ``+1.0``/``-1.0`` slip direction.
-
-        ``x3 > 0`` -> ``+1``, ``x3 < 0`` -> ``-1``; ``x3 == 0`` -> stick if
-        ``|k_theta x1| <= Tsl``, else breakaway in the direction of ``x1``.
-        """
-        return self._modes(X)[0]
-
     def _modes(self, X: F64) -> tuple[F64, NDArray[np.bool_]]:
-        """:meth:`modes` and the mask of the stuck rotors."""
+        """Mode of each rotor (``0.0`` stick, ``+1.0``/``-1.0`` slip direction, as
+        ``RotorStepper.mode``: ``x3 == 0`` sticks if ``|k_theta x1| <= Tsl``, else breaks
+        away in the direction of ``x1``) and the mask of the stuck rotors."""
         mode = np.sign(X[2])  # (-0.0 for x3 == -0.0, which compares equal to 0.0)
         stuck = mode == 0.0
         # breakaway at the start: |k x1| > Tsl (cheap superset first, then the exact test)
@@ -357,7 +290,7 @@ class BatchedRotorStepper:
                 return sg * v, sg * a, self._stick_err(q0, q1, q2, t)[1]
 
             he = h[ext]
-            te = _newton_time(dfun, np.zeros(ext.size), he, 0.5 * he)
+            te = newton_time_batched(dfun, np.zeros(ext.size), he, 0.5 * he)
             xe = self._stick_eval(q0, q1, q2, te)[0]
             hit = np.abs(k * xe) > tsl
             if hit.any():
@@ -379,7 +312,7 @@ class BatchedRotorStepper:
             gh = sd * k * self._stick_eval(q0, q1, q2, hj)[0] - tsl
             with np.errstate(divide="ignore", invalid="ignore"):
                 t0 = np.where(gh != g0, hj * (-g0) / (gh - g0), 0.0)
-            tj = _newton_time(gfun, np.zeros(j.size), hj, t0)
+            tj = newton_time_batched(gfun, np.zeros(j.size), hj, t0)
             a, v, _ = self._stick_eval(q0, q1, q2, tj)
             n1[j] = a
             n2[j] = v
@@ -606,7 +539,7 @@ class BatchedRotorStepper:
         """
         m = h.size
         X0 = np.ascontiguousarray(X0)
-        t = h * _hermite_start(X0[2], f0 * h, n3, d3 * h)
+        t = h * hermite_root_batched(X0[2], f0 * h, n3, d3 * h)
         lo = np.zeros(m)
         hi = h.copy()
         tau = np.empty(m)

@@ -59,20 +59,21 @@ class StribeckCoefficients(NamedTuple):
     c2: float
     bl: float
 
+    def hump(self, v: float) -> float:
+        """``tsl + t1 tanh(c1 v) + t2 tanh(c2 v)``: the magnitude (13) as a smooth function
+        of ``v = s*w`` on the branch ``sign(w) = s`` (``v`` may dip below 0 at a Runge-Kutta
+        stage that overshoots a stop; the branch continues smoothly there) [Nm]."""
+        return self.tsl + self.t1 * math.tanh(self.c1 * v) + self.t2 * math.tanh(self.c2 * v)
+
     def magnitude(self, speed: float) -> float:
         """Scalar slip magnitude ``tsl + t1 tanh(c1 |v|) + t2 tanh(c2 |v|)`` (13) [Nm]."""
-        a = abs(speed)
-        return self.tsl + self.t1 * math.tanh(self.c1 * a) + self.t2 * math.tanh(self.c2 * a)
+        return self.hump(abs(speed))
 
     def slip_torque(self, speed: float, s: float) -> float:
-        """Scalar ``Tfl(speed)`` on the slip branch ``sign(speed) = s`` (13) [Nm].
-
-        Evaluated with ``|speed| = s*speed``, so it is also defined at ``speed = 0`` (the
-        limit of the branch, used when a disc leaves rest in direction ``s``)."""
-        v = s * speed
-        return (
-            self.tsl + self.t1 * math.tanh(self.c1 * v) + self.t2 * math.tanh(self.c2 * v)
-        ) * s + self.bl * speed
+        """Scalar ``Tfl(speed)`` on the slip branch ``sign(speed) = s`` (13) [Nm], i.e.
+        ``hump(s*speed)*s + bl*speed`` (also defined at ``speed = 0``, the limit of the
+        branch, used when a disc leaves rest in direction ``s``)."""
+        return self.hump(s * speed) * s + self.bl * speed
 
 
 def stribeck_coefficients(params: RotorParams = DEFAULT_PARAMS) -> StribeckCoefficients:

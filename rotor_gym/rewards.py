@@ -3,26 +3,35 @@
 from __future__ import annotations
 
 import math
+from typing import Any, overload
 
-__all__ = ["gaussian_tracking", "quadratic_effort", "stick_slip_reward"]
+import numpy as np
+from numpy.typing import NDArray
 
-
-def gaussian_tracking(speed: float, target: float, width: float) -> float:
-    """``exp(-0.5 ((speed - target)/width)^2)`` in ``(0, 1]``; 1 exactly on target."""
-    z = (speed - target) / width
-    return math.exp(-0.5 * z * z)
+__all__ = ["stick_slip_reward"]
 
 
-def quadratic_effort(action: float) -> float:
-    """``a^2`` for the normalised action ``a`` in ``[-1, 1]``: in ``[0, 1]``."""
-    return action * action
-
-
+@overload
 def stick_slip_reward(
     speed: float, target: float, action: float, width: float, effort_weight: float
-) -> float:
-    """Reward of ``RotorFriction-v0``: tracking of the lower-disc speed minus a small effort
-    cost, ``gaussian_tracking - effort_weight * a^2``, bounded in
-    ``[-effort_weight, 1]``."""
-    z = (speed - target) / width  # inlined gaussian_tracking/quadratic_effort: hot path
-    return math.exp(-0.5 * z * z) - effort_weight * action * action
+) -> float: ...
+@overload
+def stick_slip_reward(
+    speed: NDArray[np.float64],
+    target: float,
+    action: NDArray[np.float64],
+    width: float,
+    effort_weight: float,
+) -> NDArray[np.float64]: ...
+def stick_slip_reward(
+    speed: Any, target: float, action: Any, width: float, effort_weight: float
+) -> Any:
+    """Reward of ``RotorFriction-v0``: Gaussian tracking of the lower-disc speed minus a
+    small effort cost, ``exp(-0.5 ((speed - target)/width)^2) - effort_weight * a^2``,
+    bounded in ``[-effort_weight, 1]``.
+
+    Plain floats (the single env's hot path, ``math.exp``) or float64 arrays of sub-envs
+    (``np.exp``); the same operations in the same order, so both agree bit for bit."""
+    z = (speed - target) / width
+    e = math.exp(-0.5 * z * z) if type(z) is float else np.exp(-0.5 * z * z)
+    return e - effort_weight * action * action

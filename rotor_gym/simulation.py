@@ -16,8 +16,11 @@ The vector field is smooth inside each of three modes, so the simulator is event
 Each control period ``dt`` (input held constant) is split into sub-steps of at most
 ``max_step`` so the accuracy does not depend on ``dt``. With the defaults the state error
 against a tolerance-1e-12 event-driven reference stays below 1e-6 (see
-``scripts/bench_env.py``). :func:`simulate_reference` is that reference integrator
-(scipy ``solve_ivp`` DOP853 with event location), shipped as the ``"accurate"`` mode.
+``scripts/bench_env.py``). That reference integrator (scipy ``solve_ivp`` DOP853 with
+event location, the ``"accurate"`` mode) lives in :mod:`rotor_gym.reference`;
+:func:`simulate_reference` and :func:`reference_step` are re-exported here. The friction
+law's coefficients come from :mod:`rotor_gym.friction`, the root finders from
+:mod:`rotor_gym.roots`.
 
 Nothing here is smoothed: ``sign(x3)`` is never evaluated at ``x3 == 0``.
 """
@@ -26,27 +29,28 @@ from __future__ import annotations
 
 import cmath
 import math
-from collections.abc import Callable
 from functools import lru_cache
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
 
+from rotor_gym.friction import slip_branch, stribeck_coefficients
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.reference import reference_step, simulate_reference
+from rotor_gym.roots import hermite_root, newton_time
 
 __all__ = [
     "DEFAULT_MAX_STEP",
     "Method",
     "RotorStepper",
     "get_stepper",
-    "is_stuck",
     "reference_step",
     "simulate",
     "simulate_reference",
     "transition",
 ]
+# reference_step / simulate_reference: re-exported from rotor_gym.reference
 
 Method = Literal["event", "accurate"]
 
@@ -54,12 +58,6 @@ Method = Literal["event", "accurate"]
 DEFAULT_MAX_STEP = 0.01
 _EPS = 2.220446049250313e-16
 _MAX_EVENTS = 64  # per control period; far above anything physical
-
-
-def is_stuck(state: ArrayLike, params: RotorParams = DEFAULT_PARAMS) -> bool:
-    """Whether ``state`` is in the stick mode: ``x3 == 0`` and ``|k_theta x1| <= Tsl``."""
-    x = np.asarray(state, dtype=np.float64)
-    return bool(x[2] == 0.0 and abs(params.k_theta * x[0]) <= params.Tsl)
 
 
 class RotorStepper:
@@ -81,15 +79,12 @@ class RotorStepper:
         self.a31 = p.k_theta / p.Jl
         self.inv_jl = 1.0 / p.Jl
         self.k_theta = p.k_theta
+        #: the law (13) in tanh form (friction.py): tsl, t1, t2, c1 = w1/2, c2 = w2/2, bl
+        self.friction = stribeck_coefficients(p)
         self.tsl = p.Tsl
-        self.t1 = p.T1
-        self.t2 = p.T2
-        self.c1 = 0.5 * p.w1
-        self.c2 = 0.5 * p.w2
-        self.bl = p.bl
-        # friction coefficients of the slip branch s = +1, divided by Jl (RK4 hot path)
-        self._g0, self._g1, self._g2 = p.Tsl / p.Jl, p.T1 / p.Jl, p.T2 / p.Jl
-        self._gb = p.bl / p.Jl
+        self.c1, self.c2 = self.friction.c1, self.friction.c2
+        # Tfl/Jl on the slip branch s = +1 (RK4 hot path; s = -1 flips g0, g1, g2)
+        self._g0, self._g1, self._g2, _, _, self._gb = slip_branch(p, 1.0, p.Jl)
         # Stick subsystem z = (x1, x2): z' = [[0, 1], [a21, a22]] z + [0, b2] u.
         # Eigenvalues of s^2 - a22 s - a21 = 0 (a21 < 0, so never zero).
         disc = cmath.sqrt(self.a22 * self.a22 + 4.0 * self.a21)
@@ -146,38 +141,6 @@ class RotorStepper:
             (l1 * l1 * c1 * e1 + l2 * l2 * c2 * e2).real,
         )
 
-    @staticmethod
-    def _newton_time(
-        fun: Callable[[float], tuple[float, float]],
-        lo: float,
-        hi: float,
-        t0: float,
-        gtol: float = 0.0,
-    ) -> float:
-        """Root of ``fun`` (returns value, derivative) in ``[lo, hi]`` where it changes sign
-        from ``<= 0`` at ``lo`` to ``> 0`` at ``hi``: safeguarded Newton to round-off.
-
-        ``gtol`` is the rounding error of ``fun`` itself: once ``|g| <= gtol`` the root is
-        as accurate as the function can tell, and iterating further only chases noise."""
-        t = min(max(t0, lo), hi)
-        for _ in range(60):
-            g, dg = fun(t)
-            if abs(g) <= gtol and g != 0.0:
-                return t
-            if g > 0.0:
-                hi = t
-            elif g < 0.0:
-                lo = t
-            else:
-                return t
-            tn = t - g / dg if dg != 0.0 else 0.5 * (lo + hi)
-            if not (lo < tn < hi):
-                tn = 0.5 * (lo + hi)
-            if abs(tn - t) <= 2e-16 * max(1.0, t) or hi - lo <= 1e-15 * max(1.0, hi):
-                return tn
-            t = tn
-        return t
-
     def _stick(self, x1: float, x2: float, u: float, h: float) -> tuple[float, float, float]:
         """Advance in stick for at most ``h``. Returns ``(x1, x2, tau)``; ``tau < h`` means
         the static level was reached at ``tau`` (breakaway)."""
@@ -197,7 +160,7 @@ class RotorStepper:
                 return (v if x2 < 0.0 else -v), (a if x2 < 0.0 else -a)
 
             vscale = abs(self.lam1 * modal[1]) + abs(self.lam2 * modal[2])
-            te = self._newton_time(dfun, 0.0, h, 0.5 * h, 8.0 * _EPS * vscale)
+            te = newton_time(dfun, 0.0, h, 0.5 * h, 8.0 * _EPS * vscale)
             xe, _, _ = self._stick_eval(modal, te)
             if abs(k * xe) > tsl:
                 side = 1.0 if xe > 0.0 else -1.0
@@ -213,7 +176,7 @@ class RotorStepper:
         g0 = side * k * x1 - tsl
         gh = side * k * self._stick_eval(modal, h)[0] - tsl
         t0 = h * (-g0) / (gh - g0) if gh != g0 else 0.0
-        tau = self._newton_time(gfun, 0.0, h, t0, 8.0 * _EPS * (k * scale + tsl))
+        tau = newton_time(gfun, 0.0, h, t0, 8.0 * _EPS * (k * scale + tsl))
         a, v, _ = self._stick_eval(modal, tau)
         return a, v, tau
 
@@ -283,13 +246,8 @@ class RotorStepper:
             return n1, n2, 0.0, dth, h
 
         # x3 reaches 0 inside (0, h]. Start: root of the cubic Hermite interpolant of x3.
-        a31x = self.a31 * x1
-        v = s * x3
-        f0 = a31x - self.inv_jl * (
-            (self.tsl + self.t1 * math.tanh(self.c1 * v) + self.t2 * math.tanh(self.c2 * v)) * s
-            + self.bl * x3
-        )
-        t = h * _hermite_root(x3, f0 * h, n3, d3 * h)
+        f0 = self.a31 * x1 - self.inv_jl * self.friction.slip_torque(x3, s)  # x3' at start
+        t = h * hermite_root(x3, f0 * h, n3, d3 * h)
         lo, hi = 0.0, h
         # Newton on tau -> x3(RK4 step of length tau), bracketed; once the update is below
         # 1e-10 h the state is corrected to first order (error ~ update^2, i.e. round-off).
@@ -380,39 +338,6 @@ class RotorStepper:
         return x1, x2, x3, dtheta
 
 
-def _hermite_root(p0: float, m0: float, p1: float, m1: float) -> float:
-    """Root in ``[0, 1]`` of the cubic Hermite polynomial with values ``p0, p1`` and
-    (scaled) slopes ``m0, m1`` at 0 and 1, where ``p0`` and ``p1`` differ in sign (or
-    ``p1 == 0``). Newton from the secant guess, safeguarded by bisection."""
-    lo, hi = 0.0, 1.0
-    s = 1.0 if p0 > 0.0 else -1.0
-    t = p0 / (p0 - p1) if p0 != p1 else 1.0
-    for _ in range(12):
-        t2 = t * t
-        t3 = t2 * t
-        h00 = 2.0 * t3 - 3.0 * t2 + 1.0
-        h10 = t3 - 2.0 * t2 + t
-        h01 = 1.0 - h00
-        h11 = t3 - t2
-        g = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
-        dg = (
-            (6.0 * t2 - 6.0 * t) * (p0 - p1)
-            + (3.0 * t2 - 4.0 * t + 1.0) * m0
-            + (3.0 * t2 - 2.0 * t) * m1
-        )
-        if s * g > 0.0:
-            lo = t
-        else:
-            hi = t
-        tn = t - g / dg if dg != 0.0 else 0.5 * (lo + hi)
-        if not (lo < tn < hi):
-            tn = 0.5 * (lo + hi)
-        if abs(tn - t) < 1e-12:
-            return tn
-        t = tn
-    return t
-
-
 @lru_cache(maxsize=64)
 def get_stepper(
     params: RotorParams = DEFAULT_PARAMS, max_step: float = DEFAULT_MAX_STEP
@@ -432,156 +357,6 @@ def transition(
     x = np.asarray(state, dtype=np.float64).reshape(3)
     st = get_stepper(params, max_step)
     return np.array(st.step(float(x[0]), float(x[1]), float(x[2]), float(u), float(dt))[:3])
-
-
-# --------------------------------------------------------------------------- reference
-def _reference_interval(
-    x: NDArray[np.float64],
-    u: float,
-    t0: float,
-    t1: float,
-    p: RotorParams,
-    rtol: float,
-    atol: float,
-) -> NDArray[np.float64]:
-    """Event-driven high-accuracy integration over ``[t0, t1]`` with constant ``u``.
-
-    The mode is read off the state once, at ``t0``; inside the interval every switch is
-    an explicit transition, so round-off at a switching instant cannot re-trigger it.
-    ``x`` is ``(x1, x2, x3, theta_l)``: the lower-disc angle is integrated alongside.
-    """
-    x = x.astype(np.float64).copy()
-    t = t0
-    kt, tsl = p.k_theta, p.Tsl
-    if x[2] == 0.0 and abs(kt * x[0]) <= tsl:
-        mode = 0.0
-    elif x[2] != 0.0:
-        mode = math.copysign(1.0, x[2])
-    else:
-        mode = math.copysign(1.0, x[0])
-    lead_in = x[2] == 0.0 and mode != 0.0
-
-    def stick_rhs(_t: float, z: NDArray[np.float64]) -> list[float]:
-        return [z[1], (p.km * u - kt * z[0] - p.bup * z[1]) / p.Ju]
-
-    def stick_event(_t: float, z: NDArray[np.float64]) -> float:
-        return abs(kt * z[0]) - tsl
-
-    stick_event.terminal = True  # type: ignore[attr-defined]
-    stick_event.direction = 1.0  # type: ignore[attr-defined]
-
-    for _ in range(10_000):
-        if t >= t1:
-            break
-        if mode == 0.0:
-            sol = solve_ivp(
-                stick_rhs,
-                (t, t1),
-                x[:2],
-                method="DOP853",
-                rtol=rtol,
-                atol=atol,
-                events=stick_event,
-            )
-            if sol.status == 1 and sol.t_events[0].size:
-                t = float(sol.t_events[0][0])
-                x[:2] = sol.y_events[0][0]
-                mode = math.copysign(1.0, x[0])  # breakaway
-                lead_in = True
-            else:
-                x[:2] = sol.y[:, -1]
-                t = t1
-            continue
-
-        s = mode
-
-        def slip_rhs(_t: float, z: NDArray[np.float64], s: float = s) -> list[float]:
-            v = s * z[2]
-            tf = (p.Tsl + p.T1 * math.tanh(0.5 * p.w1 * v) + p.T2 * math.tanh(0.5 * p.w2 * v)) * s
-            return [
-                z[1] - z[2],
-                (p.km * u - kt * z[0] - p.bup * z[1]) / p.Ju,
-                (kt * z[0] - tf - p.bl * z[2]) / p.Jl,
-                z[2],  # theta_l' = x3
-            ]
-
-        if lead_in:
-            # Leaving x3 = 0: x3 grows like |k_theta x2| t^2 / (2 Jl), it cannot return to
-            # zero within 1e-6 s; integrate that lead-in without events so that the
-            # round-off of x3'(0) ~ 0 cannot trigger a spurious stop at the start.
-            t_in = min(t + 1e-6, t1)
-            sol = solve_ivp(slip_rhs, (t, t_in), x, method="DOP853", rtol=rtol, atol=atol)
-            x = np.array(sol.y[:, -1], dtype=np.float64)
-            t = t_in
-            lead_in = False
-            if s * x[2] <= 0.0:  # grazing: the static level was touched, not exceeded
-                x[2] = 0.0
-                mode = 0.0
-            continue
-
-        def slip_event(_t: float, z: NDArray[np.float64]) -> float:
-            return z[2]
-
-        slip_event.terminal = True  # type: ignore[attr-defined]
-        slip_event.direction = -s  # type: ignore[attr-defined]
-        sol = solve_ivp(
-            slip_rhs, (t, t1), x, method="DOP853", rtol=rtol, atol=atol, events=slip_event
-        )
-        if sol.status == 1 and sol.t_events[0].size:
-            t = float(sol.t_events[0][0])
-            x = np.array(sol.y_events[0][0], dtype=np.float64)
-            x[2] = 0.0
-            if abs(kt * x[0]) <= tsl:
-                mode = 0.0  # stick
-            else:
-                mode = math.copysign(1.0, x[0])  # reversal through zero speed
-                lead_in = True
-        else:
-            x = np.array(sol.y[:, -1], dtype=np.float64)
-            t = t1
-    return x
-
-
-def reference_step(
-    state: ArrayLike,
-    u: float,
-    dt: float,
-    params: RotorParams = DEFAULT_PARAMS,
-    rtol: float = 1e-12,
-    atol: float = 1e-13,
-) -> tuple[NDArray[np.float64], float]:
-    """One control period of :func:`simulate_reference`: the state after ``dt`` and the
-    increment of the lower-disc angle ``theta_l`` (integrated with the state)."""
-    x = np.zeros(4)
-    x[:3] = np.asarray(state, dtype=np.float64).reshape(3)
-    x = _reference_interval(x, float(u), 0.0, float(dt), params, rtol, atol)
-    return x[:3].copy(), float(x[3])
-
-
-def simulate_reference(
-    x0: ArrayLike,
-    u: ArrayLike,
-    dt: float,
-    params: RotorParams = DEFAULT_PARAMS,
-    rtol: float = 1e-12,
-    atol: float = 1e-13,
-) -> NDArray[np.float64]:
-    """High-accuracy event-driven reference: ``solve_ivp`` (DOP853) per mode with terminal
-    events for stick -> slip (``|k_theta x1| = Tsl``) and slip -> stop (``x3 = 0``).
-
-    ``u`` holds one input per control period (zero-order hold). Returns the states at the
-    control instants, shape ``(len(u) + 1, 3)``. Slow (milliseconds per period); for
-    validation, and the env's ``integrator="accurate"`` mode (:func:`reference_step`).
-    """
-    x = np.zeros(4)
-    x[:3] = np.asarray(x0, dtype=np.float64).reshape(3)
-    uu = np.asarray(u, dtype=np.float64).reshape(-1)
-    out = np.empty((uu.size + 1, 3))
-    out[0] = x[:3]
-    for i, ui in enumerate(uu):
-        x = _reference_interval(x, float(ui), i * dt, (i + 1) * dt, params, rtol, atol)
-        out[i + 1] = x[:3]
-    return out
 
 
 def simulate(

@@ -10,7 +10,6 @@ truncations, quantized observations and noise are identical.
 
 from __future__ import annotations
 
-import inspect
 import math
 import pickle
 from typing import Any
@@ -271,16 +270,6 @@ def test_make_vec_spaces_metadata() -> None:
     o, _ = enc.reset(seed=0)
     assert enc.observation_space.contains(o) and np.all(o[:, 2] == 0.0)
     assert "num_envs=5" in repr(env) and env.spec is not None and env.spec.id == ENV_ID
-
-
-def test_constructor_defaults_match_single_env() -> None:
-    single = inspect.signature(RotorFrictionEnv.__init__).parameters
-    vector = inspect.signature(RotorFrictionVectorEnv.__init__).parameters
-    for name, par in single.items():
-        if name == "self":
-            continue
-        assert name in vector, name
-        assert vector[name].default == par.default, name
 
 
 @pytest.mark.parametrize(

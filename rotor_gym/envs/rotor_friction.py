@@ -1,8 +1,12 @@
-"""``RotorFriction-v0``: the two-disc rotor with set-valued Stribeck friction."""
+"""``RotorFriction-v0``: the two-disc rotor with set-valued Stribeck friction.
+
+A shell over the task core :mod:`rotor_gym.task` (start state, measurement, reward,
+argument checks) and the exact stepper :mod:`rotor_gym.simulation`: this module owns the
+spaces, the seeded generator, the episode clock and rendering.
+"""
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from typing import Any, SupportsFloat
 
@@ -11,19 +15,26 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.params import RotorParams
+from rotor_gym.reference import reference_step
 from rotor_gym.rewards import stick_slip_reward
-from rotor_gym.simulation import DEFAULT_MAX_STEP, get_stepper, reference_step
-from rotor_gym.validation import real_number
+from rotor_gym.simulation import get_stepper
+from rotor_gym.task import (
+    DEFAULT_TASK,
+    THETA_MAX,
+    Y_MAX,
+    RotorTask,
+    action_value,
+    check_finite_state,
+    initial_state,
+    observation,
+    reset_options,
+)
+from rotor_gym.validation import check_params
 
 __all__ = ["THETA_MAX", "Y_MAX", "RotorFrictionEnv"]
-
-#: Sensor range of the measured twist ``y = x1`` [rad]. Resonant bang-bang inputs at the
-#: 5 V limit reach ``|x1| ~ 21`` rad; readings beyond the range saturate.
-Y_MAX = 50.0
-#: Range of the encoder angles when they are observed [rad] (~16000 turns).
-THETA_MAX = 1.0e5
-_OMEGA_REF_DEFAULT = 3.5  # rad/s: the open loop stick-slips for 1.3 <~ omega <~ 8 rad/s
+_D = DEFAULT_TASK
+_F32 = np.dtype(np.float32)  # the action space's dtype: the fast path of step
 
 
 class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
@@ -124,52 +135,44 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     def __init__(
         self,
         params: RotorParams | None = None,
-        dt: float = 0.01,
-        omega_ref: float = _OMEGA_REF_DEFAULT,
-        horizon: float = 20.0,
-        noise_std: float = 0.0,
-        quantization: float = 0.0,
-        reward_width: float = 1.0,
-        effort_weight: float = 0.01,
+        dt: float = _D.dt,
+        omega_ref: float = _D.omega_ref,
+        horizon: float = _D.horizon,
+        noise_std: float = _D.noise_std,
+        quantization: float = _D.quantization,
+        reward_width: float = _D.reward_width,
+        effort_weight: float = _D.effort_weight,
         integrator: str = "event",
-        max_step: float = DEFAULT_MAX_STEP,
-        observe_encoders: bool = False,
+        max_step: float = _D.max_step,
+        observe_encoders: bool = _D.observe_encoders,
         render_mode: str | None = None,
     ) -> None:
-        if params is None:
-            params = DEFAULT_PARAMS
-        if not isinstance(params, RotorParams):
-            raise ValueError(f"params must be a RotorParams, got {type(params).__name__}")
-        self.params = params
-        self.dt = real_number("dt", dt, positive=True)
-        self.omega_ref = real_number("omega_ref", omega_ref)
-        self.horizon = real_number("horizon", horizon, positive=True)
-        self.noise_std = real_number("noise_std", noise_std, nonneg=True)
-        self.quantization = real_number("quantization", quantization, nonneg=True)
-        self.reward_width = real_number("reward_width", reward_width, positive=True)
-        self.effort_weight = real_number("effort_weight", effort_weight, nonneg=True)
-        if integrator not in ("event", "accurate"):
+        self.task = RotorTask(
+            check_params(params),  # None: Table I
+            dt,
+            omega_ref,
+            horizon,
+            noise_std,
+            quantization,
+            reward_width,
+            effort_weight,
+            max_step,
+            observe_encoders,
+        )
+        if not isinstance(integrator, str) or integrator not in ("event", "accurate"):
             raise ValueError(f"integrator must be 'event' or 'accurate', got {integrator!r}")
         self.integrator = integrator
-        self.max_step = real_number("max_step", max_step, positive=True)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self.u_max = params.u_max
-        self.max_steps = max(1, round(self.horizon / self.dt))
-
-        self.observe_encoders = bool(observe_encoders)
-        self._plain_y = not (observe_encoders or noise_std > 0.0 or quantization > 0.0)
+        task = self.task
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        if self.observe_encoders:
-            high = np.array((Y_MAX, THETA_MAX, THETA_MAX))
-            self.observation_space = spaces.Box(-high, high, shape=(3,), dtype=np.float64)
-        else:
-            self.observation_space = spaces.Box(-Y_MAX, Y_MAX, shape=(1,), dtype=np.float64)
+        high = task.obs_high
+        self.observation_space = spaces.Box(-high, high, shape=high.shape, dtype=np.float64)
 
-        self._stepper = get_stepper(params, self.max_step)
+        self._stepper = get_stepper(task.params, task.max_step)
         self._x1 = self._x2 = self._x3 = 0.0
         self._theta_l = 0.0
         self._u = 0.0
@@ -179,6 +182,20 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self._trace: deque[tuple[float, float, float, float]] = deque(maxlen=400)
 
     # ----------------------------------------------------------------- accessors
+    # the task's arguments, read-only (a new set-point: reset(options={"omega_ref": w}))
+    params = property(lambda self: self.task.params, doc="Rotor parameters.")
+    dt = property(lambda self: self.task.dt, doc="Control period [s].")
+    omega_ref = property(lambda self: self.task.omega_ref, doc="Set-point [rad/s].")
+    horizon = property(lambda self: self.task.horizon, doc="Episode length [s].")
+    noise_std = property(lambda self: self.task.noise_std, doc="Noise on y [rad].")
+    quantization = property(lambda self: self.task.quantization, doc="Encoder step [rad].")
+    reward_width = property(lambda self: self.task.reward_width, doc="Reward width [rad/s].")
+    effort_weight = property(lambda self: self.task.effort_weight, doc="Effort cost weight.")
+    max_step = property(lambda self: self.task.max_step, doc="Largest sub-step [s].")
+    observe_encoders = property(lambda self: self.task.observe_encoders, doc="Encoders seen.")
+    max_steps = property(lambda self: self.task.max_steps, doc="Episode length in steps.")
+    u_max = property(lambda self: self.task.params.u_max, doc="Amplifier limit [V].")
+
     @property
     def state(self) -> NDArray[np.float64]:
         """Copy of the true state ``(x1, x2, x3)``."""
@@ -191,32 +208,17 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
 
     @property
     def time(self) -> float:
-        return self._steps * self.dt
+        """Episode time [s]."""
+        return self._steps * self.task.dt
 
     # ----------------------------------------------------------------- gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        req = reset_options(self.task, options)  # validated as a whole: raises, changes nothing
         super().reset(seed=seed)
-        if options is not None and options.get("omega_ref") is not None:
-            try:
-                w = float(options["omega_ref"])
-            except (TypeError, ValueError):
-                w = math.nan
-            if not math.isfinite(w):
-                raise ValueError(
-                    f"options['omega_ref'] must be finite, got {options['omega_ref']!r}"
-                )
-            self.omega_ref = w
-        if options is not None and options.get("state") is not None:
-            x = np.asarray(options["state"], dtype=np.float64)
-            if x.shape != (3,) or not np.all(np.isfinite(x)):
-                raise ValueError(
-                    f"options['state'] must be a finite [x1, x2, x3], got {options['state']!r}"
-                )
-        else:
-            rng = self.np_random
-            x = np.array((rng.uniform(-1.0, 1.0), rng.uniform(-0.5, 0.5), 0.0))
+        self.task = req.task
+        x = req.state if req.state is not None else initial_state(self.np_random)
         self._x1, self._x2, self._x3 = float(x[0]), float(x[1]), float(x[2])
         self._theta_l = 0.0
         self._u = 0.0
@@ -231,38 +233,40 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float64], SupportsFloat, bool, bool, dict[str, Any]]:
-        # fast path for the usual (1,) array; anything else is validated in _action_value
-        if type(action) is np.ndarray and action.shape == (1,):
+        # fast path for the usual float (1,) array; anything else is checked by action_value
+        if type(action) is np.ndarray and action.dtype is _F32 and action.shape == (1,):
             a = float(action[0])
             if not -1.0 <= a <= 1.0:
-                a = self._action_value(action)  # NaN/inf raise here, before any change
+                a = action_value(action)  # NaN/inf raise here, before any change
         else:
-            a = self._action_value(action)
-        u = self.u_max * a
+            a = action_value(action)
+        task = self.task
+        u = task.params.u_max * a
         if self.integrator == "event":
-            x1, x2, x3, dth = self._stepper.step(self._x1, self._x2, self._x3, u, self.dt)
-            self._theta_l += dth
+            x1, x2, x3, dth = self._stepper.step(self._x1, self._x2, self._x3, u, task.dt)
         else:
-            x, dth = reference_step(self.state, u, self.dt, self.params)
-            self._theta_l += dth
+            x, dth = reference_step(self.state, u, task.dt, task.params)
             x1, x2, x3 = float(x[0]), float(x[1]), float(x[2])
+        if (x1 - x1) + (x2 - x2) + (x3 - x3) != 0.0:  # NaN iff a component is inf/NaN
+            check_finite_state(x1, x2, x3)  # raises before anything changes
+        self._theta_l += dth
         self._x1, self._x2, self._x3 = x1, x2, x3
         self._u = u
         self._steps += 1
-        t = self._steps * self.dt
-        reward = stick_slip_reward(x3, self.omega_ref, a, self.reward_width, self.effort_weight)
-        truncated = self._steps >= self.max_steps
+        t = self._steps * task.dt
+        r = stick_slip_reward(x3, task.omega_ref, a, task.reward_width, task.effort_weight)
+        truncated = self._steps >= task.max_steps
         if self.render_mode is not None:
             self._trace.append((t, x2, x3, u))
             if self.render_mode == "human":
                 self.render()
-        if self._plain_y:
+        if task.plain_y:
             obs = np.array([Y_MAX if x1 > Y_MAX else (-Y_MAX if x1 < -Y_MAX else x1)])
         else:
             obs = self._observe()
         # info built inline (hot path); same keys as _info()
         info = {"state": np.array([x1, x2, x3]), "stuck": x3 == 0.0, "u": u, "time": t}
-        return obs, reward, False, truncated, info
+        return obs, r, False, truncated, info
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
@@ -293,53 +297,18 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
             self._renderer = None
 
     # ----------------------------------------------------------------- helpers
-    def _action_value(self, action: Any) -> float:
-        """Validated, clipped scalar action; raises before any state changes."""
-        if type(action) is np.ndarray and action.shape == (1,):
-            a = float(action[0])
-        else:
-            arr = np.asarray(action, dtype=np.float64)
-            if arr.shape not in ((1,), ()):
-                raise ValueError(
-                    f"action must have shape (1,) (the normalised voltage), got {arr.shape}"
-                )
-            a = float(arr.reshape(-1)[0])
-        if not math.isfinite(a):
-            raise ValueError(f"action must be finite, got {action!r}")
-        return 1.0 if a > 1.0 else (-1.0 if a < -1.0 else a)
-
     def _observe(self) -> NDArray[np.float64]:
-        if self._plain_y:
-            y = self._x1
-            return np.array([Y_MAX if y > Y_MAX else (-Y_MAX if y < -Y_MAX else y)])
-        q = self.quantization
-        if q > 0.0 or self.observe_encoders:
-            # incremental encoders count whole increments of each disc angle
-            th_u, th_l = self._x1 + self._theta_l, self._theta_l
-            if q > 0.0:
-                th_u = q * math.floor(th_u / q)
-                th_l = q * math.floor(th_l / q)
-            y = th_u - th_l
-        else:
-            y = self._x1
-        if self.noise_std > 0.0:
-            y += self.noise_std * float(self.np_random.standard_normal())
-        if y > Y_MAX:
-            y = Y_MAX
-        elif y < -Y_MAX:
-            y = -Y_MAX
-        if self.observe_encoders:
-            return np.array(
-                (y, min(max(th_u, -THETA_MAX), THETA_MAX), min(max(th_l, -THETA_MAX), THETA_MAX))
-            )
-        return np.array((y,))
+        """The task's measurement of the current state (one normal drawn if noisy)."""
+        task = self.task
+        normal = float(self.np_random.standard_normal()) if task.noise_std > 0.0 else 0.0
+        return observation(task, self._x1, self._theta_l, normal)
 
     def _info(self) -> dict[str, Any]:
         return {
             "state": np.array([self._x1, self._x2, self._x3]),  # list: faster than a tuple
             "stuck": self._x3 == 0.0,
             "u": self._u,
-            "time": self._steps * self.dt,
+            "time": self._steps * self.task.dt,
         }
 
     def __getstate__(self) -> dict[str, Any]:

@@ -5,11 +5,14 @@ creates :class:`RotorFrictionVectorEnv`: N independent copies of
 :class:`rotor_gym.envs.rotor_friction.RotorFrictionEnv` simulated together by
 :class:`rotor_gym.batched.BatchedRotorStepper`. Sub-env ``i`` behaves like a single env
 (same physics to round-off, same random streams), see ``docs/vector.md``.
+
+A shell over the task core :mod:`rotor_gym.task` (start state, measurement, reward,
+argument checks, shared with the single env) and :mod:`rotor_gym.batched`: this module owns
+the batched spaces, the per-sub-env random streams, autoreset and rendering.
 """
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from typing import Any
 
@@ -23,17 +26,22 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from rotor_gym.batched import BatchedRotorStepper
-from rotor_gym.envs.rotor_friction import THETA_MAX, Y_MAX
-from rotor_gym.params import DEFAULT_PARAMS, RotorParams
-from rotor_gym.simulation import DEFAULT_MAX_STEP
-from rotor_gym.validation import real_number
+from rotor_gym.params import RotorParams
+from rotor_gym.task import (
+    DEFAULT_TASK,
+    RotorTask,
+    action_values,
+    initial_state,
+    observation,
+    reset_options,
+    reward,
+)
+from rotor_gym.validation import check_params
 
 __all__ = ["RotorFrictionVectorEnv"]
 
 F64 = NDArray[np.float64]
-_OMEGA_REF_DEFAULT = 3.5  # as RotorFrictionEnv (a test checks the defaults agree)
-_RESET_LOW = np.array((-1.0, -0.5))  # x1 ~ U(-1, 1), x2 ~ U(-0.5, 0.5), as the single env
-_RESET_HIGH = np.array((1.0, 0.5))
+_D = DEFAULT_TASK
 _NOISE_BUDGET = 1 << 22  # doubles in the pre-drawn noise blocks of all sub-envs (32 MiB)
 
 
@@ -102,16 +110,16 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         self,
         num_envs: int = 1,
         params: RotorParams | None = None,
-        dt: float = 0.01,
-        omega_ref: float = _OMEGA_REF_DEFAULT,
-        horizon: float = 20.0,
-        noise_std: float = 0.0,
-        quantization: float = 0.0,
-        reward_width: float = 1.0,
-        effort_weight: float = 0.01,
+        dt: float = _D.dt,
+        omega_ref: float = _D.omega_ref,
+        horizon: float = _D.horizon,
+        noise_std: float = _D.noise_std,
+        quantization: float = _D.quantization,
+        reward_width: float = _D.reward_width,
+        effort_weight: float = _D.effort_weight,
         integrator: str = "event",
-        max_step: float = DEFAULT_MAX_STEP,
-        observe_encoders: bool = False,
+        max_step: float = _D.max_step,
+        observe_encoders: bool = _D.observe_encoders,
         render_mode: str | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         max_episode_steps: int | None = None,
@@ -121,20 +129,19 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         if num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         n = int(num_envs)
-        if params is None:
-            params = DEFAULT_PARAMS
-        if not isinstance(params, RotorParams):
-            raise ValueError(f"params must be a RotorParams, got {type(params).__name__}")
         self.num_envs = n
-        self.params = params
-        self.dt = real_number("dt", dt, positive=True)
-        self.omega_ref = real_number("omega_ref", omega_ref)
-        self.horizon = real_number("horizon", horizon, positive=True)
-        self.noise_std = real_number("noise_std", noise_std, nonneg=True)
-        self.quantization = real_number("quantization", quantization, nonneg=True)
-        self.reward_width = real_number("reward_width", reward_width, positive=True)
-        self.effort_weight = real_number("effort_weight", effort_weight, nonneg=True)
-        self.max_step = real_number("max_step", max_step, positive=True)
+        self.task = task = RotorTask(
+            check_params(params),  # None: Table I
+            dt,
+            omega_ref,
+            horizon,
+            noise_std,
+            quantization,
+            reward_width,
+            effort_weight,
+            max_step,
+            observe_encoders,
+        )
         if integrator != "event":
             raise ValueError(
                 f"integrator must be 'event' for the vector env (the 'accurate' reference "
@@ -155,7 +162,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
                 f"got {autoreset_mode!r}"
             ) from None
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
-        self.max_steps = max(1, round(self.horizon / self.dt))
+        self.max_steps = task.max_steps
         if max_episode_steps is not None:
             if isinstance(max_episode_steps, bool) or not isinstance(
                 max_episode_steps, (int, np.integer)
@@ -164,28 +171,19 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             if max_episode_steps < 1:
                 raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
             self.max_steps = min(self.max_steps, int(max_episode_steps))
-        self.u_max = params.u_max
-        self.observe_encoders = bool(observe_encoders)
-        self._plain_y = not (
-            self.observe_encoders or self.noise_std > 0.0 or self.quantization > 0.0
-        )
-
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        if self.observe_encoders:
-            high = np.array((Y_MAX, THETA_MAX, THETA_MAX))
-            self.single_observation_space = spaces.Box(-high, high, shape=(3,), dtype=np.float64)
-        else:
-            self.single_observation_space = spaces.Box(-Y_MAX, Y_MAX, shape=(1,), dtype=np.float64)
+        high = task.obs_high
+        self.single_observation_space = spaces.Box(-high, high, shape=high.shape, dtype=np.float64)
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
 
-        self._stepper = BatchedRotorStepper(params, self.max_step)
+        self._stepper = BatchedRotorStepper(task.params, task.max_step)
         # (4, N): x1, x2, x3 and the period's lower-disc angle increment
         self._X = np.zeros((4, n))
         self._theta_l = np.zeros(n)
         self._u = np.zeros(n)
         self._steps = np.zeros(n, dtype=np.int64)
-        self._obs = np.zeros((n, self.single_observation_space.shape[0]))
+        self._obs = np.zeros((n, task.obs_dim))
         self._done = np.zeros(n, dtype=np.bool_)  # finished last step (autoreset pending)
         self._unset = np.ones(n, dtype=np.bool_)  # never reset
         self._ready = False  # all sub-envs reset at least once
@@ -205,6 +203,19 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         self._trace: deque[tuple[float, float, float, float]] = deque(maxlen=400)
 
     # ----------------------------------------------------------------- accessors
+    # the task's arguments, read-only and shared by all sub-envs
+    params = property(lambda self: self.task.params, doc="Rotor parameters.")
+    dt = property(lambda self: self.task.dt, doc="Control period [s].")
+    omega_ref = property(lambda self: self.task.omega_ref, doc="Set-point [rad/s].")
+    horizon = property(lambda self: self.task.horizon, doc="Episode length [s].")
+    noise_std = property(lambda self: self.task.noise_std, doc="Noise on y [rad].")
+    quantization = property(lambda self: self.task.quantization, doc="Encoder step [rad].")
+    reward_width = property(lambda self: self.task.reward_width, doc="Reward width [rad/s].")
+    effort_weight = property(lambda self: self.task.effort_weight, doc="Effort cost weight.")
+    max_step = property(lambda self: self.task.max_step, doc="Largest sub-step [s].")
+    observe_encoders = property(lambda self: self.task.observe_encoders, doc="Encoders seen.")
+    u_max = property(lambda self: self.task.params.u_max, doc="Amplifier limit [V].")
+
     @property
     def states(self) -> F64:
         """Copy of the true states, shape ``(N, 3)``: ``(x1, x2, x3)`` per sub-env."""
@@ -264,6 +275,8 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         """
         n = self.num_envs
         seeds = self._parse_seed(seed)
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
         opts = dict(options) if options is not None else {}
         mask = opts.pop("reset_mask", None)
         if mask is not None:
@@ -277,17 +290,8 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             idx = np.flatnonzero(mask)
         else:
             idx = np.arange(n)
-        states = None
-        if opts.get("state") is not None:
-            x = np.asarray(opts["state"], dtype=np.float64)
-            if x.shape == (3,):
-                x = np.broadcast_to(x, (n, 3))
-            if x.shape != (n, 3) or not np.all(np.isfinite(x)):
-                raise ValueError(
-                    f"options['state'] must be a finite array of shape ({n}, 3) or (3,), "
-                    f"got {opts['state']!r}"
-                )
-            states = x[idx]
+        req = reset_options(self.task, opts, n, allowed=("state",))
+        states = None if req.state is None else req.state[idx]
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             super().reset(seed=int(seed))  # the vector env's own np_random
         self._reset_envs(idx, [seeds[i] for i in idx], states)
@@ -303,7 +307,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
     ) -> tuple[F64, F64, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         """Step all sub-envs with ``actions`` ``(N, 1)`` (or ``(N,)``); see the class notes
         for the autoreset semantics."""
-        a = self._action_values(actions)
+        a = action_values(actions, self.num_envs)
         if not self._ready:
             if self._unset.any():
                 raise ResetNeeded("Cannot call step() before reset() of every sub-environment")
@@ -321,23 +325,18 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
                 resetting = np.flatnonzero(self._done)
         X = self._X
         u = self._u
-        np.multiply(a, self.u_max, out=u)
-        self._stepper.advance(X, u, self.dt)
+        task = self.task
+        np.multiply(a, task.params.u_max, out=u)
+        self._stepper.advance(X, u, task.dt)
         self._theta_l += X[3]
         self._steps += 1
-        z = X[2] - self.omega_ref
-        z /= self.reward_width
-        w = -0.5 * z
-        w *= z
-        reward = np.exp(w, out=w)
-        if self.effort_weight:
-            reward -= self.effort_weight * a * a  # (ew a) a, as the scalar reward
+        r = reward(task, X[2], a)
         truncated = self._steps >= self.max_steps
         terminated = np.zeros(self.num_envs, dtype=np.bool_)
         extra: dict[str, Any] = {}
         if resetting is not None:
             self._reset_envs(resetting, [None] * resetting.size, None)
-            reward[resetting] = 0.0
+            r[resetting] = 0.0
             truncated[resetting] = False
         self._observe()
         if mode is AutoresetMode.SAME_STEP and truncated.any():
@@ -363,7 +362,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             self._trace.append((self._steps[0] * self.dt, X[1, 0], X[2, 0], u[0]))
         info = self._info()
         info.update(extra)
-        return self._obs.copy(), reward, terminated, truncated, info
+        return self._obs.copy(), r, terminated, truncated, info
 
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
         """Frame of sub-env 0 as a one-tuple (``render_mode="rgb_array"``), else ``None``."""
@@ -417,30 +416,6 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             return out
         raise ValueError(f"seed must be None, an int or a list of num_envs seeds, got {seed!r}")
 
-    def _action_values(self, actions: Any) -> F64:
-        """Validated, clipped ``(N,)`` float64 actions; raises before any state changes."""
-        n = self.num_envs
-        if type(actions) is np.ndarray and actions.shape == (n, 1):
-            arr = actions.reshape(n).astype(np.float64)
-        else:
-            try:
-                arr = np.array(actions, dtype=np.float64)
-            except (TypeError, ValueError):
-                raise ValueError(f"actions must be numeric, got {actions!r}") from None
-            if arr.shape == (n, 1):
-                arr = arr.reshape(n)
-            elif arr.shape != (n,):
-                raise ValueError(
-                    f"actions must have shape ({n}, 1) (the normalised voltages), got {arr.shape}"
-                )
-        # one reduction on the hot path; the sum of finite values can only overflow for
-        # |a| > 1e304, then the element-wise check decides
-        if not math.isfinite(float(np.add.reduce(arr))) and not np.isfinite(arr).all():
-            bad = np.flatnonzero(~np.isfinite(arr)).tolist()
-            raise ValueError(f"actions must be finite; non-finite in sub-envs {bad}")
-        np.minimum(arr, 1.0, out=arr)
-        return np.maximum(arr, -1.0, out=arr)
-
     def _rng(self, i: int) -> np.random.Generator:
         rng = self._rngs[i]
         if rng is None:  # first reset without seed: fresh entropy, as the single env
@@ -471,7 +446,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
                     rng.bit_generator.state = state
                     rng.standard_normal(int(self._npos[i]))
             if x is not None:
-                x[j] = rng.uniform(_RESET_LOW, _RESET_HIGH)
+                x[j] = initial_state(rng)[:2]
             if noise:
                 self._nleft[i] = self.max_steps + 1  # one normal at reset, one per step
                 self._refill(i)
@@ -523,35 +498,17 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
 
     def _observe(self, idx: NDArray[np.intp] | None = None) -> None:
         """Write the observations of sub-envs ``idx`` (``None``: all) into ``self._obs``."""
-        x1 = self._X[0] if idx is None else self._X[0, idx]
-        rows = slice(None) if idx is None else idx
-        if self._plain_y:
-            if idx is None:
-                col = self._obs[:, 0]
-                np.minimum(x1, Y_MAX, out=col)
-                np.maximum(col, -Y_MAX, out=col)
-            else:
-                self._obs[idx, 0] = np.maximum(np.minimum(x1, Y_MAX), -Y_MAX)
-            return
-        q = self.quantization
-        enc = self.observe_encoders
-        if q > 0.0 or enc:
-            th_l = self._theta_l if idx is None else self._theta_l[idx]
-            th_u = x1 + th_l
-            if q > 0.0:
-                th_u = q * np.floor(th_u / q)
-                th_l = q * np.floor(th_l / q)
-            y = th_u - th_l
+        task = self.task
+        if idx is None:
+            x1, th_l = self._X[0], self._theta_l
         else:
-            y = x1.copy()
-        if self.noise_std > 0.0:
-            y += self.noise_std * self._normals(idx)
-        np.minimum(y, Y_MAX, out=y)
-        np.maximum(y, -Y_MAX, out=y)
-        self._obs[rows, 0] = y
-        if enc:
-            self._obs[rows, 1] = np.clip(th_u, -THETA_MAX, THETA_MAX)
-            self._obs[rows, 2] = np.clip(th_l, -THETA_MAX, THETA_MAX)
+            x1, th_l = self._X[0, idx], self._theta_l[idx]
+        normal = self._normals(idx) if task.noise_std > 0.0 else 0.0
+        obs = observation(task, x1, th_l, normal)
+        if idx is None:
+            self._obs[...] = obs
+        else:
+            self._obs[idx] = obs
 
     def _info(self, mask: NDArray[np.bool_] | None = None) -> dict[str, Any]:
         X = self._X
