@@ -232,9 +232,8 @@ class EncoderObserver:
         if tuning is not None and not isinstance(tuning, dict):
             raise ValueError(f"tuning must be a dict, got {type(tuning).__name__}")
         self.augmented = rotor_encoder_system(params)
-        self.design = (
-            design if design is not None else encoder_design(params, None, **(tuning or {}))
-        )
+        tune: dict[str, Any] = dict(tuning or {})
+        self.design = design if design is not None else encoder_design(params, None, **tune)
         self.options = dict(options)
         self._obs = SPRObserver(
             self.augmented.system,
