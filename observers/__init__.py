@@ -57,6 +57,7 @@ if TYPE_CHECKING:
         SPREstimator,
         measurement_width,
         paper_consistency,
+        rotor_certificate,
         rotor_design,
         rotor_lure_system,
     )
@@ -82,6 +83,7 @@ _ROTOR_NAMES = frozenset(
         "SmoothedFrictionEKF",
         "measurement_width",
         "paper_consistency",
+        "rotor_certificate",
         "rotor_design",
         "rotor_lure_system",
     }
@@ -123,6 +125,7 @@ __all__ = [
     "measurement_width",
     "paper_consistency",
     "printed_bound_8",
+    "rotor_certificate",
     "rotor_design",
     "rotor_lure_system",
     "verify_spr",

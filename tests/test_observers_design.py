@@ -384,7 +384,10 @@ def test_rotor_names_are_reexported_lazily_and_ids_come_from_rotor_gym():
     code = (
         "import sys, gymnasium as gym, rotor_gym\n"
         "assert 'observers' not in sys.modules\n"
-        "env = gym.make('RotorFrictionObserved-v0', observer_kwargs={'substeps': 2})\n"
+        "gains = ([[10.8], [0.59], [-58.6]], [[-4.85]])  # no SDP: imports only\n"
+        "kw = {'gains': gains, 'certify': False, 'substeps': 2}\n"
+        "env = gym.make('RotorFrictionObserved-v0', observer_kwargs=kw)\n"
+        "assert 'cvxpy' not in sys.modules\n"
         "print(type(env.unwrapped).__module__)\n"
     )
     assert _run_python(code).strip() == "observers.rotor.wrapper"

@@ -10,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
-from observers import PAPER_K, PAPER_L, ObserverWrapper, rotor_design
+from observers import PAPER_K, PAPER_L, InfeasibleDesignError, ObserverWrapper, rotor_design
 from rotor_gym import RotorParams
 
 PAPER_ACTION = np.array([0.4], dtype=np.float32)  # u = 2 V
@@ -86,10 +86,44 @@ def test_paper_experiment_through_wrapper():
 
 def test_user_gains_paper():
     env = _make(gains=(PAPER_L, PAPER_K))
-    assert env.design is None
+    # certified by default: the paper's gains are SPR, best certified rate 1.26 1/s
+    assert env.design is not None and env.design.report.is_spr
+    np.testing.assert_array_equal(env.design.L, PAPER_L)
+    assert env.design.decay_rate == pytest.approx(1.26, abs=0.01)
+    assert _make(gains=(PAPER_L, PAPER_K)).design is env.design  # cached per gains
     np.testing.assert_array_equal(env.observer.L, PAPER_L)
     err = _run(env, n=1500)
     assert np.median(err[999:]) < 1e-5
+
+
+def test_user_gains_not_spr_are_refused_unless_opted_out():
+    # L = 0, K = 0: A~ has the unstable pair 0.30 +- 1.46j, so no P certifies (6)
+    zero = (np.zeros((3, 1)), np.zeros((1, 1)))
+    base = gym.make("RotorFriction-v0", dt=0.01)
+    with pytest.raises(InfeasibleDesignError, match="certify=False"):
+        ObserverWrapper(base, gains=zero)
+    env = _make(gains=zero, certify=False)  # explicit opt-out: used unchecked
+    assert env.design is None
+    np.testing.assert_array_equal(env.observer.L, zero[0])
+    with pytest.raises(ValueError, match="certify"):
+        _make(gains=zero, certify="no")
+    with pytest.raises(ValueError):
+        _make(gains=(np.full((3, 1), np.nan), np.zeros((1, 1))))
+
+
+def test_saturated_y_is_flagged_and_counted():
+    env = _make()
+    _, info = env.reset(options={"state": [55.0, 0.0, 0.0]})  # twist beyond the sensor
+    assert info["y_saturated"] and info["y_saturated_steps"] == 1
+    assert info["state"][0] > 50.0 and env.observer.x_hat[0] == 3.0  # y read as 50
+    for k in range(3):
+        _, _, _, _, info = env.step(np.array([0.0], np.float32))
+        assert info["y_saturated"] and info["y_saturated_steps"] == k + 2
+    assert env.y_saturated_steps == 4
+    _, info = env.reset(options={"state": [0.0, 0.0, 0.0]})  # the count is per episode
+    assert not info["y_saturated"] and info["y_saturated_steps"] == 0
+    _, _, _, _, info = env.step(PAPER_ACTION)
+    assert not info["y_saturated"] and info["y_saturated_steps"] == 0
 
 
 def test_model_mismatch_bounded_not_zero():

@@ -26,7 +26,12 @@ from typing import TYPE_CHECKING, Any
 from observers.rotor.estimator import MEASUREMENTS, Estimator, measurement_width
 from observers.rotor.kalman import SmoothedFrictionEKF
 from observers.rotor.luenberger import LuenbergerObserver
-from observers.rotor.model import RotorFriction, rotor_design, rotor_lure_system
+from observers.rotor.model import (
+    RotorFriction,
+    rotor_certificate,
+    rotor_design,
+    rotor_lure_system,
+)
 from observers.rotor.numdiff import NumDiffEstimator
 from observers.rotor.oracle import OracleEstimator
 from observers.rotor.paper import (
@@ -62,6 +67,7 @@ __all__ = [
     "SmoothedFrictionEKF",
     "measurement_width",
     "paper_consistency",
+    "rotor_certificate",
     "rotor_design",
     "rotor_lure_system",
 ]

@@ -14,7 +14,7 @@ import functools
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from observers.lmi import SPRDesign, design_spr_observer
+from observers.lmi import SPRDesign, certify_spr_gains, design_spr_observer
 from observers.lure import LureSystem
 from observers.monotone import check_resolvent_args
 from rotor_gym.friction import (
@@ -26,7 +26,7 @@ from rotor_gym.friction import (
 from rotor_gym.lure import lure_matrices
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 
-__all__ = ["RotorFriction", "rotor_design", "rotor_lure_system"]
+__all__ = ["RotorFriction", "rotor_certificate", "rotor_design", "rotor_lure_system"]
 
 
 class RotorFriction:
@@ -157,3 +157,80 @@ def rotor_design(
     m_value = loop_transform(params, m)  # normalise the cache key (None -> computed slope)
     rate = None if decay_rate is None else float(decay_rate)
     return _rotor_design_cached(params, m_value, rate, str(solver))
+
+
+@functools.lru_cache(maxsize=32)
+def _rotor_certificate_cached(
+    params: RotorParams,
+    m: float,
+    L: tuple[float, ...],
+    K: tuple[float, ...],
+    solver: str,
+) -> SPRDesign:
+    system = rotor_lure_system(params, m)
+    return certify_spr_gains(
+        system,
+        np.reshape(L, (system.n, system.n_outputs)),
+        np.reshape(K, (system.n_nonlinear, system.n_outputs)),
+        solver=solver,
+    )
+
+
+def rotor_certificate(
+    L: ArrayLike,
+    K: ArrayLike,
+    params: RotorParams = DEFAULT_PARAMS,
+    m: float | None = None,
+    *,
+    solver: str = "CLARABEL",
+) -> SPRDesign:
+    """Cached :func:`~observers.lmi.certify_spr_gains` for *given* gains on the rotor.
+
+    The best SPR certificate ``P`` (largest certified rate) for ``L, K`` on the
+    loop-transformed rotor (14) with ``y = x1``; cached on the parameters, the resolved
+    ``m`` and the gain values, so that making many environments with the same user gains
+    solves the SDPs once.
+
+    Parameters
+    ----------
+    L : array_like, shape (3, 1)
+        Output-injection gain of (5).
+    K : array_like, shape (1, 1)
+        Gain inside the friction of (5).
+    params : RotorParams
+        Model parameters.
+    m : float, optional
+        Loop-transformation slope (``None``: computed).
+    solver : str
+        cvxpy solver.
+
+    Returns
+    -------
+    SPRDesign
+        With ``L``, ``K`` as given.
+
+    Raises
+    ------
+    InfeasibleDesignError
+        If the gains are not SPR for any ``P`` (the observer's convergence is not
+        guaranteed).
+    SolverAccuracyError, ValueError
+        As :func:`~observers.lmi.certify_spr_gains` (``ValueError`` also for wrong shapes
+        or non-finite gains).
+    """
+    if not isinstance(params, RotorParams):
+        raise ValueError(f"params must be RotorParams, got {type(params).__name__}")
+    m_value = loop_transform(params, m)  # normalise the cache key (None -> computed slope)
+    system = rotor_lure_system(params, m_value)
+    L_arr = np.asarray(L, dtype=np.float64)
+    K_arr = np.asarray(K, dtype=np.float64)
+    if L_arr.size != system.n or K_arr.size != system.n_nonlinear:
+        raise ValueError(
+            f"L must have shape ({system.n}, 1) and K shape (1, 1), got {L_arr.shape} and "
+            f"{K_arr.shape}"
+        )
+    if not (np.all(np.isfinite(L_arr)) and np.all(np.isfinite(K_arr))):
+        raise ValueError("L and K must be finite")
+    key_L = tuple(float(v) for v in L_arr.ravel())
+    key_K = tuple(float(v) for v in K_arr.ravel())
+    return _rotor_certificate_cached(params, m_value, key_L, key_K, str(solver))

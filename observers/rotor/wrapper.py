@@ -17,9 +17,9 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
 from observers.discrete import Interpolation, Method, SPRObserver
-from observers.lmi import SPRDesign
-from observers.rotor.model import rotor_design, rotor_lure_system
-from rotor_gym.envs.rotor_friction import RotorFrictionEnv
+from observers.lmi import InfeasibleDesignError, SolverAccuracyError, SPRDesign
+from observers.rotor.model import rotor_certificate, rotor_design, rotor_lure_system
+from rotor_gym.envs.rotor_friction import Y_MAX, RotorFrictionEnv
 from rotor_gym.params import RotorParams
 
 __all__ = ["ESTIMATE_BOUND", "OBSERVED_ENV_ID", "ObservedRotorEnv", "ObserverWrapper"]
@@ -41,6 +41,21 @@ def _x0(value: ArrayLike, name: str) -> NDArray[np.float64]:
     return x
 
 
+def _certify(L: ArrayLike, K: ArrayLike, params: RotorParams) -> SPRDesign:
+    """Certificate of user gains, with the way out named in the error."""
+    try:
+        return rotor_certificate(L, K, params)
+    except InfeasibleDesignError as exc:
+        raise InfeasibleDesignError(
+            f"gains (L, K) are not SPR for the observer's model: {exc}. The observer's "
+            "convergence would not be guaranteed; pass certify=False to use them anyway"
+        ) from None
+    except SolverAccuracyError as exc:
+        raise SolverAccuracyError(
+            f"gains (L, K) could not be certified: {exc}; pass certify=False to use them unchecked"
+        ) from None
+
+
 class ObserverWrapper(
     gym.Wrapper[NDArray[np.float64], Any, Any, Any], gym.utils.RecordConstructorArgs
 ):
@@ -54,6 +69,12 @@ class ObserverWrapper(
     gains : tuple (L, K), optional
         Observer gains; default: the LMI design (6) for ``nominal_params``
         (:func:`observers.rotor.model.rotor_design`, cached per parameter set).
+    certify : bool
+        Certify user ``gains`` by the LMI (6) in ``P`` before use
+        (:func:`observers.rotor.model.rotor_certificate`, cached): gains that are not SPR
+        for ``nominal_params`` raise :class:`~observers.lmi.InfeasibleDesignError`.
+        ``certify=False`` uses them unchecked (no convergence guarantee); it must be given
+        explicitly. The default gains are certified by construction.
     nominal_params : RotorParams, optional
         Model used by the observer; default: the environment's parameters. A different
         value simulates model mismatch.
@@ -74,19 +95,30 @@ class ObserverWrapper(
     observer : SPRObserver
         The discrete observer.
     design : SPRDesign or None
-        The LMI design when the default gains are used.
+        The LMI design of the default gains, or the certificate of user gains;
+        ``None`` for user gains with ``certify=False``.
+    y_saturated_steps : int
+        Samples of ``y`` at the sensor limit ``+-Y_MAX`` since the last reset.
 
     Notes
     -----
     ``info`` gains ``"x_hat"`` (the estimate, also the observation) and, when the
     environment reports ``info["state"]``, ``"estimation_error" = state - x_hat`` (for
-    evaluation only; the observer never sees the state). The input fed to the observer is
+    evaluation only; the observer never sees the state). The sensor clips ``y`` at
+    ``+-Y_MAX`` (50 rad); such a sample is not the twist, and the observer is fed it
+    anyway (it has nothing better), so ``info["y_saturated"]`` flags it and
+    ``info["y_saturated_steps"]`` counts the flagged samples of the episode (the
+    estimate is not to be trusted while they grow). The input fed to the observer is
     ``info["u"]`` (the voltage actually applied, after clipping) when available, else
     ``u_max * clip(action, -1, 1)``. An invalid action raises in the environment before
     either the plant or the observer changes.
 
     Raises
     ------
+    InfeasibleDesignError
+        If user ``gains`` are not SPR (with ``certify=True``).
+    SolverAccuracyError
+        If user ``gains`` cannot be certified because the solver fails.
     ValueError
         On invalid gains, parameters or options.
     """
@@ -96,6 +128,7 @@ class ObserverWrapper(
         env: gym.Env[Any, Any],
         *,
         gains: tuple[ArrayLike, ArrayLike] | None = None,
+        certify: bool = True,
         nominal_params: RotorParams | None = None,
         x0_hat: Sequence[float] | ArrayLike = (3.0, 3.0, 3.0),
         substeps: int = 10,
@@ -106,6 +139,7 @@ class ObserverWrapper(
         gym.utils.RecordConstructorArgs.__init__(
             self,
             gains=gains,
+            certify=certify,
             nominal_params=nominal_params,
             x0_hat=x0_hat,
             substeps=substeps,
@@ -140,10 +174,21 @@ class ObserverWrapper(
             except (TypeError, ValueError):
                 raise ValueError("gains must be a pair (L, K)") from None
             self.design = None
+        if not isinstance(certify, (bool, np.bool_)):
+            raise ValueError(f"certify must be True or False, got {certify!r}")
         self.observer = SPRObserver(
-            system, L, K, self.x0_hat, float(dt), substeps=substeps, method=method,
+            system,
+            L,
+            K,
+            self.x0_hat,
+            float(dt),
+            substeps=substeps,
+            method=method,
             y_interp=y_interp,
-        )  # fmt: skip
+        )  # fmt: skip  (checks the gains' shapes and values first)
+        if gains is not None and certify:
+            self.design = _certify(self.observer.L, self.observer.K, nominal_params)
+        self.y_saturated_steps = 0
         self._u_max = float(getattr(base, "u_max", params.u_max))
         self.observation_space = spaces.Box(
             -ESTIMATE_BOUND, ESTIMATE_BOUND, shape=(3,), dtype=np.float64
@@ -153,9 +198,15 @@ class ObserverWrapper(
     def _y(obs: Any) -> NDArray[np.float64]:
         return np.asarray(obs, dtype=np.float64).reshape(-1)[:1].copy()
 
-    def _augment(self, info: dict[str, Any], x_hat: NDArray[np.float64]) -> dict[str, Any]:
+    def _augment(
+        self, info: dict[str, Any], x_hat: NDArray[np.float64], y: NDArray[np.float64]
+    ) -> dict[str, Any]:
         info = dict(info)
         info["x_hat"] = x_hat.copy()
+        saturated = bool(abs(y[0]) >= Y_MAX)
+        self.y_saturated_steps += saturated
+        info["y_saturated"] = saturated
+        info["y_saturated_steps"] = self.y_saturated_steps
         if "state" in info:
             info["estimation_error"] = np.asarray(info["state"], dtype=np.float64) - x_hat
         return info
@@ -173,8 +224,10 @@ class ObserverWrapper(
         if env_options is not None and "x0_hat" in env_options:
             x0 = _x0(env_options.pop("x0_hat"), 'options["x0_hat"]')
         obs, info = self.env.reset(seed=seed, options=env_options)
-        x_hat = self.observer.reset(x0, self._y(obs))
-        return x_hat.copy(), self._augment(info, x_hat)
+        y = self._y(obs)
+        x_hat = self.observer.reset(x0, y)
+        self.y_saturated_steps = 0
+        return x_hat.copy(), self._augment(info, x_hat, y)
 
     def step(
         self, action: Any
@@ -187,8 +240,9 @@ class ObserverWrapper(
         else:
             a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
             u = self._u_max * a
-        x_hat = self.observer.update([u], self._y(obs))
-        return x_hat.copy(), reward, terminated, truncated, self._augment(info, x_hat)
+        y = self._y(obs)
+        x_hat = self.observer.update([u], y)
+        return x_hat.copy(), reward, terminated, truncated, self._augment(info, x_hat, y)
 
 
 class ObservedRotorEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
@@ -203,7 +257,7 @@ class ObservedRotorEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     Parameters
     ----------
     observer_kwargs : dict, optional
-        Keyword arguments of :class:`ObserverWrapper` (``gains``, ``nominal_params``,
+        Keyword arguments of :class:`ObserverWrapper` (``gains``, ``certify``, ``nominal_params``,
         ``x0_hat``, ``substeps``, ``method``, ``y_interp``, ``decay_rate``).
     **env_kwargs
         Keyword arguments of ``RotorFriction-v0`` (``params``, ``dt``, ``omega_ref``, ...,
