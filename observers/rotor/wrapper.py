@@ -18,11 +18,19 @@ from numpy.typing import ArrayLike, NDArray
 
 from observers.discrete import Interpolation, Method, SPRObserver
 from observers.lmi import InfeasibleDesignError, SolverAccuracyError, SPRDesign
+from observers.rotor.encoders import EncoderObserver
 from observers.rotor.model import rotor_certificate, rotor_design, rotor_lure_system
 from rotor_gym.envs.rotor_friction import Y_MAX, RotorFrictionEnv
 from rotor_gym.params import RotorParams
 
-__all__ = ["ESTIMATE_BOUND", "OBSERVED_ENV_ID", "ObservedRotorEnv", "ObserverWrapper"]
+__all__ = [
+    "ENCODERS_ENV_ID",
+    "ESTIMATE_BOUND",
+    "OBSERVED_ENV_ID",
+    "ObservedRotorEnv",
+    "ObserverWrapper",
+    "encoder_observed_env",
+]
 
 #: Gymnasium id of :class:`ObservedRotorEnv` (registered by ``import rotor_gym``).
 OBSERVED_ENV_ID = "RotorFrictionObserved-v0"
@@ -89,6 +97,12 @@ class ObserverWrapper(
         Interpolation of ``y`` between samples.
     decay_rate : float, optional
         Certified rate for the default design (``None``: maximised).
+    measurement : {"y", "encoders"}
+        ``"y"`` (default): the SPR observer on ``y = x1``, the paper's. ``"encoders"``: the
+        encoder observer (:class:`observers.rotor.encoders.EncoderObserver`) on both disc
+        angles, with unknown constant torques on both discs; needs an env made with
+        ``observe_encoders=True`` and the default gains. It puts ``"theta_l_hat"`` and
+        ``"torques_hat"`` (``(d_u, d_l)`` [N m]) into ``info``.
 
     Attributes
     ----------
@@ -135,6 +149,7 @@ class ObserverWrapper(
         method: Method = "midpoint",
         y_interp: Interpolation = "cubic",
         decay_rate: float | None = None,
+        measurement: str = "y",
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
             self,
@@ -146,6 +161,7 @@ class ObserverWrapper(
             method=method,
             y_interp=y_interp,
             decay_rate=decay_rate,
+            measurement=measurement,
         )
         gym.Wrapper.__init__(self, env)
         base = env.unwrapped
@@ -161,6 +177,25 @@ class ObserverWrapper(
             )
         self.nominal_params = nominal_params
         self.x0_hat = _x0(x0_hat, "x0_hat")
+        # --- measurement="encoders": the encoder observer (observers.rotor.encoders) ---
+        self.measurement = measurement
+        self.encoder_observer: EncoderObserver | None = None
+        if measurement not in ("y", "encoders"):
+            raise ValueError(f"measurement must be 'y' or 'encoders', got {measurement!r}")
+        if measurement == "encoders":
+            if not getattr(base, "observe_encoders", False):
+                raise ValueError(
+                    'measurement="encoders" needs an env made with observe_encoders=True'
+                )
+            if gains is not None or decay_rate is not None:
+                raise ValueError(
+                    'measurement="encoders" uses its own LMI design: gains and decay_rate '
+                    "apply to the SPR observer on y only"
+                )
+            self.encoder_observer = EncoderObserver(
+                nominal_params, float(dt), substeps=substeps, method=method, y_interp=y_interp
+            )
+        # --- end of the encoder branch ---
         system = rotor_lure_system(nominal_params)
         self.design: SPRDesign | None
         L: ArrayLike
@@ -188,6 +223,9 @@ class ObserverWrapper(
         )  # fmt: skip  (checks the gains' shapes and values first)
         if gains is not None and certify:
             self.design = _certify(self.observer.L, self.observer.K, nominal_params)
+        if self.encoder_observer is not None:  # six states (x1, x2, x3, theta_l, d_u, d_l)
+            self.observer = self.encoder_observer.observer
+            self.design = None  # the encoder design is self.encoder_observer.design
         self.y_saturated_steps = 0
         self._u_max = float(getattr(base, "u_max", params.u_max))
         self.observation_space = spaces.Box(
@@ -207,6 +245,9 @@ class ObserverWrapper(
         self.y_saturated_steps += saturated
         info["y_saturated"] = saturated
         info["y_saturated_steps"] = self.y_saturated_steps
+        if self.encoder_observer is not None:
+            info["theta_l_hat"] = float(self.encoder_observer.theta_l)
+            info["torques_hat"] = self.encoder_observer.disturbance
         if "state" in info:
             info["estimation_error"] = np.asarray(info["state"], dtype=np.float64) - x_hat
         return info
@@ -225,7 +266,10 @@ class ObserverWrapper(
             x0 = _x0(env_options.pop("x0_hat"), 'options["x0_hat"]')
         obs, info = self.env.reset(seed=seed, options=env_options)
         y = self._y(obs)
-        x_hat = self.observer.reset(x0, y)
+        if self.encoder_observer is not None:
+            x_hat = self.encoder_observer.reset(x0, obs)
+        else:
+            x_hat = self.observer.reset(x0, y)
         self.y_saturated_steps = 0
         return x_hat.copy(), self._augment(info, x_hat, y)
 
@@ -241,7 +285,10 @@ class ObserverWrapper(
             a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
             u = self._u_max * a
         y = self._y(obs)
-        x_hat = self.observer.update([u], y)
+        if self.encoder_observer is not None:
+            x_hat = self.encoder_observer.update([u], obs)
+        else:
+            x_hat = self.observer.update([u], y)
         return x_hat.copy(), reward, terminated, truncated, self._augment(info, x_hat, y)
 
 
@@ -289,3 +336,29 @@ class ObservedRotorEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
 
     def close(self) -> None:
         self.plant.close()
+
+
+# ----------------------------------------------------------------- the encoder observer
+#: Gymnasium id of :func:`encoder_observed_env` (registered by ``import rotor_gym``).
+ENCODERS_ENV_ID = "RotorFrictionObservedEncoders-v0"
+
+
+def encoder_observed_env(
+    observer_kwargs: dict[str, Any] | None = None, **env_kwargs: Any
+) -> ObservedRotorEnv:
+    """``RotorFrictionObservedEncoders-v0``: the encoder observer in the loop.
+
+    :class:`ObservedRotorEnv` with ``observe_encoders=True`` and
+    ``measurement="encoders"`` (both forced; the other keyword arguments as there).
+
+    Raises
+    ------
+    ValueError
+        If ``observe_encoders=False`` or another ``measurement`` is asked for.
+    """
+    okw = dict(observer_kwargs or {})
+    if okw.setdefault("measurement", "encoders") != "encoders":
+        raise ValueError(f"{ENCODERS_ENV_ID} observes the encoders, got measurement={okw!r}")
+    if not env_kwargs.setdefault("observe_encoders", True):
+        raise ValueError(f"{ENCODERS_ENV_ID} needs observe_encoders=True")
+    return ObservedRotorEnv(okw, **env_kwargs)
