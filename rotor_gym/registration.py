@@ -22,6 +22,10 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
     "RotorFrictionObserved-v0": {
         "entry_point": "observers.rotor.wrapper:ObservedRotorEnv",
     },
+    # the encoder observer in the loop (observers.rotor.encoders; issue 12)
+    "RotorFrictionObservedEncoders-v0": {
+        "entry_point": "observers.rotor.wrapper:encoder_observed_env",
+    },
 }
 
 
