@@ -6,7 +6,7 @@
   feedback on the SPR observer estimate (:class:`LQIController`, :func:`design_lqi`).
 * :mod:`agents.training`: Stable-Baselines3 training from ``agents/hyperparams/*.yml``
   (:func:`train`, :func:`load_agent`), crash-safe and resumable.
-* :func:`agents.story.run_story`: the whole story for the README's main command.
+* :func:`agents.demo.run_demo`: the demo of the README's main command (``rotor-gym demo``).
 * :mod:`agents.cli`: the ``rotor-gym`` command.
 
 Names are imported on first use (PEP 562), so ``import agents`` and the non-RL parts (LQI,
@@ -22,6 +22,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from agents.artifacts import list_pretrained
     from agents.baselines import (
         LQIController,
         LQIDesign,
@@ -35,6 +36,7 @@ if TYPE_CHECKING:
     from agents.policies import Controller, ScenarioContext, as_policy
     from agents.scenarios import Scenario, Suite, list_suites, load_suite, make_suite
     from agents.training import Agent, load_agent, train
+    from agents.vec_env import SB3VecEnv
 
 #: Public name -> the submodule that defines it (imported on first attribute access).
 _EXPORTS: dict[str, str] = {
@@ -59,7 +61,9 @@ _EXPORTS: dict[str, str] = {
     "make_suite": "agents.scenarios",
     "Agent": "agents.training",
     "load_agent": "agents.training",
+    "list_pretrained": "agents.artifacts",
     "train": "agents.training",
+    "SB3VecEnv": "agents.vec_env",
 }
 
 # Every name of _EXPORTS (tests/test_packaging.py checks they agree).
@@ -70,6 +74,7 @@ __all__ = [
     "LQIController",
     "LQIDesign",
     "OpenLoopController",
+    "SB3VecEnv",
     "Scenario",
     "ScenarioContext",
     "ScenarioResult",
@@ -80,6 +85,7 @@ __all__ = [
     "design_lqi",
     "evaluate",
     "linearize_slip",
+    "list_pretrained",
     "list_suites",
     "load_agent",
     "load_suite",

@@ -31,7 +31,13 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.signal import cont2discrete
 
 from agents.policies import ScenarioContext
-from rotor_gym import RotorParams, friction_slope, friction_torque, lure_matrices
+from rotor_gym import (
+    DEFAULT_PARAMS,
+    RotorParams,
+    friction_slope,
+    friction_torque,
+    lure_matrices,
+)
 from rotor_gym.validation import real_number
 
 __all__ = [
@@ -328,7 +334,7 @@ class OpenLoopController:
 
     observation: str = "y"
     u: float = field(default=0.0, init=False)
-    u_max: float = field(default=5.0, init=False)
+    u_max: float = field(default=DEFAULT_PARAMS.u_max, init=False)
 
     def reset(self, context: ScenarioContext) -> None:
         """Compute ``u*`` for ``context.omega_ref`` (clipped to ``+-u_max``)."""
@@ -373,7 +379,7 @@ class LQIController:
         self.design: LQIDesign | None = None
         self._cache: dict[tuple[float, float, RotorParams], LQIDesign] = {}
         self._z = 0.0
-        self._u_max = 5.0
+        self._u_max = DEFAULT_PARAMS.u_max
 
     def reset(self, context: ScenarioContext) -> None:
         """(Re)design for ``context`` (cached) and clear the integrator."""

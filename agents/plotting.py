@@ -1,24 +1,90 @@
-"""Figures of evaluation results (matplotlib, Agg canvas: no display, no pyplot state)."""
+"""Figures of evaluation results (matplotlib, Agg canvas: no display, no pyplot state).
+
+The functions take any object with the attributes of the harness results
+(:class:`agents.evaluation.ScenarioResult`, :class:`agents.evaluation.EvaluationResult`),
+named here as the protocols :class:`RecordedScenario` and :class:`RecordedSuite`, so
+this module does not import the harness: ``agents.evaluation`` imports it (on demand,
+for ``EvaluationResult.save``), never the other way round.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 from agents.io import atomic_path
+from agents.scenarios import Scenario
 from rotor_gym.extras import requires_extra
 
 with requires_extra("plotting (agents.plotting)"):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-if TYPE_CHECKING:
-    from agents.evaluation import EvaluationResult, ScenarioResult
+__all__ = [
+    "RecordedScenario",
+    "RecordedSuite",
+    "RecordedTrajectory",
+    "plot_overview",
+    "plot_scenario",
+    "save_figure",
+]
 
-__all__ = ["plot_overview", "plot_scenario", "save_figure"]
+
+class RecordedTrajectory(Protocol):
+    """A sampled episode (:class:`agents.evaluation.Trajectory`)."""
+
+    @property
+    def t(self) -> NDArray[np.float64]:
+        """Sample times [s], ``N + 1``."""
+
+    @property
+    def x(self) -> NDArray[np.float64]:
+        """True states at ``t``, ``(N + 1, 3)``."""
+
+    @property
+    def x_hat(self) -> NDArray[np.float64] | None:
+        """Estimates at ``t`` (``None`` without an observer)."""
+
+    @property
+    def u(self) -> NDArray[np.float64]:
+        """Voltage of each step [V], ``N``."""
+
+
+class RecordedScenario(Protocol):
+    """One scenario's result (:class:`agents.evaluation.ScenarioResult`)."""
+
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario run."""
+
+    @property
+    def metrics(self) -> Mapping[str, float]:
+        """Its metrics (``stuck_fraction``, ``tracking_rms``, ``peak_to_peak``, ...)."""
+
+    @property
+    def trajectory(self) -> RecordedTrajectory | None:
+        """The trajectory, if recorded."""
+
+
+class RecordedSuite(Protocol):
+    """A suite's results (:class:`agents.evaluation.EvaluationResult`)."""
+
+    @property
+    def policy(self) -> str:
+        """Policy name."""
+
+    @property
+    def suite(self) -> str:
+        """Suite name."""
+
+    @property
+    def results(self) -> Sequence[RecordedScenario]:
+        """One result per scenario."""
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
@@ -29,7 +95,7 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
     return Path(path)
 
 
-def plot_scenario(result: ScenarioResult, policy: str = "") -> Figure:
+def plot_scenario(result: RecordedScenario, policy: str = "") -> Figure:
     """Speeds (``x3``, its estimate, the set-point), voltage and estimation error."""
     tr = result.trajectory
     if tr is None:
@@ -63,7 +129,7 @@ def plot_scenario(result: ScenarioResult, policy: str = "") -> Figure:
     return fig
 
 
-def plot_overview(result: EvaluationResult) -> Figure:
+def plot_overview(result: RecordedSuite) -> Figure:
     """Grid of ``x3(t)`` against the set-point for every recorded scenario."""
     recs = [r for r in result.results if r.trajectory is not None]
     if not recs:

@@ -1,6 +1,6 @@
 """Fixed, versioned scenario suites for evaluating stick-slip controllers.
 
-A suite is a JSON file in ``agents/scenarios/<name>.json`` (shipped as package data) with
+A suite is a JSON file in ``agents/data/scenarios/<name>.json`` (shipped as package data) with
 a ``defaults`` block and a list of ``scenarios``; each scenario overrides any default.
 Names carry a version suffix (``default-v1``): a suite is never edited once results are
 published, a changed suite gets a new version.
@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -40,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from rotor_gym import DEFAULT_PARAMS, RotorParams
+from rotor_gym.validation import real_number
 
 __all__ = ["Scenario", "Suite", "list_suites", "load_suite", "make_suite"]
 
@@ -53,13 +53,7 @@ _PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(RotorParams))
 def _real(
     where: str, key: str, value: Any, *, positive: bool = False, nonneg: bool = False
 ) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where}: {key} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or (positive and v <= 0.0) or (nonneg and v < 0.0):
-        cond = " > 0" if positive else (" >= 0" if nonneg else "")
-        raise ValueError(f"{where}: {key} must be finite{cond}, got {value!r}")
-    return v
+    return real_number(f"{where}: {key}", value, positive=positive, nonneg=nonneg)
 
 
 def _vec3(where: str, key: str, value: Any) -> tuple[float, float, float] | None:
@@ -227,9 +221,13 @@ class Suite:
         )
 
 
+def _suites_folder() -> Any:
+    return resources.files("agents") / "data" / "scenarios"
+
+
 def list_suites() -> list[str]:
-    """Names of the suites shipped in ``agents/scenarios/``."""
-    folder = resources.files("agents") / "scenarios"
+    """Names of the suites shipped in ``agents/data/scenarios/``."""
+    folder = _suites_folder()
     return sorted(p.name[: -len(".json")] for p in folder.iterdir() if p.name.endswith(".json"))
 
 
@@ -253,7 +251,7 @@ def load_suite(suite: str | Path | Suite) -> Suite:
         name = str(suite)
         if name not in list_suites():
             raise ValueError(f"unknown suite {name!r}; available: {list_suites()}")
-        text = (resources.files("agents") / "scenarios" / f"{name}.json").read_text("utf-8")
+        text = (_suites_folder() / f"{name}.json").read_text("utf-8")
         where = f"suite {name!r}"
     try:
         data = json.loads(text)

@@ -1,4 +1,4 @@
-"""The story for the main job (slow: it runs the paper scenarios with the observer)."""
+"""The demo of the main job (slow: it runs the paper scenarios with the observer)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,20 @@ from pathlib import Path
 
 import pytest
 
-from agents.story import pretrained_agent_path, run_story
+from agents.demo import pretrained_agent_path, run_demo
+
+
+def test_former_story_names_still_work() -> None:
+    import agents.demo
+    import agents.story
+
+    assert agents.story.run_story is agents.demo.run_demo
+    assert agents.story.StoryResult is agents.demo.DemoResult
 
 
 @pytest.mark.slow
-def test_run_story_quick(tmp_path: Path) -> None:
-    res = run_story(tmp_path, quick=True, verbose=False)
+def test_run_demo_quick(tmp_path: Path) -> None:
+    res = run_demo(tmp_path, quick=True, verbose=False)
     ol = res.open_loop.results[0].metrics
     assert ol["stuck_fraction"] > 0.05  # the paper's u = 2 V stick-slips
     assert ol["final_estimation_error"] < 1e-2  # the observer converged from (3, 3, 3)

@@ -10,9 +10,12 @@ Reruns skip the cells already in ``<out>/cells/`` (``--force`` recomputes them).
 from __future__ import annotations
 
 import argparse
+import json
 import time
+from pathlib import Path
+from typing import Any
 
-from agents.cli._common import describe, names, positive_int
+from agents.cli._common import CommandError, describe, names, positive_int
 
 HELP = "the observer ablation grid (estimators x conditions), local or on Ray"
 DESCRIPTION = describe(__doc__)
@@ -21,6 +24,8 @@ EPILOG = """examples:
   rotor-gym ablation --grid full --jobs 2 --out results/ablation-full
   rotor-gym ablation --backend ray                     # the same cells as Ray tasks
   rotor-gym ablation --backend ray --ray-address auto  # on a running cluster
+  rotor-gym ablation --backend ray --ray-address head:6379 --jobs 64 \\
+      --ray-runtime-env runtime_env.json --ray-max-retries 2   # e.g. {"pip": ["rotor-gym"]}
   rotor-gym ablation --observers spr,ekf --conditions nominal,delay-1
 """
 
@@ -36,11 +41,44 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--out", default="results/ablation", help="output folder")
     p.add_argument(
-        "--jobs", type=positive_int, default=None, help="parallel workers (None: all CPUs)"
+        "--jobs",
+        type=positive_int,
+        default=None,
+        help="parallel workers, or Ray tasks in flight (None: all local CPUs; on a Ray "
+        "cluster all cells at once)",
     )
     p.add_argument("--backend", choices=("local", "ray"), default="local", help="executor")
-    p.add_argument(
-        "--ray-address", default=None, help="Ray cluster address (None: start Ray locally)"
+    ray = p.add_argument_group("Ray backend (docs/ablation.md, 'Running on a cluster')")
+    ray.add_argument(
+        "--ray-address",
+        default=None,
+        help="cluster address: auto, host:port or ray://host:port (None: start Ray locally)",
+    )
+    ray.add_argument(
+        "--ray-connect-timeout",
+        type=float,
+        default=None,
+        help="seconds to reach --ray-address before failing (None: 20)",
+    )
+    ray.add_argument("--ray-num-cpus", type=float, default=None, help="CPUs per task (None: 1)")
+    ray.add_argument("--ray-num-gpus", type=float, default=None, help="GPUs per task (None: 0)")
+    ray.add_argument("--ray-memory", type=int, default=None, help="memory per task [bytes]")
+    ray.add_argument(
+        "--ray-resources",
+        default=None,
+        help="custom resources per task: JSON object or file, e.g. '{\"rotor\": 1}'",
+    )
+    ray.add_argument(
+        "--ray-max-retries",
+        type=int,
+        default=None,
+        help="retries of a task whose worker died (None: 3)",
+    )
+    ray.add_argument(
+        "--ray-runtime-env",
+        default=None,
+        help='runtime_env of every task: JSON object or file, e.g. \'{"pip": ["rotor-gym"]}\' '
+        'or \'{"working_dir": "."}\'',
     )
     p.add_argument("--force", action="store_true", help="recompute finished cells")
     p.add_argument("--observers", default=None, help="comma-separated subset of observers")
@@ -49,27 +87,63 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _json_object(text: str | None, flag: str) -> dict[str, Any] | None:
+    """A JSON object given inline or as the path of a JSON file."""
+    if text is None:
+        return None
+    path = Path(text)
+    source = path.read_text(encoding="utf-8") if path.is_file() else text
+    try:
+        value = json.loads(source)
+    except json.JSONDecodeError as exc:
+        raise CommandError(f"{flag} must be a JSON object or a JSON file: {exc}") from None
+    if not isinstance(value, dict):
+        raise CommandError(f"{flag} must be a JSON object, got {value!r}")
+    return value
+
+
+def _ray_options(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The ``--ray-*`` task options as ``run_ablation(ray_options=...)``."""
+    opts: dict[str, Any] = {}
+    for name in ("num_cpus", "num_gpus", "memory", "max_retries", "connect_timeout"):
+        value = getattr(args, f"ray_{name}")
+        if value is not None:
+            opts[name] = value
+    for name in ("resources", "runtime_env"):
+        value = _json_object(getattr(args, f"ray_{name}"), f"--ray-{name.replace('_', '-')}")
+        if value is not None:
+            opts[name] = value
+    if opts and args.backend != "ray":
+        raise CommandError("the --ray-* options need --backend ray")
+    return opts or None
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``ablation``; returns the exit status."""
     from agents.ablation import run_ablation
 
     start = time.perf_counter()
-    result = run_ablation(
-        args.grid,
-        args.out,
-        jobs=args.jobs,
-        backend=args.backend,
-        ray_address=args.ray_address,
-        force=args.force,
-        progress=not args.no_progress,
-        plots=not args.no_plots,
-        observers=names(args.observers),
-        conditions=names(args.conditions),
-    )
+    try:
+        result = run_ablation(
+            args.grid,
+            args.out,
+            jobs=args.jobs,
+            backend=args.backend,
+            ray_address=args.ray_address,
+            ray_options=_ray_options(args),
+            force=args.force,
+            progress=not args.no_progress,
+            plots=not args.no_plots,
+            observers=names(args.observers),
+            conditions=names(args.conditions),
+        )
+    except ConnectionError as exc:
+        raise CommandError(str(exc)) from None
     print(result.markdown())
+    jobs = "cluster-scheduled" if result.jobs is None else f"{result.jobs} jobs"
     print(
         f"{len(result.cells)} cells ({result.computed} computed, {result.reused} reused) with "
-        f"backend {result.backend}, {result.jobs} jobs, in {time.perf_counter() - start:.1f} s; "
+        f"backend {result.backend}, {jobs}, in {time.perf_counter() - start:.1f} s; "
         f"results in {result.out_dir}"
     )
     return 0

@@ -103,7 +103,7 @@ def open_loop(out: Path, params: RotorParams) -> dict[str, float]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``demo``; returns the exit status."""
-    from agents.story import run_story
+    from agents.demo import run_demo
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -113,6 +113,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {k:34s} {v:.4g}")
     (out / "open_loop.json").write_text(json.dumps(ol, indent=2))
     print("\n== Observer, baseline and agent on the harness scenarios ==", flush=True)
-    run_story(out, quick=not args.full, n_jobs=args.jobs, agent_path=args.agent)
+    run_demo(out, quick=not args.full, n_jobs=args.jobs, agent_path=args.agent)
     print(f"\nfigures, summary.md and summary.json written to {out}/")
     return 0
