@@ -267,3 +267,89 @@ def test_bad_measurement_leaves_state_unchanged():
     with pytest.raises(ValueError, match="finite"):
         est.update(1.0, [0.0, np.nan, 0.0])
     np.testing.assert_array_equal(est.augmented_state, before)
+
+
+# ----------------------------------------------------------------- in the loop
+def test_wrapper_encoders_shape_info_and_errors():
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    from observers.rotor.wrapper import ObserverWrapper
+
+    plant = dataclasses.replace(TABLE_I, Tsl=1.1 * TABLE_I.Tsl)
+    env = ObserverWrapper(
+        RotorFrictionEnv(params=plant, observe_encoders=True),
+        measurement="encoders",
+        nominal_params=TABLE_I,
+    )
+    obs, info = env.reset(options={"state": [0.0, 0.0, 0.0]})
+    assert obs.shape == (3,) and env.observation_space.contains(obs)
+    for _ in range(300):
+        obs, _, _, _, info = env.step(np.array([0.4], dtype=np.float32))
+    assert obs.shape == (3,)
+    np.testing.assert_array_equal(info["x_hat"], obs)
+    assert info["torques_hat"].shape == (2,) and isinstance(info["theta_l_hat"], float)
+    assert abs(info["theta_l_hat"] - env.unwrapped.angles[1]) < 1e-3
+    with pytest.raises(ValueError, match="observe_encoders"):
+        ObserverWrapper(RotorFrictionEnv(), measurement="encoders")
+    with pytest.raises(ValueError, match="measurement"):
+        ObserverWrapper(RotorFrictionEnv(observe_encoders=True), measurement="bogus")
+    with pytest.raises(ValueError, match="gains"):
+        ObserverWrapper(
+            RotorFrictionEnv(observe_encoders=True), measurement="encoders", decay_rate=1.0
+        )
+    made = gym.make("RotorFrictionObservedEncoders-v0")
+    check_env(made.unwrapped)
+    assert made.unwrapped.wrapper.encoder_observer is not None
+    made.close()
+
+
+def test_wrapper_equals_estimator_by_hand():
+    from observers.rotor.wrapper import ObserverWrapper
+
+    env = ObserverWrapper(RotorFrictionEnv(observe_encoders=True), measurement="encoders")
+    plant = RotorFrictionEnv(observe_encoders=True)
+    est = EncoderObserver(TABLE_I, 0.01)
+    o1, _ = env.reset(seed=3)
+    o2, _ = plant.reset(seed=3)
+    np.testing.assert_array_equal(o1, est.reset([3.0, 3.0, 3.0], o2))
+    for k in range(100):
+        a = np.array([np.sin(0.1 * k)], dtype=np.float32)
+        o1, _, _, _, _ = env.step(a)
+        o2, _, _, _, info = plant.step(a)
+        np.testing.assert_array_equal(o1, est.update(info["u"], o2))
+
+
+_F = ("Tsl", "T1", "T2")
+
+
+@pytest.mark.parametrize(
+    ("name", "scale", "quantization"),
+    [
+        ("friction-10%", dict.fromkeys(_F, 0.9), 0.0),
+        ("friction+10%,Jl+10%,km-5%", {**dict.fromkeys(_F, 1.1), "Jl": 1.1, "km": 0.95}, 0.0),
+        (
+            "friction-10%,Jl+10%,km-5%,quant-2000",
+            {**dict.fromkeys(_F, 0.9), "Jl": 1.1, "km": 0.95},
+            Q2000,
+        ),
+    ],
+)
+def test_lqi_on_encoder_observer_under_mismatch(name, scale, quantization):
+    """Issue 12, item 4, on scenarios that are not in default-v1: 0 % stuck and tracking
+    RMS <= 1e-3 rad/s over t >= 10 s (measured: 1e-5..1e-4 without, 2e-4 with encoders
+    quantized; LQI on the SPR estimate: 0.07..0.27)."""
+    from agents.baselines import LQIController
+    from agents.evaluation import run_scenario
+    from agents.scenarios import Scenario
+
+    sc = Scenario(name=name, omega_ref=3.5, plant_scale=scale, quantization=quantization)
+    res = run_scenario(
+        LQIController(),
+        sc,
+        observation="x_hat",
+        env_kwargs={"observe_encoders": True},
+        observer_kwargs={"measurement": "encoders"},
+    )
+    assert res.metrics["stuck_fraction"] == 0.0
+    assert res.metrics["tracking_rms"] <= (1e-3 if quantization else 2e-4)
