@@ -7,17 +7,22 @@ never unpickles. It
 
 1. reads the archive once and checks its members (``data`` and ``policy.pth`` present,
    nothing but ``data``, ``*.pth`` and SB3's two text files);
-2. parses ``data`` as plain JSON and checks its keys against the algorithm: every key
-   must be an attribute of that algorithm, and the algorithm's own hyperparameters must
-   be there (so a PPO zip labelled ``a2c`` is refused);
-3. rebuilds every pickled entry from plain data, through an allow-list: the policy
+2. parses ``data`` as plain JSON and inspects every pickle blob in it statically
+   (:mod:`pickletools` parses and never executes): a blob that names anything outside
+   the data types SB3 writes there (numpy arrays and RNGs, gymnasium spaces, deques,
+   SB3 and torch classes), e.g. ``os.system``, marks a file made to run code, and the
+   file is refused;
+3. checks the keys of ``data`` against the algorithm: every key must be an attribute
+   of that algorithm, and the algorithm's own hyperparameters must be there (so a PPO
+   zip labelled ``a2c`` is refused);
+4. rebuilds every pickled entry from plain data, through an allow-list: the policy
    class is the algorithm's ``MlpPolicy`` (checked against the class name the zip
    records), spaces are ``Box`` from the recorded shape, dtype and uniform bounds,
    schedules are constant or linear from their recorded repr, ``policy_kwargs`` classes
    are torch activations/optimizers or SB3 extractors named in the zip, ``train_freq``
    comes from the run's configuration; buffers of the last rollout are dropped
    (SB3 resets the env before training anyway); anything else is refused;
-4. hands SB3 the rebuilt entries as ``custom_objects`` (so SB3 unpickles nothing) and
+5. hands SB3 the rebuilt entries as ``custom_objects`` (so SB3 unpickles nothing) and
    the weights, which SB3 reads with ``torch.load(weights_only=True)``.
 
 Every failure is a :class:`~agents.io.CorruptFileError` (a ``ValueError``) naming the
@@ -27,12 +32,15 @@ file.
 from __future__ import annotations
 
 import ast
+import base64
+import binascii
 import functools
 import inspect
 import io
 import json
 import math
 import pickle  # only for its exception class: nothing is unpickled here
+import pickletools
 import re
 import zipfile
 from collections.abc import Callable, Mapping
@@ -49,7 +57,7 @@ from rotor_gym.extras import require
 # torch and SB3 are imported where used (slow imports); check up front that they exist
 require("agents.safe_load (loading SB3 agents)", "torch", "stable_baselines3")
 
-__all__ = ["ALGOS", "algo_class", "load_sb3_model", "resolve_policy_kwargs"]
+__all__ = ["ALGOS", "algo_class", "load_sb3_model", "pickle_globals", "resolve_policy_kwargs"]
 
 #: Algorithms by name (lower case, as in the hyperparameter file names).
 ALGOS = ("ppo", "sac", "td3", "a2c")
@@ -186,6 +194,79 @@ def _algo_attributes(algo: str) -> tuple[frozenset[str], frozenset[str]]:
     return attrs, frozenset(p for p in params & attrs if p not in ("env", "policy", "device"))
 
 
+#: Modules whose names may appear in the pickle blobs of an SB3 ``data`` member (the
+#: types SB3 writes there). The blobs are never unpickled; a name from anywhere else
+#: (``os``, ``builtins``, ``subprocess``, cloudpickle's function rebuilding, ...) marks a
+#: file that was made to run code, and it is refused.
+_BLOB_MODULES = (
+    "numpy",
+    "gymnasium.spaces",
+    "collections",
+    "stable_baselines3",
+    "torch.nn.modules.activation",
+    "torch.optim",
+)
+_STRING_OPS = frozenset(
+    {"SHORT_BINUNICODE", "BINUNICODE", "BINUNICODE8", "UNICODE", "SHORT_BINSTRING",
+     "BINSTRING", "STRING"}
+)  # fmt: skip
+
+
+def pickle_globals(blob: bytes) -> list[str]:
+    """Every ``module.name`` a pickle would import, found by parsing it with
+    :func:`pickletools.genops` (nothing is executed). A name built at load time, which
+    static parsing cannot tell, is returned as ``"?"``.
+
+    Raises
+    ------
+    ValueError
+        If ``blob`` is not a well-formed pickle.
+    """
+    found: list[str] = []
+    pushed: list[str | None] = []  # strings pushed so far (None: a non-string value)
+    memo: dict[int, str | None] = {}
+    for op, arg, _ in pickletools.genops(blob):
+        name, index = op.name, arg if isinstance(arg, int) else -1
+        if name in _STRING_OPS:
+            pushed.append(arg if isinstance(arg, str) else None)
+        elif name == "MEMOIZE":
+            memo[len(memo)] = pushed[-1] if pushed else None
+        elif name in ("PUT", "BINPUT", "LONG_BINPUT"):
+            memo[index] = pushed[-1] if pushed else None
+        elif name in ("GET", "BINGET", "LONG_BINGET"):
+            pushed.append(memo.get(index))
+        elif name == "STACK_GLOBAL":
+            module, attr = (pushed[-2], pushed[-1]) if len(pushed) >= 2 else (None, None)
+            found.append(f"{module}.{attr}" if module and attr else "?")
+        elif name in ("GLOBAL", "INST"):
+            module, _, attr = str(arg).partition(" ")
+            found.append(f"{module}.{attr}")
+        elif name in ("EXT1", "EXT2", "EXT4"):
+            found.append("?")  # the copyreg extension registry: not resolvable here
+        else:
+            pushed.append(None)
+    return found
+
+
+def _check_blobs(path: Path, data: Mapping[str, Any]) -> None:
+    """Refuse ``data`` if a pickle blob names anything outside :data:`_BLOB_MODULES`."""
+    for key, item in data.items():
+        if not (isinstance(item, Mapping) and ":serialized:" in item):
+            continue
+        try:
+            blob = base64.b64decode(str(item[":serialized:"]).encode("ascii"), validate=True)
+            names = pickle_globals(blob)
+        except (binascii.Error, UnicodeEncodeError, ValueError) as exc:
+            raise _fail(path, f"entry {key!r} is not a well-formed pickle blob: {exc}") from None
+        bad = [n for n in names if not any(n == m or n.startswith(m + ".") for m in _BLOB_MODULES)]
+        if bad:
+            raise _fail(
+                path,
+                f"entry {key!r} is a pickle that would call {sorted(set(bad))}: the file "
+                "was made to run code when loaded, and is refused (nothing was executed)",
+            )
+
+
 # ---------------------------------------------------------------------- decoders
 def _fail(where: Path, msg: str) -> CorruptFileError:
     return CorruptFileError(f"{where}: {msg}")
@@ -313,6 +394,7 @@ def _read_archive(path: Path) -> tuple[bytes, dict[str, Any]]:
         raise _fail(path, f"the member 'data' is not valid JSON (corrupt?): {exc.msg}") from None
     if not isinstance(data, dict):
         raise _fail(path, f"the member 'data' is a JSON {type(data).__name__}, not an object")
+    _check_blobs(path, data)
     return raw, data
 
 

@@ -1,0 +1,306 @@
+"""Loading a shipped, trained or checkpointed artifact runs no code from the file, and a
+damaged or mislabelled one gives a clear error naming the file (issue 10, items 1 and 6).
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import os
+import pickle
+import shutil
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from agents.io import CorruptFileError
+from agents.training import load_agent, train
+
+PRETRAINED = Path(__file__).resolve().parents[1] / "agents" / "pretrained"
+TINY = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1, "checkpoint_freq": 128,
+        "eval_freq": 10**9, "env_kwargs": {"horizon": 1.0}}  # fmt: skip
+
+
+class _Payload:
+    """Unpickling it runs ``command`` in a shell (the attack of issue 10, item 1)."""
+
+    def __init__(self, command: str) -> None:
+        self.command = command
+
+    def __reduce__(self) -> tuple[Any, tuple[str]]:
+        return (os.system, (self.command,))
+
+
+def _payload(marker: Path) -> bytes:
+    return pickle.dumps(_Payload(f"touch {marker}"))
+
+
+def _agent_copy(tmp_path: Path, name: str = "ppo-observer") -> Path:
+    folder = tmp_path / name
+    shutil.copytree(PRETRAINED / name, folder)
+    return folder
+
+
+def _rewrite_zip(path: Path, edit: Callable[[dict[str, Any]], Any]) -> None:
+    """Rewrite the ``data`` member of an SB3 zip with ``edit(data)`` (in place)."""
+    with zipfile.ZipFile(path) as zf:
+        members = {n: zf.read(n) for n in zf.namelist()}
+    data = json.loads(members["data"])
+    out = edit(data)
+    members["data"] = out if isinstance(out, bytes) else json.dumps(data).encode()
+    with zipfile.ZipFile(path, "w") as zf:
+        for n, b in members.items():
+            zf.writestr(n, b)
+
+
+def _set_meta(folder: Path, **changes: Any) -> None:
+    meta = json.loads((folder / "agent.json").read_text())
+    meta.update(changes)
+    (folder / "agent.json").write_text(json.dumps(meta))
+
+
+# ------------------------------------------------------------------ item 1: no code
+@pytest.mark.parametrize(
+    "entry", ["policy_class", "observation_space", "clip_range", "ep_info_buffer", "_last_obs"]
+)
+def test_malicious_blob_in_model_zip_runs_nothing(tmp_path: Path, entry: str) -> None:
+    folder = _agent_copy(tmp_path)
+    marker = tmp_path / "MARKER"
+    blob = base64.b64encode(_payload(marker)).decode()
+    _rewrite_zip(folder / "model.zip", lambda d: d[entry].__setitem__(":serialized:", blob))
+    with pytest.raises(CorruptFileError, match=r"model\.zip.*run code"):
+        load_agent(folder)
+    assert not marker.exists()
+
+
+def test_extra_pickled_entry_is_refused(tmp_path: Path) -> None:
+    folder = _agent_copy(tmp_path)
+    marker = tmp_path / "MARKER"
+    evil = {":type:": "<class 'int'>", ":serialized:": base64.b64encode(_payload(marker)).decode()}
+    _rewrite_zip(folder / "model.zip", lambda d: d.__setitem__("verbose_hook", evil))
+    with pytest.raises(CorruptFileError, match=r"model\.zip"):
+        load_agent(folder)
+    assert not marker.exists()
+    # a harmless blob under a key the algorithm does not have: refused too
+    harmless = {
+        ":type:": "<class 'int'>",
+        ":serialized:": base64.b64encode(pickle.dumps(3)).decode(),
+    }
+    _agent = _agent_copy(tmp_path / "b")
+    _rewrite_zip(_agent / "model.zip", lambda d: d.__setitem__("verbose_hook", harmless))
+    with pytest.raises(CorruptFileError, match="unknown: \\['verbose_hook'\\]"):
+        load_agent(_agent)
+
+
+def _policy_mean_action(zip_path: Path, obs: np.ndarray) -> np.ndarray:
+    """Independent reference: the MLP written out with the weights (weights_only)."""
+    with zipfile.ZipFile(zip_path) as zf:
+        w = torch.load(io.BytesIO(zf.read("policy.pth")), weights_only=True)
+    x = torch.as_tensor(obs)
+    for i in (0, 2):
+        x = torch.tanh(
+            torch.nn.functional.linear(
+                x,
+                w[f"mlp_extractor.policy_net.{i}.weight"],
+                w[f"mlp_extractor.policy_net.{i}.bias"],
+            )
+        )
+    mean = torch.nn.functional.linear(x, w["action_net.weight"], w["action_net.bias"])
+    return np.clip(mean.detach().numpy(), -1.0, 1.0)
+
+
+@pytest.mark.parametrize("name", ["ppo-observer", "ppo-observer-integral"])
+def test_shipped_agents_load_by_name_and_act_as_their_weights(name: str) -> None:
+    from agents import list_pretrained
+
+    assert name in list_pretrained()
+    agent = load_agent(name)
+    assert agent.variant == name.removeprefix("ppo-") and agent.meta["algo"] == "ppo"
+    d = agent.model.observation_space.shape[0]
+    obs = np.random.default_rng(0).normal(size=(256, d)).astype(np.float32)
+    ref = _policy_mean_action(PRETRAINED / name / "model.zip", obs)
+    np.testing.assert_allclose(agent(obs), ref, rtol=0, atol=1e-6)
+    # same model by path
+    by_path = load_agent(PRETRAINED / name)
+    assert np.array_equal(by_path(obs), agent(obs))
+
+
+def test_unknown_name_lists_the_shipped_agents() -> None:
+    with pytest.raises(FileNotFoundError, match="ppo-observer-integral"):
+        load_agent("ppo-observer-typo")
+
+
+# ------------------------------------------------------- item 6: the right errors
+def _sac_zip(path: Path) -> None:
+    from stable_baselines3 import SAC
+
+    class _Env(gym.Env[Any, Any]):
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (5,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    SAC("MlpPolicy", _Env(), buffer_size=1, device="cpu").save(path)
+
+
+def _truncate(folder: Path) -> None:
+    raw = (folder / "model.zip").read_bytes()
+    (folder / "model.zip").write_bytes(raw[: len(raw) // 2])
+
+
+def _sac_with_ppo_meta(folder: Path) -> None:
+    _sac_zip(folder / "model.zip")
+
+
+def _data_not_json(folder: Path) -> None:
+    _rewrite_zip(folder / "model.zip", lambda d: b"{not json")
+
+
+DAMAGE: dict[str, tuple[Callable[[Path], None], type[Exception], str]] = {
+    "truncated zip": (_truncate, CorruptFileError, r"model\.zip"),
+    "PPO labelled sac": (lambda f: _set_meta(f, algo="sac"), CorruptFileError, "SAC"),
+    "PPO labelled a2c": (lambda f: _set_meta(f, algo="a2c"), CorruptFileError, "n_epochs"),
+    "SAC with PPO agent.json": (_sac_with_ppo_meta, CorruptFileError, "SACPolicy"),
+    "data not JSON": (_data_not_json, CorruptFileError, r"model\.zip.*not valid JSON"),
+    "n_frames eight": (
+        lambda f: _set_meta(f, n_frames="eight"), ValueError, r"agent\.json.*n_frames"
+    ),
+    "unknown algo": (lambda f: _set_meta(f, algo="dqn"), ValueError, r"agent\.json.*dqn"),
+    "unknown variant": (
+        lambda f: _set_meta(f, variant="pixels"), ValueError, r"agent\.json.*pixels"
+    ),
+    "agent.json a list": (
+        lambda f: (f / "agent.json").write_text("[1, 2]"), CorruptFileError, r"agent\.json"
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("damage", sorted(DAMAGE))
+def test_damaged_or_mislabelled_agent_gives_a_clear_error(tmp_path: Path, damage: str) -> None:
+    folder = _agent_copy(tmp_path)
+    edit, exc, match = DAMAGE[damage]
+    edit(folder)
+    with pytest.raises(exc, match=match) as info:
+        load_agent(folder)
+    assert str(folder) in str(info.value)
+
+
+# ------------------------------------------------------------------- checkpoints
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("run") / "ppo"
+    train("ppo", "state", out, n_timesteps=256, overrides=TINY,
+          evaluate_during_training=False, tensorboard=False)  # fmt: skip
+    return out
+
+
+def _copy_run(run: Path, tmp_path: Path) -> Path:
+    out = tmp_path / "run"
+    shutil.copytree(run, out)
+    return out
+
+
+def test_malicious_rng_file_runs_nothing(tiny_run: Path, tmp_path: Path) -> None:
+    out = _copy_run(tiny_run, tmp_path)
+    marker = tmp_path / "MARKER"
+    ckpts = out / "checkpoints"
+    latest = json.loads((ckpts / "latest.json").read_text())
+    for zf in ckpts.glob("model_*.zip"):
+        n = zf.stem.split("_")[1]
+        (ckpts / f"rng_{n}.pkl").write_bytes(_payload(marker))  # the old format's file
+        (ckpts / f"state_{n}.json").write_bytes(_payload(marker))
+    (ckpts / "latest.json").write_text(json.dumps({**latest, "rng": f"rng_{latest['step']}.pkl"}))
+    with pytest.warns(UserWarning), pytest.raises(CorruptFileError, match=r"state_\d+\.json"):
+        train("ppo", "state", out, n_timesteps=512, overrides=TINY, resume=True,
+              evaluate_during_training=False, tensorboard=False)  # fmt: skip
+    assert not marker.exists()
+    # only the old pickle is there: refused, with the reason
+    for st in ckpts.glob("state_*.json"):
+        st.unlink()
+    with pytest.warns(UserWarning), pytest.raises(CorruptFileError, match="is a pickle"):
+        train("ppo", "state", out, n_timesteps=512, overrides=TINY, resume=True,
+              evaluate_during_training=False, tensorboard=False)  # fmt: skip
+    assert not marker.exists()
+
+
+def test_malicious_replay_buffer_runs_nothing(tmp_path: Path) -> None:
+    from stable_baselines3 import SAC
+
+    from agents.checkpoints import load_replay_buffer, save_replay_buffer
+
+    class _Env(gym.Env[Any, Any]):
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    model = SAC("MlpPolicy", _Env(), buffer_size=8, device="cpu")
+    model.replay_buffer.observations[:] = 1.5
+    model.replay_buffer.pos = 3
+    good = tmp_path / "replay.npz"
+    save_replay_buffer(model, good)
+    fresh = SAC("MlpPolicy", _Env(), buffer_size=8, device="cpu")
+    load_replay_buffer(fresh, good)()
+    assert fresh.replay_buffer.pos == 3 and np.all(fresh.replay_buffer.observations == 1.5)
+    marker = tmp_path / "MARKER"
+    evil = tmp_path / "evil.npz"
+    with np.load(good) as z:
+        arrays = {k: z[k] for k in z.files}
+    obj = np.empty(1, dtype=object)
+    obj[0] = _Payload(f"touch {marker}")
+    np.savez(evil, **{**arrays, "observations": obj})
+    with pytest.raises(CorruptFileError, match=r"evil\.npz"):
+        load_replay_buffer(fresh, evil)
+    assert not marker.exists()
+    np.savez(evil, **{**arrays, "pos": np.int64(99)})
+    with pytest.raises(CorruptFileError, match="pos"):
+        load_replay_buffer(fresh, evil)
+    assert fresh.replay_buffer.pos == 3  # unchanged by the refused files
+
+
+def test_rng_state_roundtrips_as_json_and_rejects_bad_states() -> None:
+    import random
+
+    from agents.checkpoints import rng_state, set_rng_state
+
+    state = json.loads(json.dumps(rng_state()))
+    draws = (random.random(), np.random.random(), torch.rand(1).item())  # noqa: NPY002
+    set_rng_state(state)
+    assert (random.random(), np.random.random(), torch.rand(1).item()) == draws  # noqa: NPY002
+    bad = [
+        {**state, "python": {**state["python"], "state": state["python"]["state"][:-1]}},
+        {**state, "numpy": {**state["numpy"], "key": [True] * 624}},
+        {**state, "numpy": {**state["numpy"], "pos": 700}},
+        {**state, "torch": "not base64!"},
+        {**state, "torch": base64.b64encode(b"\0" * 10).decode()},
+        {"python": None},
+        [1, 2, 3],
+    ]
+    before = (random.getstate(), torch.get_rng_state())
+    for b in bad:
+        with pytest.raises(CorruptFileError, match=r"state\.json"):
+            set_rng_state(b, source="state.json")
+    assert random.getstate() == before[0] and torch.equal(torch.get_rng_state(), before[1])
+
+
+def test_stale_temporaries_removed_and_corrupt_pointer_falls_back(
+    tiny_run: Path, tmp_path: Path
+) -> None:
+    out = _copy_run(tiny_run, tmp_path)
+    ckpts = out / "checkpoints"
+    stale = [ckpts / ".model_384.zip.k2j3h4.tmp", ckpts / ".latest.json.x8d.tmp",
+             out / ".config.json.a1b2.tmp"]  # fmt: skip
+    for s in stale:
+        s.write_bytes(b"half a file")
+    (ckpts / "latest.json").write_text('{"step": 2')  # damaged pointer
+    with pytest.warns(UserWarning, match=r"latest\.json"):
+        res = train("ppo", "state", out, n_timesteps=384, overrides=TINY, resume=True,
+                    evaluate_during_training=False, tensorboard=False)  # fmt: skip
+    assert res.resumed_from == 256 and res.num_timesteps >= 384
+    assert not any(s.exists() for s in stale)
+    kept = sorted(p.name for p in ckpts.iterdir())
+    assert kept == ["latest.json", "model_256.zip", "model_384.zip", "state_256.json",
+                    "state_384.json"]  # fmt: skip
