@@ -1,20 +1,23 @@
-"""Environment variants for the agents: what a policy observes, as wrappers over
-``RotorFriction-v0``.
+"""What an RL policy sees: the training envs, as wrappers over ``RotorFriction-v0``.
 
-Variants (the suffix of the env key used in ``agents/hyperparams/*.yml``):
+Each is a registered Gymnasium id (:data:`POLICY_ENVS`, registered by ``import
+rotor_gym`` with string entry points, so ``gym.make(id)`` and RL-Zoo's ``--env id`` need
+no other import). These ids are the project's one name for what a policy observes; the
+short variant names (:data:`VARIANTS`) and the former keys ``RotorFriction-v0-<variant>``
+are accepted as aliases everywhere a variant is asked for.
 
-``observer`` (``RotorFriction-v0-observer``)
+``RotorFrictionObservedTracking-v0`` (variant ``observer``)
     The SPR observer's estimate ``x_hat`` (:class:`observers.ObserverWrapper`), plus the
     set-point. The realistic case: only ``y = x1`` is measured.
-``framestack`` (``RotorFriction-v0-framestack``)
-    The last ``n_frames`` raw measurements ``y`` and the previous actions, plus the
-    set-point: no observer; the policy must infer the speeds itself.
-``observer-integral`` (``RotorFriction-v0-observer-integral``)
+``RotorFrictionObservedIntegral-v0`` (variant ``observer-integral``)
     The ``observer`` features plus the integral of the estimated speed error
     ``z = sum dt (x_hat3 - omega_ref)`` (:class:`IntegralErrorFeature`): the same
     information, with the memory an integral controller has, so that a memoryless
     policy can remove a steady offset.
-``state`` (``RotorFriction-v0-state``)
+``RotorFrictionFrameStack-v0`` (variant ``framestack``)
+    The last ``n_frames`` raw measurements ``y`` and the previous actions, plus the
+    set-point: no observer; the policy must infer the speeds itself.
+``RotorFrictionState-v0`` (variant ``state``)
     The true state from ``info["state"]`` plus the set-point: an upper bound, not
     implementable on the hardware.
 
@@ -22,16 +25,20 @@ Every policy observation ends with the set-point features ``(omega_ref, s - omeg
 (``s`` = estimated/true lower-disc speed; for ``framestack`` only ``omega_ref``), and all
 entries are scaled to order one by :class:`ObservationScale`, whose scales are computed
 from :class:`RotorParams` (breakaway twist ``Tsl/k_theta`` and top steady speed at
-``u_max``), not hand-picked.
+``u_max``), not hand-picked. A registered id draws a new set-point at every reset
+(:data:`TRAINING_RANDOMIZE`, the training task over the whole stick-slip range); its
+keyword arguments are those of :func:`policy_env`.
 
 Model-based controllers (:mod:`agents.baselines`) use the unscaled base observation
-(``x_hat``, ``y`` or ``state``) via :func:`make_base_env`.
+(``x_hat``, ``y`` or ``state``) via :func:`make_base_env`. The batched versions of the
+policy envs (their ``vector_entry_point``) are in :mod:`agents.vector_envs`.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping, Sequence
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -45,6 +52,8 @@ from rotor_gym import RotorParams, friction_torque
 
 __all__ = [
     "BASE_ENV_ID",
+    "POLICY_ENVS",
+    "TRAINING_RANDOMIZE",
     "VARIANTS",
     "FrameStackFeatures",
     "IntegralErrorFeature",
@@ -53,21 +62,43 @@ __all__ = [
     "SetpointRandomizer",
     "TrackingShaping",
     "TrueStateObservation",
+    "base_observation",
+    "check_randomize",
     "env_key",
     "make_base_env",
     "make_policy_env",
     "observer_wrapper_class",
+    "policy_env",
+    "randomize_tuple",
+    "setpoint_rng",
     "split_env_key",
 ]
 
 BASE_ENV_ID = "RotorFriction-v0"
+
+#: Registered id of every policy env -> its variant (what the policy observes).
+POLICY_ENVS: dict[str, str] = {
+    "RotorFrictionObservedTracking-v0": "observer",
+    "RotorFrictionObservedIntegral-v0": "observer-integral",
+    "RotorFrictionFrameStack-v0": "framestack",
+    "RotorFrictionState-v0": "state",
+}
+_ID_OF_VARIANT = {v: k for k, v in POLICY_ENVS.items()}
+
+#: Short variant names (aliases of the ids of :data:`POLICY_ENVS`, same order).
 VARIANTS = ("observer", "framestack", "state", "observer-integral")
+
 _BASE_OF_VARIANT = {
     "observer": "x_hat",
     "framestack": "y",
     "state": "state",
     "observer-integral": "x_hat",
 }
+
+#: Set-point distribution of the registered ids: ``omega_ref ~ U(low, high)`` [rad/s],
+#: start at the paper's rest ``x(0) = 0`` with probability ``p_rest``
+#: (:class:`SetpointRandomizer`).
+TRAINING_RANDOMIZE: dict[str, float] = {"low": 1.5, "high": 6.5, "p_rest": 0.5}
 
 
 def _base(env: gym.Env[Any, Any]) -> Any:
@@ -76,10 +107,9 @@ def _base(env: gym.Env[Any, Any]) -> Any:
 
 
 def env_key(variant: str) -> str:
-    """``"RotorFriction-v0-<variant>"``, the key of the hyperparameter files."""
-    if variant not in VARIANTS:
-        raise ValueError(f"unknown variant {variant!r}; choose one of {VARIANTS}")
-    return f"{BASE_ENV_ID}-{variant}"
+    """Registered id of a variant (``"observer"`` -> ``"RotorFrictionObservedTracking-v0"``);
+    an id or a former key is accepted too."""
+    return _ID_OF_VARIANT[split_env_key(variant)]
 
 
 def base_observation(variant: str) -> str:
@@ -88,14 +118,52 @@ def base_observation(variant: str) -> str:
 
 
 def split_env_key(key: str) -> str:
-    """Variant of an env key (``"RotorFriction-v0-observer"`` -> ``"observer"``); a bare
-    variant name is accepted too."""
+    """Variant of a policy env: its registered id (``"RotorFrictionState-v0"`` ->
+    ``"state"``), the variant name itself, or the former key ``"RotorFriction-v0-state"``.
+
+    Raises
+    ------
+    ValueError
+        If ``key`` names no policy env.
+    """
+    if key in POLICY_ENVS:
+        return POLICY_ENVS[key]
     if key in VARIANTS:
         return key
     prefix = BASE_ENV_ID + "-"
-    if key.startswith(prefix) and key[len(prefix) :] in VARIANTS:
+    if isinstance(key, str) and key.startswith(prefix) and key[len(prefix) :] in VARIANTS:
         return key[len(prefix) :]
-    raise ValueError(f"unknown env key {key!r}; expected one of {[env_key(v) for v in VARIANTS]}")
+    raise ValueError(
+        f"unknown env key {key!r}; expected one of {list(POLICY_ENVS)} "
+        f"(or a variant name {list(VARIANTS)})"
+    )
+
+
+def randomize_tuple(
+    randomize: Mapping[str, float] | Sequence[float] | None,
+) -> tuple[float, float, float] | None:
+    """``(low, high, p_rest)`` from a mapping with those keys or a sequence (``None`` stays).
+
+    Raises
+    ------
+    ValueError
+        On unknown keys or a wrong length.
+    """
+    if randomize is None:
+        return None
+    if isinstance(randomize, Mapping):
+        unknown = set(randomize) - {"low", "high", "p_rest"}
+        if unknown:
+            raise ValueError(f"randomize has unknown keys {sorted(unknown)}")
+        r = {**TRAINING_RANDOMIZE, **randomize}
+        return float(r["low"]), float(r["high"]), float(r["p_rest"])
+    try:
+        low, high, p_rest = (float(v) for v in randomize)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"randomize must be a mapping (low, high, p_rest) or a 3-sequence, got {randomize!r}"
+        ) from None
+    return low, high, p_rest
 
 
 def observer_wrapper_class() -> type[gym.Wrapper]:
@@ -141,36 +209,62 @@ class ObservationScale:
 class SetpointRandomizer(gym.Wrapper[Any, Any, Any, Any]):
     """Draw a new set-point ``omega_ref`` at each reset (training over the whole range).
 
-    ``omega_ref ~ U(low, high)`` from the env's seeded RNG, or ``options["omega_ref"]``
-    if given; the initial state is the paper's ``x(0) = 0`` with probability
-    ``p_rest`` and the env's random pre-twisted rest otherwise. The set-point is written
-    to the base env's ``omega_ref`` attribute, which its reward uses.
+    At each reset ``omega_ref ~ U(low, high)`` (or ``options["omega_ref"]`` if given) and
+    the start is the paper's rest ``x(0) = 0`` with probability ``p_rest`` (unless
+    ``options["state"]`` is given), else the env's random pre-twisted rest. The two
+    uniforms come from the wrapper's own generator (:func:`setpoint_rng`, seeded from the
+    reset seed), so the env's own random streams are those of the plain env; the env
+    is reset with ``options["omega_ref"]`` and, for a start at rest, reset a second time
+    with ``options["state"] = 0`` (exactly what the batched version does).
     """
 
     def __init__(
         self, env: gym.Env[Any, Any], low: float, high: float, p_rest: float = 0.5
     ) -> None:
         super().__init__(env)
-        if not (math.isfinite(low) and math.isfinite(high) and 0.0 < low <= high):
-            raise ValueError(f"need 0 < low <= high (finite), got low={low}, high={high}")
-        if not 0.0 <= p_rest <= 1.0:
-            raise ValueError(f"p_rest must be in [0, 1], got {p_rest}")
-        self.low, self.high, self.p_rest = float(low), float(high), float(p_rest)
+        self.low, self.high, self.p_rest = check_randomize(low, high, p_rest)
+        self._rng: np.random.Generator | None = None
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        if seed is not None:
-            self.env.reset(seed=seed)  # seed the base RNG before drawing from it
-        rng = _base(self.env).np_random
+        if seed is not None or self._rng is None:
+            self._rng = setpoint_rng(seed)
         opts = dict(options or {})
-        omega = opts.pop("omega_ref", None)
-        _base(self.env).omega_ref = (
-            float(omega) if omega is not None else float(rng.uniform(self.low, self.high))
-        )
-        if "state" not in opts and rng.uniform() < self.p_rest:
+        w = float(self._rng.uniform(self.low, self.high))
+        rest = bool(self._rng.uniform() < self.p_rest) and "state" not in opts
+        if opts.get("omega_ref") is None:
+            opts["omega_ref"] = w
+        out = self.env.reset(seed=seed, options=opts)
+        if rest:
             opts["state"] = [0.0, 0.0, 0.0]
-        return self.env.reset(options=opts)
+            out = self.env.reset(options=opts)
+        return out
+
+
+def check_randomize(low: Any, high: Any, p_rest: Any) -> tuple[float, float, float]:
+    """Validated ``(low, high, p_rest)`` of a set-point distribution.
+
+    Raises
+    ------
+    ValueError
+        Unless ``0 < low <= high`` (finite) and ``0 <= p_rest <= 1``.
+    """
+    try:
+        lo, hi, p = float(low), float(high), float(p_rest)
+    except (TypeError, ValueError):
+        raise ValueError(f"randomize needs numbers, got {(low, high, p_rest)!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
+        raise ValueError(f"need 0 < low <= high (finite), got low={low}, high={high}")
+    if not 0.0 <= p <= 1.0:
+        raise ValueError(f"p_rest must be in [0, 1], got {p_rest}")
+    return lo, hi, p
+
+
+def setpoint_rng(seed: int | None) -> np.random.Generator:
+    """Generator of the set-point draws for an env reset with ``seed`` (fresh entropy for
+    ``None``): a stream of its own (spawn key 1 of the seed), independent of the env's."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(1,))))
 
 
 class TrackingShaping(gym.Wrapper[Any, Any, Any, Any]):
@@ -394,6 +488,8 @@ def make_policy_env(
     designer knows).
     """
     variant = split_env_key(variant)
+    if not (isinstance(shaping, (int, float)) and math.isfinite(shaping) and shaping >= 0.0):
+        raise ValueError(f"shaping must be a finite number >= 0, got {shaping!r}")
     env = make_base_env(
         _BASE_OF_VARIANT[variant],
         env_kwargs=env_kwargs,
@@ -409,3 +505,48 @@ def make_policy_env(
     if variant == "observer-integral":
         return IntegralErrorFeature(SetpointFeatures(env, nominal), nominal)
     return SetpointFeatures(env, nominal)
+
+
+def policy_env(
+    variant: str,
+    *,
+    randomize: Mapping[str, float] | Sequence[float] | None = TRAINING_RANDOMIZE,
+    shaping: float = 0.0,
+    n_frames: int = 8,
+    observer_kwargs: dict[str, Any] | None = None,
+    nominal_params: RotorParams | None = None,
+    **env_kwargs: Any,
+) -> gym.Env[Any, Any]:
+    """Entry point of the registered ids of :data:`POLICY_ENVS` (flat keyword arguments).
+
+    ``gym.make("RotorFrictionObservedIntegral-v0", horizon=10.0, shaping=1.0)`` is
+    :func:`make_policy_env` with the plant's keyword arguments given flat, as RL-Zoo's
+    ``env_kwargs`` are. Imports neither torch nor stable-baselines3.
+
+    Parameters
+    ----------
+    variant : str
+        A registered id or a variant name (:func:`split_env_key`).
+    randomize : mapping or (low, high, p_rest), optional
+        Set-point distribution (:class:`SetpointRandomizer`; default
+        :data:`TRAINING_RANDOMIZE`). ``None``: the fixed ``omega_ref`` of the plant.
+    shaping : float
+        Weight of the training-only :class:`TrackingShaping` term (0: the env's reward).
+    n_frames : int
+        History length of ``framestack``.
+    observer_kwargs : dict, optional
+        Keyword arguments of the SPR observer (``x0_hat``, ``substeps``, ...).
+    nominal_params : RotorParams, optional
+        The model the observer and the scales are built on (default: the plant's).
+    **env_kwargs
+        Keyword arguments of ``RotorFriction-v0`` (``horizon``, ``reward_width``, ...).
+    """
+    return make_policy_env(
+        variant,
+        env_kwargs=env_kwargs,
+        nominal_params=nominal_params,
+        observer_kwargs=observer_kwargs,
+        randomize=randomize_tuple(randomize),
+        n_frames=n_frames,
+        shaping=shaping,
+    )

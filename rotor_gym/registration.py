@@ -7,6 +7,7 @@ module named by an entry point is imported only when ``gym.make`` builds that id
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 from gymnasium.envs.registration import register, registry
@@ -26,6 +27,28 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
     "RotorFrictionObservedEncoders-v0": {
         "entry_point": "observers.rotor.wrapper:encoder_observed_env",
     },
+    # the envs an RL policy sees (agents.envs.POLICY_ENVS): scaled features, a new
+    # set-point at every reset; their factories import neither torch nor SB3
+    "RotorFrictionObservedTracking-v0": {
+        "entry_point": "agents.envs:policy_env",
+        "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
+        "kwargs": {"variant": "observer"},
+    },
+    "RotorFrictionObservedIntegral-v0": {
+        "entry_point": "agents.envs:policy_env",
+        "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
+        "kwargs": {"variant": "observer-integral"},
+    },
+    "RotorFrictionFrameStack-v0": {
+        "entry_point": "agents.envs:policy_env",
+        "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
+        "kwargs": {"variant": "framestack"},
+    },
+    "RotorFrictionState-v0": {
+        "entry_point": "agents.envs:policy_env",
+        "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
+        "kwargs": {"variant": "state"},
+    },
 }
 
 
@@ -35,3 +58,22 @@ def register_envs() -> None:
         if env_id not in registry:
             # the env truncates itself at its horizon (20 s default): no TimeLimit
             register(id=env_id, max_episode_steps=None, **spec)
+    _preload_in_forkserver()
+
+
+def _preload_in_forkserver() -> None:
+    """Let forkserver workers import ``rotor_gym`` before they unpickle an env factory.
+
+    SB3's ``SubprocVecEnv`` starts its workers by forkserver where available; the server
+    imports only ``__main__``, which is nothing for ``python -c`` or a notebook, so
+    ``gym.make("<id>")`` in a worker would not find the ids. Adding ``rotor_gym`` to the
+    server's preload list (once, before the server starts) registers them there too.
+    """
+    if sys.platform == "win32":  # no forkserver
+        return
+    import multiprocessing
+    import multiprocessing.forkserver as forkserver
+
+    current = list(getattr(forkserver._forkserver, "_preload_modules", ["__main__"]))
+    if "rotor_gym" not in current:
+        multiprocessing.set_forkserver_preload([*current, "rotor_gym"])

@@ -22,7 +22,7 @@ from agents.scenarios import make_suite
 from agents.training import load_agent, make_config, train
 from rotor_gym import DEFAULT_PARAMS
 
-KEY = "RotorFriction-v0-observer-integral"
+KEY = "RotorFrictionObservedIntegral-v0"
 
 
 def _env(horizon: float = 2.0, omega_ref: float = 3.5) -> IntegralErrorFeature:
@@ -37,6 +37,8 @@ def _env(horizon: float = 2.0, omega_ref: float = 3.5) -> IntegralErrorFeature:
 
 def test_key_and_space() -> None:
     assert env_key("observer-integral") == KEY and split_env_key(KEY) == "observer-integral"
+    # the former key stays an alias (shipped agent.json files carry it)
+    assert split_env_key("RotorFriction-v0-observer-integral") == "observer-integral"
     env = _env()
     assert env.observation_space.shape == (6,)
     obs, _ = env.reset(seed=0)

@@ -1,6 +1,5 @@
-# SAC hyperparameters for RotorFriction-v0, keyed by env variant (RL Zoo layout).
-# See ppo.yml for the keys handled by agents.training.
-RotorFriction-v0-observer: &observer
+# SAC hyperparameters in the RL-Baselines3-Zoo layout (see ppo.yml for the keys).
+RotorFrictionObservedTracking-v0: &observer
   n_timesteps: 50000
   policy: MlpPolicy
   n_envs: 1
@@ -13,28 +12,26 @@ RotorFriction-v0-observer: &observer
   train_freq: 8
   gradient_steps: 8
   ent_coef: auto
-  policy_kwargs:
-    net_arch: [64, 64]
-  env_kwargs:
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  env_kwargs: &env
     horizon: 10.0
     reward_width: 0.5
-  randomize:
-    low: 1.5
-    high: 6.5
-    p_rest: 0.5
-  shaping: 1.0
-  observer_kwargs:
-    substeps: 2   # training only: 4x faster observer, estimate within ~2e-5 of substeps=10
+    randomize: {low: 1.5, high: 6.5, p_rest: 0.5}
+    shaping: 1.0
+
+RotorFrictionFrameStack-v0:
+  <<: *observer
+  env_kwargs:
+    <<: *env
+    n_frames: 16
+
+RotorFrictionState-v0:
+  <<: *observer
+
+RotorFrictionObservedIntegral-v0:
+  <<: *observer
+
+agents.training:
   eval_freq: 25000
   checkpoint_freq: 10000
   eval_suite: smoke-v1
-
-RotorFriction-v0-framestack:
-  <<: *observer
-  n_frames: 16
-
-RotorFriction-v0-state:
-  <<: *observer
-
-RotorFriction-v0-observer-integral:
-  <<: *observer

@@ -1,0 +1,344 @@
+"""Batched policy envs: the features of :mod:`agents.envs` over a vector env of rotors.
+
+:class:`PolicyVectorEnv` is the ``vector_entry_point`` of every id of
+:data:`agents.envs.POLICY_ENVS`::
+
+    envs = gym.make_vec("RotorFrictionObservedIntegral-v0", num_envs=16,
+                        vectorization_mode="vector_entry_point", horizon=10.0)
+
+Sub-env ``i`` is the single policy env of the same id (:func:`agents.envs.policy_env`)
+reset with seed ``s + i``: the same set-point draws (:func:`agents.envs.setpoint_rng`),
+starts, observer estimates, features and rewards, step for step
+(``tests/test_sb3_adapter.py`` compares them through the SB3 adapter). The rotors, and
+the SPR observers where the variant has one, are stepped by a vector env in numpy:
+``RotorFriction-v0``'s native vector env, or ``RotorFrictionObserved-v0``'s when it has a
+``vector_entry_point`` (otherwise a ``SyncVectorEnv`` of observed envs); the features,
+the set-points, the reward at each sub-env's set-point and the training-only shaping are
+computed here on ``(N, ...)`` arrays.
+
+Autoreset is Gymnasium's ``NEXT_STEP`` (the default, as the plain vector env) or
+``DISABLED``; ``reset(options={"reset_mask": m})`` resets only the sub-envs of ``m``
+(which is how :class:`agents.vec_env.SB3VecEnv` gives SB3 its same-step resets).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from agents.envs import (
+    BASE_ENV_ID,
+    TRAINING_RANDOMIZE,
+    ObservationScale,
+    base_observation,
+    check_randomize,
+    randomize_tuple,
+    setpoint_rng,
+    split_env_key,
+)
+from rotor_gym.rewards import stick_slip_reward
+
+__all__ = ["OBSERVED_ENV_ID", "PolicyVectorEnv"]
+
+OBSERVED_ENV_ID = "RotorFrictionObserved-v0"
+F64 = NDArray[np.float64]
+
+
+def _observed_vector_env(
+    num_envs: int, mode: AutoresetMode, observer_kwargs: dict[str, Any], env_kwargs: dict[str, Any]
+) -> VectorEnv[Any, Any, Any]:
+    """N plants with their SPR observers: the batched observed env when registered."""
+    spec = gym.spec(OBSERVED_ENV_ID)
+    if spec.vector_entry_point is not None:
+        return gym.make_vec(
+            OBSERVED_ENV_ID,
+            num_envs=num_envs,
+            vectorization_mode="vector_entry_point",
+            autoreset_mode=mode,
+            observer_kwargs=observer_kwargs,
+            **env_kwargs,
+        )
+
+    def make() -> gym.Env[Any, Any]:
+        return gym.make(OBSERVED_ENV_ID, observer_kwargs=observer_kwargs, **env_kwargs).unwrapped
+
+    return gym.vector.SyncVectorEnv([make] * num_envs, autoreset_mode=mode)
+
+
+class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
+    """``num_envs`` policy envs of one variant, batched (see the module docstring).
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of sub-envs ``N``.
+    variant : str
+        Registered id or variant name (:func:`agents.envs.split_env_key`).
+    randomize, shaping, n_frames, observer_kwargs, nominal_params
+        As :func:`agents.envs.policy_env`.
+    autoreset_mode : AutoresetMode or str
+        ``"NextStep"`` (default) or ``"Disabled"``.
+    **env_kwargs
+        Keyword arguments of ``RotorFriction-v0`` (the plant), shared by all sub-envs.
+
+    Attributes
+    ----------
+    omega_ref : ndarray, shape (N,)
+        Set-point of each sub-env [rad/s].
+    z : ndarray, shape (N,)
+        Integral of the speed error (``observer-integral``; :class:`IntegralErrorFeature`).
+    """
+
+    metadata: dict[str, Any] = {
+        "render_modes": ["rgb_array"],
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        variant: str,
+        randomize: Mapping[str, float] | Sequence[float] | None = TRAINING_RANDOMIZE,
+        shaping: float = 0.0,
+        n_frames: int = 8,
+        observer_kwargs: dict[str, Any] | None = None,
+        nominal_params: Any = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **env_kwargs: Any,
+    ) -> None:
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or num_envs < 1
+        ):
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        self.variant = split_env_key(variant)
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(
+                f"autoreset_mode must be 'NextStep' or 'Disabled', got {autoreset_mode!r}"
+            ) from None
+        if mode == AutoresetMode.SAME_STEP:
+            raise ValueError(
+                "autoreset_mode='SameStep' is not supported by the batched policy envs; use "
+                "'NextStep' (SB3VecEnv gives SB3 its same-step resets from it)"
+            )
+        if not (isinstance(shaping, (int, float)) and np.isfinite(shaping) and shaping >= 0.0):
+            raise ValueError(f"shaping must be a finite number >= 0, got {shaping!r}")
+        if self.variant == "framestack" and (
+            isinstance(n_frames, bool) or int(n_frames) != n_frames or n_frames < 1
+        ):
+            raise ValueError(f"n_frames must be a positive integer, got {n_frames!r}")
+        rnd = randomize_tuple(randomize)
+        self.randomize = None if rnd is None else check_randomize(*rnd)
+        n = self.num_envs = int(num_envs)
+        self.autoreset_mode = mode
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+
+        # the plant's arguments, validated by one single env (also the model's constants)
+        probe: Any = gym.make(BASE_ENV_ID, **env_kwargs).unwrapped
+        self.params, self.dt = probe.params, float(probe.dt)
+        self.reward_width, self.effort_weight = (
+            float(probe.reward_width),
+            float(probe.effort_weight),
+        )
+        self.render_mode = probe.render_mode
+        default_w = float(probe.omega_ref)
+        probe.close()
+        nominal = nominal_params if nominal_params is not None else self.params
+        self.scale = ObservationScale(nominal)
+        self.shaping = float(shaping)
+        self.n_frames = int(n_frames)
+
+        base = base_observation(self.variant)
+        if base == "x_hat":
+            okw = {"nominal_params": nominal, **dict(observer_kwargs or {})}
+            self.inner: Any = _observed_vector_env(n, mode, okw, env_kwargs)
+        else:
+            self.inner = gym.make_vec(
+                BASE_ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                autoreset_mode=mode, **env_kwargs,
+            )  # fmt: skip
+        dim = {"observer": 5, "state": 5, "observer-integral": 6}.get(
+            self.variant, 2 * self.n_frames + 1
+        )
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+
+        self.omega_ref = np.full(n, default_w)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._pending = np.zeros(n, dtype=np.bool_)  # finished last step: NEXT_STEP reset
+        self.z = np.zeros(n)  # observer-integral
+        self._err = np.zeros(n)
+        self._band = 0.05 * self.scale.speed  # IntegralErrorFeature defaults
+        self._zlim = 5.0 * self.scale.twist
+        self._frames = np.zeros((n, self.n_frames, 2))  # framestack: (y/twist, a)
+
+    # ------------------------------------------------------------------ gym API
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Reset all sub-envs (or those of ``options["reset_mask"]``).
+
+        ``seed``: ``s`` seeds sub-env ``i`` with ``s + i``, or one seed per sub-env.
+        ``options``: ``"omega_ref"`` (scalar or ``(N,)``) instead of the drawn
+        set-points, ``"state"`` (initial state, no start at rest), ``"reset_mask"``, and
+        whatever the inner vector env accepts (``"x0_hat"`` for the observed ones).
+        """
+        n = self.num_envs
+        opts = dict(options or {})
+        mask = opts.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(n, dtype=np.bool_)
+        elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,)):
+            raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
+        elif not mask.any():
+            raise ValueError("options['reset_mask'] must contain at least one True")
+        seeds = self._seeds(seed)
+        w_opt = opts.pop("omega_ref", None)
+        if w_opt is not None:
+            w_arr = np.broadcast_to(np.asarray(w_opt, dtype=np.float64), (n,))
+            if not np.all(np.isfinite(w_arr)):
+                raise ValueError(f"options['omega_ref'] must be finite, got {w_opt!r}")
+        inner_opts = dict(opts)
+        if not mask.all():
+            inner_opts["reset_mask"] = mask
+        obs, info = self.inner.reset(seed=seeds, options=inner_opts or None)
+        rest = self._draw(mask, seeds, given_state="state" in opts)
+        if w_opt is not None:
+            self.omega_ref[mask] = w_arr[mask]
+        obs, info = self._rest(obs, info, rest, opts)
+        self._pending[mask] = False
+        return self._features(obs, info, mask, None), info
+
+    def step(
+        self, actions: Any
+    ) -> tuple[NDArray[np.float32], F64, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        """Step all sub-envs; sub-envs that finished last step are reset (NEXT_STEP)."""
+        obs, _, terminated, truncated, info = self.inner.step(actions)
+        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs), -1.0, 1.0)
+        pend = self._pending.copy()
+        if pend.any():
+            rest = self._draw(pend, [None] * self.num_envs, given_state=False)
+            obs, info = self._rest(obs, info, rest, {})
+        x3 = np.asarray(info["state"], dtype=np.float64)[:, 2]
+        w = self.omega_ref
+        reward: F64 = stick_slip_reward(x3, w, a, self.reward_width, self.effort_weight)  # type: ignore[call-overload]
+        reward[pend] = 0.0
+        if self.shaping > 0.0:
+            info["env_reward"] = reward.copy()
+            reward = reward - self.shaping * np.abs(x3 - w) / self.scale.speed
+            reward[pend] = 0.0
+        feats = self._features(obs, info, pend, a)
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            self._pending = np.logical_or(terminated, truncated)
+        return feats, reward, terminated, truncated, info
+
+    def render(self) -> Any:
+        """The inner vector env's frames (sub-env 0 for the native ones)."""
+        return self.inner.render()
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.inner.close()
+
+    # ------------------------------------------------------------------ internals
+    def _seeds(self, seed: Any) -> list[int | None]:
+        n = self.num_envs
+        if seed is None:
+            return [None] * n
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(n)]
+        seeds = list(seed)
+        if len(seeds) != n:
+            raise ValueError(f"seed must be an int, None or {n} seeds, got {seed!r}")
+        return [None if s is None else int(s) for s in seeds]
+
+    def _draw(
+        self, mask: NDArray[np.bool_], seeds: list[int | None], given_state: bool
+    ) -> NDArray[np.bool_]:
+        """New set-points of the sub-envs of ``mask``; which of them start at rest."""
+        rest = np.zeros(self.num_envs, dtype=np.bool_)
+        if self.randomize is None:
+            return rest
+        low, high, p_rest = self.randomize
+        for i in np.flatnonzero(mask).tolist():
+            rng = self._rngs[i]
+            if seeds[i] is not None or rng is None:
+                rng = self._rngs[i] = setpoint_rng(seeds[i])
+            self.omega_ref[i] = float(rng.uniform(low, high))
+            rest[i] = bool(rng.uniform() < p_rest) and not given_state
+        return rest
+
+    def _rest(
+        self, obs: Any, info: dict[str, Any], rest: NDArray[np.bool_], opts: dict[str, Any]
+    ) -> tuple[Any, dict[str, Any]]:
+        """Restart the sub-envs of ``rest`` at the paper's ``x(0) = 0`` (with the reset's
+        other ``opts``, as :class:`agents.envs.SetpointRandomizer`)."""
+        if not rest.any():
+            return obs, info
+        opts = {**opts, "reset_mask": rest, "state": np.zeros(3)}
+        obs2, info2 = self.inner.reset(options=opts)
+        obs = np.array(obs, copy=True)
+        obs[rest] = np.asarray(obs2)[rest]
+        for key, value in info2.items():
+            if key.startswith("_") or key not in info:
+                continue
+            arr = np.array(info[key], copy=True)
+            arr[rest] = np.asarray(value)[rest]
+            info[key] = arr
+        return obs, info
+
+    def _features(
+        self, obs: Any, info: dict[str, Any], new: NDArray[np.bool_], a: F64 | None
+    ) -> NDArray[np.float32]:
+        """Scaled policy observation; ``new``: sub-envs (re)started now."""
+        s, w = self.scale, self.omega_ref
+        if self.variant == "framestack":
+            y = np.asarray(obs, dtype=np.float64)[:, 0] / s.twist
+            fr = self._frames
+            if a is not None:
+                fr[:, :-1] = fr[:, 1:].copy()
+                fr[:, -1, 0] = y
+                fr[:, -1, 1] = a
+            fr[new, :, 0] = y[new, None]
+            fr[new, :, 1] = 0.0
+            flat = fr.reshape(self.num_envs, -1)
+            return np.concatenate((flat, (w / s.speed)[:, None]), axis=1).astype(np.float32)
+        if self.variant == "state":
+            x = np.asarray(info["state"], dtype=np.float64)
+        else:
+            x = np.asarray(obs, dtype=np.float64)
+        f = np.stack(
+            (
+                x[:, 0] / s.twist,
+                x[:, 1] / s.speed,
+                x[:, 2] / s.speed,
+                w / s.speed,
+                (x[:, 2] - w) / s.speed,
+            ),
+            axis=1,
+        ).astype(np.float32)
+        if self.variant != "observer-integral":
+            return f
+        if a is not None:  # the step's error: that of the observation the action saw
+            inside = np.abs(self._err) <= self._band
+            self.z = np.where(
+                inside, np.clip(self.z + self.dt * self._err, -self._zlim, self._zlim), self.z
+            )
+        self.z[new] = 0.0
+        self._err = f[:, 4].astype(np.float64) * s.speed
+        return np.concatenate((f, (self.z / s.twist).astype(np.float32)[:, None]), axis=1)

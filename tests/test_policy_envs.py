@@ -1,0 +1,162 @@
+"""The registered policy envs (agents.envs.POLICY_ENVS) and their batched versions."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import rotor_gym  # noqa: F401  (registers every id)
+from agents.envs import (
+    POLICY_ENVS,
+    TRAINING_RANDOMIZE,
+    VARIANTS,
+    env_key,
+    policy_env,
+    split_env_key,
+)
+from agents.vector_envs import PolicyVectorEnv
+from rotor_gym.registration import ENV_SPECS
+
+IDS = list(POLICY_ENVS)
+DIMS = {"observer": 5, "observer-integral": 6, "state": 5, "framestack": 17}
+
+
+def test_one_vocabulary_ids_and_aliases() -> None:
+    assert set(POLICY_ENVS.values()) == set(VARIANTS)
+    for env_id, variant in POLICY_ENVS.items():
+        assert env_id in ENV_SPECS and env_id in gym.registry
+        assert ENV_SPECS[env_id]["kwargs"] == {"variant": variant}
+        assert isinstance(ENV_SPECS[env_id]["entry_point"], str)
+        assert env_key(variant) == env_id == env_key(env_id)
+        assert split_env_key(env_id) == split_env_key(f"RotorFriction-v0-{variant}") == variant
+    with pytest.raises(ValueError, match="unknown env key"):
+        split_env_key("RotorFrictionPixels-v0")
+
+
+@pytest.mark.filterwarnings("ignore:.*infinity:UserWarning")  # features are unbounded
+@pytest.mark.filterwarnings("ignore:.*different from the unwrapped:UserWarning")
+@pytest.mark.parametrize("env_id", IDS)
+def test_registered_id_passes_the_env_checker(env_id: str) -> None:
+    env = gym.make(env_id, horizon=0.5)
+    variant = POLICY_ENVS[env_id]
+    n = 16 if variant == "framestack" else 8
+    env = gym.make(env_id, horizon=0.5, n_frames=n) if variant == "framestack" else env
+    assert env.observation_space.shape == ((2 * n + 1,) if variant == "framestack" else
+                                           (DIMS[variant],))  # fmt: skip
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=3)
+    w = float(env.unwrapped.omega_ref)
+    assert TRAINING_RANDOMIZE["low"] <= w <= TRAINING_RANDOMIZE["high"]
+    obs2, _ = env.reset(seed=3)
+    assert np.array_equal(obs, obs2) and float(env.unwrapped.omega_ref) == w
+
+
+def test_factories_import_neither_torch_nor_sb3() -> None:
+    code = (
+        "import sys, gymnasium as gym, rotor_gym\n"
+        f"for i in {IDS!r}:\n"
+        "    e = gym.make(i, horizon=0.1); e.reset(seed=0); e.step(e.action_space.sample())\n"
+        "    v = gym.make_vec(i, num_envs=2, vectorization_mode='vector_entry_point',"
+        " horizon=0.1)\n"
+        "    v.reset(seed=0); v.step(v.action_space.sample())\n"
+        "bad = [m for m in ('torch', 'stable_baselines3', 'yaml') if m in sys.modules]\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_randomizer_draws_setpoint_and_rest_start() -> None:
+    env = gym.make("RotorFrictionState-v0", horizon=0.2)
+    ws, rest = [], 0
+    for s in range(40):
+        _, info = env.reset(seed=s)
+        ws.append(float(env.unwrapped.omega_ref))
+        rest += bool(np.all(info["state"] == 0.0))
+    assert min(ws) >= 1.5 and max(ws) <= 6.5 and len(set(ws)) == 40
+    assert 8 <= rest <= 32  # p_rest = 0.5
+    _, info = env.reset(seed=0, options={"omega_ref": 2.0, "state": [0.1, 0.2, 0.0]})
+    assert env.unwrapped.omega_ref == 2.0 and np.allclose(info["state"], [0.1, 0.2, 0.0])
+    fixed = gym.make("RotorFrictionState-v0", randomize=None, omega_ref=4.0)
+    fixed.reset(seed=1)
+    assert fixed.unwrapped.omega_ref == 4.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"randomize": {"low": 1.0, "top": 2.0}}, "unknown keys"),
+        ({"randomize": {"low": 3.0, "high": 2.0}}, "low <= high"),
+        ({"randomize": {"p_rest": 1.5}}, "p_rest"),
+        ({"randomize": (1.0, 2.0)}, "3-sequence"),
+        ({"shaping": -1.0}, "shaping"),
+        ({"horizon": -1.0}, "horizon"),
+    ],
+)
+def test_bad_kwargs_name_the_argument(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        policy_env("state", **kwargs)
+    with pytest.raises(ValueError, match=match):
+        PolicyVectorEnv(2, variant="state", **kwargs)
+
+
+def test_vector_bad_arguments() -> None:
+    with pytest.raises(ValueError, match="num_envs"):
+        PolicyVectorEnv(0, variant="state")
+    with pytest.raises(ValueError, match="unknown env key"):
+        PolicyVectorEnv(2, variant="pixels")
+    with pytest.raises(ValueError, match="SameStep"):
+        PolicyVectorEnv(2, variant="state", autoreset_mode="SameStep")
+    with pytest.raises(ValueError, match="n_frames"):
+        PolicyVectorEnv(2, variant="framestack", n_frames=0)
+    v = PolicyVectorEnv(2, variant="state")
+    with pytest.raises(ValueError, match="reset_mask"):
+        v.reset(options={"reset_mask": np.array([1, 0])})
+    with pytest.raises(ValueError, match="seed"):
+        v.reset(seed=[1, 2, 3])
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_batched_equals_single_envs(env_id: str) -> None:
+    """Sub-env i of make_vec(id) is gym.make(id) reset with seed s + i: observations and
+    rewards bit for bit, across NEXT_STEP autoresets (single env: reset() after done)."""
+    n, kw = 3, {"horizon": 0.25, "shaping": 1.0}
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    singles = [gym.make(env_id, **kw) for _ in range(n)]
+    obs, _ = venv.reset(seed=11)
+    ref = np.stack([e.reset(seed=11 + i)[0] for i, e in enumerate(singles)])
+    assert np.array_equal(obs, ref)
+    rng = np.random.default_rng(0)
+    done = np.zeros(n, dtype=bool)
+    resets = 0
+    for _ in range(60):
+        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        obs, rew, term, trunc, _ = venv.step(a)
+        for i, e in enumerate(singles):
+            if done[i]:
+                o, r = e.reset()[0], 0.0
+                resets += 1
+            else:
+                o, r, *_ = e.step(a[i])
+            assert np.array_equal(obs[i], o) and rew[i] == r
+        done = term | trunc
+    assert resets == 2 * n
+    assert np.array_equal(venv.omega_ref, [e.unwrapped.omega_ref for e in singles])
+
+
+def test_batched_masked_reset_and_options() -> None:
+    venv = PolicyVectorEnv(3, variant="observer", horizon=1.0)
+    _, info = venv.reset(seed=0, options={"omega_ref": [2.0, 3.0, 4.0], "x0_hat": [0, 0, 0]})
+    assert np.array_equal(venv.omega_ref, [2.0, 3.0, 4.0])
+    assert np.array_equal(info["x_hat"][:, :2], np.zeros((3, 2)))
+    venv.step(np.zeros((3, 1), dtype=np.float32))
+    before = venv.omega_ref.copy()
+    mask = np.array([False, True, False])
+    venv.reset(options={"reset_mask": mask})
+    assert venv.omega_ref[0] == before[0] and venv.omega_ref[2] == before[2]
+    assert venv.omega_ref[1] != before[1]
+    venv.close()

@@ -1,0 +1,121 @@
+"""agents/hyperparams/*.yml are RL-Baselines3-Zoo files: RL-Zoo trains from them, and so
+does the project's trainer (agents.zoo)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from importlib import resources
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+import yaml
+
+from agents.envs import POLICY_ENVS
+from agents.zoo import (
+    TRAINER_KEYS,
+    TRAINER_SECTION,
+    ZOO_KEYS,
+    load_hyperparams,
+    parse_policy_kwargs,
+)
+
+ALGOS = ("ppo", "sac")
+
+
+def _file(algo: str) -> Path:
+    return Path(str(resources.files("agents") / "hyperparams" / f"{algo}.yml"))
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_every_entry_is_a_registered_id_with_valid_kwargs(algo: str) -> None:
+    """Keys are the registered ids; env_kwargs build the env; the rest builds the model."""
+    from stable_baselines3 import PPO, SAC
+
+    from agents.safe_load import resolve_policy_kwargs
+
+    data = yaml.safe_load(_file(algo).read_text())
+    assert set(data) == {*POLICY_ENVS, TRAINER_SECTION}
+    assert set(data[TRAINER_SECTION]) == set(TRAINER_KEYS)
+    cls = {"ppo": PPO, "sac": SAC}[algo]
+    for env_id in POLICY_ENVS:
+        hp = load_hyperparams(algo, env_id)
+        assert isinstance(data[env_id]["policy_kwargs"], str)  # RL-Zoo's string form
+        env = gym.make(env_id, **hp["env_kwargs"])
+        env.reset(seed=0)
+        kwargs = {k: v for k, v in hp.items() if k not in ZOO_KEYS and k not in TRAINER_KEYS}
+        kwargs["policy_kwargs"] = resolve_policy_kwargs(kwargs["policy_kwargs"])
+        if algo == "ppo":
+            kwargs["n_steps"] = 64  # the rollout buffer only: construction stays cheap
+        model = cls(hp["policy"], env, device="cpu", **kwargs)
+        assert model.observation_space.shape == env.observation_space.shape
+
+
+def test_policy_kwargs_string_is_parsed_without_eval() -> None:
+    got = parse_policy_kwargs("dict(net_arch=[64, 64], log_std_init=-0.5, activation_fn=nn.Tanh)")
+    assert got == {"net_arch": [64, 64], "log_std_init": -0.5, "activation_fn": "Tanh"}
+    assert parse_policy_kwargs("dict(net_arch=dict(pi=[8], vf=[8]))") == {
+        "net_arch": {"pi": [8], "vf": [8]}
+    }
+    assert parse_policy_kwargs({"net_arch": [4]}) == {"net_arch": [4]}
+    for bad in (
+        "__import__('os').system('true')",
+        "dict(activation_fn=os.system)",
+        "dict(optimizer_class=th.optim.Adam)",
+        "dict(net_arch=[nn.Tanh])",
+        "dict(**x)",
+        "[1, 2]",
+        "dict(net_arch=[64,",
+    ):
+        with pytest.raises(ValueError, match="policy_kwargs"):
+            parse_policy_kwargs(bad)
+
+
+def test_loader_errors_name_the_problem(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        load_hyperparams("dqn", "observer")
+    with pytest.raises(ValueError, match="unknown env key"):
+        load_hyperparams("ppo", "RotorFriction-v0-pixels")
+    f = tmp_path / "h.yml"
+    f.write_text("RotorFrictionState-v0: {n_timesteps: 10}\nagents.training: {seed: 1}\n")
+    with pytest.raises(ValueError, match="may only hold"):
+        load_hyperparams("ppo", "state", f)
+    with pytest.raises(ValueError, match="no entry"):
+        load_hyperparams("ppo", "observer", f)
+    with pytest.raises(ValueError, match="not a file"):
+        load_hyperparams("ppo", "state", tmp_path / "missing.yml")
+    hp = load_hyperparams("ppo", "RotorFriction-v0-framestack")  # former key: an alias
+    assert hp["env_kwargs"]["n_frames"] == 16 and hp["eval_suite"] == "smoke-v1"
+
+
+def test_rl_zoo_trains_from_the_file_outside_the_repo(tmp_path: Path) -> None:
+    """The command of the README, from a folder outside the repository (installed
+    package; the file found through importlib.resources)."""
+    env_id = "RotorFrictionObservedIntegral-v0"
+    cmd = [
+        sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", env_id,
+        "--gym-packages", "rotor_gym", "-conf", str(_file("ppo")), "-n", "2000",
+        "--eval-freq", "-1", "--seed", "0", "--log-folder", str(tmp_path / "logs"),
+    ]  # fmt: skip
+    out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    assert (tmp_path / "logs" / "ppo" / f"{env_id}_1" / f"{env_id}.zip").is_file()
+    assert "'shaping': 1.0" in out.stdout  # env_kwargs of the file reached gym.make
+
+
+def test_subproc_workers_from_python_c_find_the_ids(tmp_path: Path) -> None:
+    """SB3's SubprocVecEnv (forkserver workers) with a plain id from ``python -c``."""
+    code = (
+        "import rotor_gym\n"
+        "from stable_baselines3.common.env_util import make_vec_env\n"
+        "from stable_baselines3.common.vec_env import SubprocVecEnv\n"
+        "v = make_vec_env('RotorFrictionObservedIntegral-v0', n_envs=2,"
+        " vec_env_cls=SubprocVecEnv, env_kwargs={'horizon': 0.1})\n"
+        "assert v.reset().shape == (2, 6)\n"
+        "v.close()\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
