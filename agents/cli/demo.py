@@ -103,6 +103,9 @@ def open_loop(out: Path, params: RotorParams) -> dict[str, float]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``demo``; returns the exit status."""
+    from rotor_gym.extras import require
+
+    require("rotor-gym demo", "matplotlib", "torch", "stable_baselines3")
     from agents.demo import run_demo
 
     out: Path = args.out
