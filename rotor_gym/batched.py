@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 from rotor_gym.roots import hermite_root_batched, newton_time_batched
-from rotor_gym.simulation import DEFAULT_MAX_STEP, RotorStepper
+from rotor_gym.simulation import DEFAULT_MAX_STEP, STEEP_TOL, RotorStepper
 from rotor_gym.validation import check_params, real_number
 
 __all__ = ["BatchedRotorStepper", "batched_transition"]
@@ -472,6 +472,13 @@ class BatchedRotorStepper:
         c = s * out[2] <= 0.0
         if slipping is not None:
             c &= slipping
+        # steep Stribeck crossings: the scalar code splits the step (RotorStepper._pieces)
+        steep = self._steep(X0[2], out[2], K, h, slipping)
+        if steep.size:
+            c[steep] = False
+            st_gi = steep if idx is None else idx[steep]
+            st_start = X0[:, steep]
+            st_h = h if isinstance(h, float) else h[steep]
         bad = np.flatnonzero(c)
         ev_idx: I64 = _NO_IDX
         ev_rem = _NO_REM
@@ -490,6 +497,8 @@ class BatchedRotorStepper:
                 hs = h if isinstance(h, float) else h[ev]
                 self._write_slip(X, out, idx, slipping)
                 self._finish_scalar(X, u, mode, gi, start, hs)
+                if steep.size:
+                    self._finish_scalar(X, u, mode, st_gi, st_start, st_h)
                 return ev_idx, ev_rem
             if ev.size:
                 hv = np.full(ev.size, h) if isinstance(h, float) else h[ev]
@@ -514,7 +523,40 @@ class BatchedRotorStepper:
                     keep = sw & (rem > 1e-15)
                     ev_idx, ev_rem = gi[keep], rem[keep]
         self._write_slip(X, out, idx, slipping)
+        if steep.size:
+            self._finish_scalar(X, u, mode, st_gi, st_start, st_h)
         return ev_idx, ev_rem
+
+    def _steep(
+        self, x3: F64, n3: F64, K: F64, h: float | F64, slipping: NDArray[np.bool_] | None
+    ) -> I64:
+        """Rotors whose slip step crosses the steep Stribeck region fast (indices into the
+        step's set): the rule of ``RotorStepper._pieces``, cheap bound first, vectorised.
+        ``K`` as returned by :meth:`_rk4` (increments for a scalar ``h``)."""
+        sc = self._scalar
+        if isinstance(h, float):
+            f0 = np.abs(K[0, 2]) * (2.0 / h)
+            d3 = np.abs(K[3, 2]) * (1.0 / h)
+        else:
+            f0 = np.abs(K[0, 2])
+            d3 = np.abs(K[3, 2])
+        v = np.maximum(f0, d3)
+        v *= h
+        v *= v
+        e = v * v
+        e *= h
+        cand = e * sc._wsum > STEEP_TOL
+        if slipping is not None:
+            cand &= slipping
+        ci = np.flatnonzero(cand)
+        if not ci.size:
+            return _NO_IDX
+        a, b = x3[ci], n3[ci]
+        m = np.where(a * b <= 0.0, 0.0, np.minimum(np.abs(a), np.abs(b)))
+        t1 = np.tanh(sc.c1 * m)
+        t2 = np.tanh(sc.c2 * m)
+        ec = e[ci] * (sc._w1 * (1.0 - t1 * t1) + sc._w2 * (1.0 - t2 * t2))
+        return ci[ec > STEEP_TOL]
 
     @staticmethod
     def _write_slip(X: F64, out: F64, idx: I64 | None, slipping: NDArray[np.bool_] | None) -> None:
@@ -696,7 +738,7 @@ class BatchedRotorStepper:
         As in ``RotorStepper.step`` the mode is read off the state at the start of the
         period; switches inside it are explicit transitions.
         """
-        n_sub = max(1, math.ceil(dt / self.max_step - 1e-9))
+        n_sub = max(1, math.ceil(dt / self._scalar.h_max - 1e-9))
         h = dt / n_sub
         mode, stuck = self._modes(X)
         X[3] = 0.0

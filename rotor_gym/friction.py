@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import minimize_scalar
+from scipy.optimize import brentq
 
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 
@@ -135,9 +135,16 @@ def stribeck_magnitude_slope(
     ``T1 (w1/2)(1 - tanh^2(w1|v|/2)) + T2 (w2/2)(1 - tanh^2(w2|v|/2))``. Vectorised."""
     p = params
     a = np.abs(np.asarray(speed, dtype=np.float64))
-    t1 = np.tanh(0.5 * p.w1 * a)
-    t2 = np.tanh(0.5 * p.w2 * a)
-    return np.asarray(0.5 * p.T1 * p.w1 * (1.0 - t1 * t1) + 0.5 * p.T2 * p.w2 * (1.0 - t2 * t2))
+    return np.asarray(
+        0.5 * p.T1 * p.w1 * _sech2(0.5 * p.w1 * a) + 0.5 * p.T2 * p.w2 * _sech2(0.5 * p.w2 * a)
+    )
+
+
+def _sech2(z: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``sech^2(z) = 4 e/(1+e)^2``, ``e = exp(-2|z|)``: accurate to round-off relative to
+    itself for every ``z`` (``1 - tanh^2`` cancels once ``tanh`` rounds towards 1)."""
+    e = np.exp(-2.0 * np.abs(z))
+    return np.asarray(4.0 * e / ((1.0 + e) * (1.0 + e)))
 
 
 def friction_torque(
@@ -180,32 +187,43 @@ class StribeckSlope:
     omega: float
 
 
-def stribeck_min_slope(params: RotorParams = DEFAULT_PARAMS) -> StribeckSlope:
-    """Most negative slope ``min_{w != 0} dTfl/dw`` of the friction law (13).
+def _slope_derivative(w: float, p: RotorParams) -> float:
+    """``d^2 Tfl/dw^2`` for ``w > 0``: ``-2 sum_k T_k c_k^2 sech^2(c_k w) tanh(c_k w)``."""
+    out = 0.0
+    for t, c in ((p.T1, 0.5 * p.w1), (p.T2, 0.5 * p.w2)):
+        e = math.exp(-2.0 * c * w)  # sech^2 = 4e/(1+e)^2, tanh = (1-e)/(1+e): no underflow
+        out -= 2.0 * t * c * c * (4.0 * e / ((1.0 + e) * (1.0 + e))) * ((1.0 - e) / (1.0 + e))
+    return out
 
-    Found by a dense grid over the range where the Stribeck terms vary, refined with a
-    bounded scalar minimisation. For Table I this is ``-0.0208614`` at ``|w| = 1.3369``
-    rad/s: the paper's ``m = -0.02`` is rounded towards zero, and with it ``Tfl - m*w`` is
-    *not* monotone near ``|w| = 1.34`` rad/s. If
-    the law has no interior minimum, the smallest grid value is returned.
+
+def stribeck_min_slope(params: RotorParams = DEFAULT_PARAMS) -> StribeckSlope:
+    """Most negative slope ``inf_{w != 0} dTfl/dw`` of the friction law (13), exact.
+
+    For ``w > 0`` (the slope is even) ``s(w) = sum_k T_k c_k sech^2(c_k w) + bl`` with
+    ``c_k = w_k/2``. Each term of ``s'(w)`` is ``-T_k`` times a positive bump
+    ``c_k^2 phi(c_k w)``, ``phi = sech^2 tanh``, and ``log phi(e^x)`` is concave, so
+    ``s'`` has at most one root on ``(0, inf)``. The infimum is therefore the smallest of
+    ``s(0+) = T1 c1 + T2 c2 + bl``, ``s(inf) = bl`` and ``s`` at that root, which is
+    bracketed by the signs of ``s'`` near 0 and far out and located by Brent's method to
+    round-off (``StribeckSlope.omega``: where it is attained, ``0.0`` or ``inf`` for the
+    limits). For Table I this is ``-0.0208614`` at ``|w| = 1.3369`` rad/s: the paper's
+    ``m = -0.02`` is rounded towards zero, and with it ``Tfl - m*w`` is *not* monotone
+    near ``|w| = 1.34`` rad/s.
     """
     p = params
-    rates = [w for w in (p.w1, p.w2) if w > 0.0]
-    top = 40.0 / min(rates) if rates else 1.0  # tanh saturated far beyond this speed
-    grid = np.linspace(0.0, top, 20001)[1:]
-    s = np.asarray(friction_slope(grid, p))
-    i = int(np.argmin(s))
-    lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
-    if hi > lo:
-        res = minimize_scalar(
-            lambda w: float(friction_slope(w, p)),
-            bounds=(lo, hi),
-            method="bounded",
-            options={"xatol": 1e-12},
-        )
-        if res.fun <= s[i]:
-            return StribeckSlope(float(res.fun), float(res.x))
-    return StribeckSlope(float(s[i]), float(grid[i]))
+    cands = [
+        StribeckSlope(0.5 * (p.T1 * p.w1 + p.T2 * p.w2) + p.bl, 0.0),
+        StribeckSlope(p.bl, math.inf),
+    ]
+    rates = [0.5 * w for w, t in ((p.w1, p.T1), (p.w2, p.T2)) if w > 0.0 and t != 0.0]
+    if len(rates) == 2 and p.T1 * p.T2 < 0.0 and rates[0] != rates[1]:
+        lo = 1e-8 / max(rates)  # c w <= 1e-8: s' has the sign of -(T1 c1^3 + T2 c2^3)
+        hi = 30.0 / min(rates)  # the faster term is below e^-60 of the slower one
+        glo, ghi = _slope_derivative(lo, p), _slope_derivative(hi, p)
+        if glo < 0.0 < ghi:  # s decreases, then increases: an interior minimum
+            w = float(brentq(_slope_derivative, lo, hi, args=(p,), xtol=1e-300, rtol=1e-15))
+            cands.append(StribeckSlope(float(friction_slope(w, p)), w))
+    return min(cands, key=lambda c: c.slope)
 
 
 def loop_transform(params: RotorParams = DEFAULT_PARAMS, m: float | None = None) -> float:

@@ -14,11 +14,19 @@ speed, input u the amplifier voltage, and Tfl the set-valued Stribeck friction (
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["DEFAULT_PARAMS", "RotorParams"]
+from rotor_gym.validation import real_number
+
+__all__ = ["DEFAULT_PARAMS", "MAGNITUDE_MAX", "STIFFNESS_MAX", "RotorParams"]
+
+#: Largest magnitude of any field: keeps every product of the model finite in float64.
+MAGNITUDE_MAX = 1.0e6
+#: Largest stiffness bound :attr:`RotorParams.stiffness` [1/s] (fastest time constant
+#: 10 us): the steppers' step rule (``h <= 0.1/stiffness``) then needs at most ~1e4
+#: sub-steps per 10 ms control period.
+STIFFNESS_MAX = 1.0e5
 
 # Field name -> (lower bound, strict).  ``None`` means any finite value is allowed.
 _CONSTRAINTS: dict[str, tuple[float, bool] | None] = {
@@ -67,7 +75,12 @@ class RotorParams:
     Raises
     ------
     ValueError
-        If a field is non-finite or violates its sign constraint; the message names it.
+        If a field is not a real number (bools and strings are refused), non-finite,
+        violates its sign constraint or exceeds ``MAGNITUDE_MAX`` in magnitude, or if the
+        parameters are stiffer than ``STIFFNESS_MAX`` (see :attr:`stiffness`); the
+        message names the field(s) and the bound. Every parameter set that passes gives
+        finite states for any input sequence: the steppers shorten their sub-steps to
+        the stiffness.
     """
 
     Ju: float = 0.4765
@@ -86,23 +99,40 @@ class RotorParams:
     def __post_init__(self) -> None:
         for name, rule in _CONSTRAINTS.items():
             raw = getattr(self, name)
-            if isinstance(raw, bool) or not isinstance(raw, (int, float)):
-                try:
-                    value = float(raw)
-                except (TypeError, ValueError):
-                    raise ValueError(
-                        f"RotorParams.{name} must be a real number, got {raw!r}"
-                    ) from None
-            else:
-                value = float(raw)
-            if not math.isfinite(value):
-                raise ValueError(f"RotorParams.{name} must be finite, got {raw!r}")
+            value = real_number(f"RotorParams.{name}", raw)
             if rule is not None:
                 bound, strict = rule
                 if (strict and value <= bound) or (not strict and value < bound):
                     op = ">" if strict else ">="
                     raise ValueError(f"RotorParams.{name} must be {op} {bound}, got {raw!r}")
+            if abs(value) > MAGNITUDE_MAX:
+                raise ValueError(
+                    f"RotorParams.{name} must be at most {MAGNITUDE_MAX:g} in magnitude, "
+                    f"got {raw!r}"
+                )
             object.__setattr__(self, name, value)
+        upper = (self.k_theta + self.bup) / self.Ju
+        lower = self.stiffness
+        if lower > STIFFNESS_MAX:
+            fields = (
+                "(k_theta + bup)/Ju"
+                if upper >= lower
+                else ("(k_theta + |T1| w1/2 + |T2| w2/2 + bl)/Jl")
+            )
+            raise ValueError(
+                f"RotorParams too stiff: {fields} = {lower:.4g} 1/s exceeds the bound "
+                f"{STIFFNESS_MAX:g} 1/s (raise Ju/Jl or lower the damping/stiffness terms)"
+            )
+
+    @property
+    def stiffness(self) -> float:
+        """Bound ``rho`` [1/s] on the Jacobian of (12) over all slip states (infinity norm).
+
+        Rows ``(0, 1, -1)``, ``(-k_theta/Ju, -bup/Ju, 0)`` and
+        ``(k_theta/Jl, 0, -Tfl'(x3)/Jl)`` with ``|Tfl'| <= |T1| w1/2 + |T2| w2/2 + bl``
+        (13). Table I: 8.9 1/s."""
+        slope = abs(self.T1) * 0.5 * self.w1 + abs(self.T2) * 0.5 * self.w2 + self.bl
+        return max(2.0, (self.k_theta + self.bup) / self.Ju, (self.k_theta + slope) / self.Jl)
 
     def replace(self, **changes: Any) -> RotorParams:
         """Return a copy with some fields changed (validated again)."""

@@ -42,12 +42,15 @@ from rotor_gym.roots import hermite_root, newton_time
 
 __all__ = [
     "DEFAULT_MAX_STEP",
+    "STEEP_TOL",
+    "STIFFNESS_STEP",
     "Method",
     "RotorStepper",
     "get_stepper",
     "reference_step",
     "simulate",
     "simulate_reference",
+    "stiffness",
     "transition",
 ]
 # reference_step / simulate_reference: re-exported from rotor_gym.reference
@@ -58,6 +61,21 @@ Method = Literal["event", "accurate"]
 DEFAULT_MAX_STEP = 0.01
 _EPS = 2.220446049250313e-16
 _MAX_EVENTS = 64  # per control period; far above anything physical
+#: Stability rule: sub-steps of at most ``STIFFNESS_STEP / rho`` [s], ``rho`` the bound of
+#: :func:`stiffness` (classical RK4 is stable for ``h |lambda| < 2.78``; 0.1 keeps the
+#: linear part accurate to ~1e-7 per step). Table I: rho = 8.9 /s, inactive at 10 ms.
+STIFFNESS_STEP = 0.1
+#: Accuracy rule where the Stribeck terms are steep: a slip sub-step whose estimate of the
+#: local RK4 error of the ``tanh`` terms (see ``RotorStepper._pieces``) exceeds this [rad/s]
+#: is split into equal pieces. The paper run (estimate <= 4.3e-8) stays below it.
+STEEP_TOL = 1e-7
+#: Error constant of that estimate: Simpson/RK4 ``h^5/2880`` times ``max |tanh^(4)| ~ 4``.
+_STEEP_K = 4.0 / 2880.0
+
+
+def stiffness(params: RotorParams = DEFAULT_PARAMS) -> float:
+    """Bound ``rho`` [1/s] on the Jacobian of (12), :attr:`RotorParams.stiffness`."""
+    return params.stiffness
 
 
 class RotorStepper:
@@ -73,6 +91,8 @@ class RotorStepper:
         p = params
         self.params = p
         self.max_step = float(max_step)
+        #: largest sub-step actually used: max_step, or less for a stiff parameter set
+        self.h_max = min(self.max_step, STIFFNESS_STEP / stiffness(p))
         self.a21 = -p.k_theta / p.Ju
         self.a22 = -p.bup / p.Ju
         self.b2 = p.km / p.Ju
@@ -85,13 +105,17 @@ class RotorStepper:
         self.c1, self.c2 = self.friction.c1, self.friction.c2
         # Tfl/Jl on the slip branch s = +1 (RK4 hot path; s = -1 flips g0, g1, g2)
         self._g0, self._g1, self._g2, _, _, self._gb = slip_branch(p, 1.0, p.Jl)
+        # steepness estimate of the tanh terms: K |T_k/Jl| c_k^4 (see _pieces)
+        self._w1 = _STEEP_K * abs(self._g1) * self.c1**4
+        self._w2 = _STEEP_K * abs(self._g2) * self.c2**4
+        self._wsum = self._w1 + self._w2
         # Stick subsystem z = (x1, x2): z' = [[0, 1], [a21, a22]] z + [0, b2] u.
         # Eigenvalues of s^2 - a22 s - a21 = 0 (a21 < 0, so never zero).
         disc = cmath.sqrt(self.a22 * self.a22 + 4.0 * self.a21)
         self.lam1 = 0.5 * (self.a22 + disc)
         self.lam2 = 0.5 * (self.a22 - disc)
         self.repeated = abs(self.lam1 - self.lam2) <= 1e-9 * max(1.0, abs(self.lam1))
-        self._set_cache(self.max_step)
+        self._set_cache(self.h_max)
 
     def _set_cache(self, t: float) -> None:
         """Cache ``exp(lam_i t)`` for the usual stick sub-step length ``t``."""
@@ -183,12 +207,13 @@ class RotorStepper:
     # ------------------------------------------------------------------- slip phase
     def _rk4(
         self, x1: float, x2: float, x3: float, u: float, s: float, h: float
-    ) -> tuple[float, float, float, float, float, float, float]:
+    ) -> tuple[float, float, float, float, float, float, float, float]:
         """One RK4 step in slip direction ``s``.
 
         Returns the new state ``(x1, x2, x3)``, the last-stage derivative estimate
-        ``(x1', x2', x3')`` at the end (for Newton and the event correction) and the
-        increment of the lower-disc angle ``theta_l`` (its derivative is ``x3``)."""
+        ``(x1', x2', x3')`` at the end (for Newton and the event correction), the
+        increment of the lower-disc angle ``theta_l`` (its derivative is ``x3``) and ``x3'``
+        at the start (for the steepness rule)."""
         a21, a22, bu, a31 = self.a21, self.a22, self.b2 * u, self.a31
         # Tfl(x)/Jl of (13) on the branch sign(x) = s: g0 + g1 tanh + g2 tanh + gb x
         c1, c2, gb = self.c1, self.c2, self._gb
@@ -227,6 +252,7 @@ class RotorStepper:
             k4b,
             k4c,
             h6 * (x3 + 2.0 * (x3 + hh * k1c) + 2.0 * (x3 + hh * k2c) + y3),
+            k1c,
         )
 
     def _slip(
@@ -236,7 +262,10 @@ class RotorStepper:
         ``(x1, x2, x3, dtheta_l, tau)``; ``tau < h`` means ``x3`` reached zero at ``tau``
         (then ``x3 == 0.0`` exactly)."""
         rk4 = self._rk4
-        n1, n2, n3, _, _, d3, dth = rk4(x1, x2, x3, u, s, h)
+        n1, n2, n3, _, _, d3, dth, f0 = rk4(x1, x2, x3, u, s, h)
+        q = self._pieces(x3, n3, f0, d3, h)
+        if q > 1:
+            return self._slip_pieces(x1, x2, x3, u, s, h, q)
         if s * n3 > 0.0:
             return n1, n2, n3, dth, h
         if x3 == 0.0:
@@ -246,13 +275,12 @@ class RotorStepper:
             return n1, n2, 0.0, dth, h
 
         # x3 reaches 0 inside (0, h]. Start: root of the cubic Hermite interpolant of x3.
-        f0 = self.a31 * x1 - self.inv_jl * self.friction.slip_torque(x3, s)  # x3' at start
         t = h * hermite_root(x3, f0 * h, n3, d3 * h)
         lo, hi = 0.0, h
         # Newton on tau -> x3(RK4 step of length tau), bracketed; once the update is below
         # 1e-10 h the state is corrected to first order (error ~ update^2, i.e. round-off).
         for _ in range(60):
-            m1, m2, m3, e1, e2, e3, mth = rk4(x1, x2, x3, u, s, t)
+            m1, m2, m3, e1, e2, e3, mth, _ = rk4(x1, x2, x3, u, s, t)
             if s * m3 > 0.0:
                 lo = t
             elif m3 != 0.0:
@@ -269,6 +297,46 @@ class RotorStepper:
                     return m1, m2, 0.0, mth, t
             t = tn
         return m1, m2, 0.0, mth, t  # pragma: no cover - Newton always converges
+
+    def _pieces(self, x3: float, n3: float, f0: float, d3: float, h: float) -> int:
+        """Number of equal pieces a slip step ``h`` from ``x3`` to ``n3`` needs (1: none).
+
+        The RK4 local error of a Stribeck term ``G tanh(c x3(t))`` (13) is about
+        ``K G (c v h)^4 h`` times ``sech^2(c x3)`` (``v = |x3'|``, ``K = 4/2880``): large
+        only where the disc crosses the steep region ``|x3| <~ 1/c`` fast. Above
+        :data:`STEEP_TOL` the step is split so that each piece meets it (the error scales
+        with ``h^5``). A cheap bound without the ``sech^2`` decides the common case."""
+        v = abs(f0) if abs(f0) > abs(d3) else abs(d3)
+        v *= h
+        v *= v
+        e = v * v * h
+        if e * self._wsum <= STEEP_TOL:
+            return 1
+        m = 0.0 if x3 * n3 <= 0.0 else min(abs(x3), abs(n3))
+        t1 = math.tanh(self.c1 * m)
+        t2 = math.tanh(self.c2 * m)
+        e *= self._w1 * (1.0 - t1 * t1) + self._w2 * (1.0 - t2 * t2)
+        if e <= STEEP_TOL:
+            return 1
+        return min(1 << 16, math.ceil((e / STEEP_TOL) ** 0.2 * 1.05))
+
+    def _slip_pieces(
+        self, x1: float, x2: float, x3: float, u: float, s: float, h: float, q: int
+    ) -> tuple[float, float, float, float, float]:
+        """:meth:`_slip` over ``h`` as ``q`` equal pieces (each checked again), stopping at
+        the first piece in which ``x3`` reaches zero. Same returns as :meth:`_slip`."""
+        hq = h / q
+        t = 0.0
+        dth = 0.0
+        for j in range(q):
+            x1, x2, x3, d, tau = self._slip(x1, x2, x3, u, s, hq)
+            dth += d
+            if tau < hq:
+                return x1, x2, x3, dth, t + tau
+            t += hq
+            if j == q - 2:
+                hq = h - t  # the last piece ends exactly at h
+        return x1, x2, x3, dth, h
 
     # ---------------------------------------------------------------------- public
     def mode(self, x1: float, x3: float) -> float:
@@ -321,13 +389,17 @@ class RotorStepper:
         ``x3`` reaches zero), so round-off at a switching instant cannot re-trigger it.
         """
         u = float(u)  # numpy scalars would make the scalar arithmetic below 3x slower
-        if x3 != 0.0 and dt <= self.max_step:
+        if x3 != 0.0 and dt <= self.h_max:
             # fast path, one sub-step in slip without a switch (the common case)
             s = 1.0 if x3 > 0.0 else -1.0
-            n1, n2, n3, _, _, _, dth = self._rk4(x1, x2, x3, u, s, dt)
+            n1, n2, n3, _, _, d3, dth, f0 = self._rk4(x1, x2, x3, u, s, dt)
             if s * n3 > 0.0:
-                return n1, n2, n3, dth
-        n_sub = max(1, math.ceil(dt / self.max_step - 1e-9))
+                v = abs(f0) if abs(f0) > abs(d3) else abs(d3)
+                v *= dt
+                v *= v
+                if v * v * dt * self._wsum <= STEEP_TOL:  # not steep: see _pieces
+                    return n1, n2, n3, dth
+        n_sub = max(1, math.ceil(dt / self.h_max - 1e-9))
         h_sub = dt / n_sub
         if h_sub != self._cache_t:
             self._set_cache(h_sub)

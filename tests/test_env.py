@@ -257,3 +257,89 @@ def test_package_arrows_point_one_way(module: str, forbidden: tuple[str, ...]) -
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
+
+
+# --------------------------------------------------------------- issue 10.2 / 10.6 hardening
+def test_rejected_reset_changes_nothing() -> None:
+    """A bad option rejects the whole reset: the set-point, state and RNG stay."""
+    env = RotorFrictionEnv()
+    env.reset(seed=3, options={"state": [0.5, 0.1, 0.0]})
+    env.step(A_PAPER)
+    before = (env.state, env.omega_ref, env.time, env.np_random.bit_generator.state)
+    for options in (
+        {"omega_ref": 7.0, "state": [np.nan, 0.0, 0.0]},
+        {"omega_ref": True},
+        {"omega_ref": 2.0, "state": {"x1": 0.0}},
+        {"state": "0 0 0"},
+        {"state": [0.0, 0.0, 1j]},
+    ):
+        with pytest.raises(ValueError, match=r"options\['(omega_ref|state)'\]"):
+            env.reset(seed=11, options=options)
+        assert np.array_equal(env.state, before[0]) and env.omega_ref == before[1]
+        assert env.time == before[2] and env.np_random.bit_generator.state == before[3]
+    with pytest.raises(ValueError, match="options"):
+        env.reset(options=[("state", [0, 0, 0])])  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "action",
+    [
+        np.array([0.5 + 0.5j]),
+        np.array(["0.5"]),
+        np.array([True]),
+        {"u": 0.5},
+        [True],
+        0.5j,
+    ],
+)
+def test_actions_of_the_wrong_kind_are_refused(action: object) -> None:
+    env = RotorFrictionEnv()
+    env.reset(seed=0)
+    before = env.state
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no ComplexWarning: refused before any conversion
+        with pytest.raises(ValueError, match="action"):
+            env.step(action)  # type: ignore[arg-type]
+    assert np.array_equal(env.state, before) and env.time == 0.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"omega_ref": True}, "omega_ref"),
+        ({"dt": "0.01"}, "dt"),
+        ({"noise_std": 1j}, "noise_std"),
+        ({"observe_encoders": "no"}, "observe_encoders"),
+        ({"observe_encoders": 1}, "observe_encoders"),
+        ({"horizon": {"s": 20}}, "horizon"),
+        ({"integrator": 3}, "integrator"),
+    ],
+)
+def test_constructor_coercion_policy(kwargs: dict, field: str) -> None:
+    with pytest.raises(ValueError, match=field):
+        RotorFrictionEnv(**kwargs)
+
+
+def test_env_raises_instead_of_observing_a_non_finite_state(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The step rule keeps every valid RotorParams finite; should a state still become
+    non-finite, step raises and leaves the last finite state in place."""
+    env = RotorFrictionEnv()
+    env.reset(seed=0)
+    before = env.state
+    monkeypatch.setattr(env._stepper, "step", lambda *a: (np.inf, 0.0, np.nan, 0.0))
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        env.step(A_PAPER)
+    assert np.array_equal(env.state, before) and env.time == 0.0
+
+
+def test_stiff_params_stay_finite_in_the_env() -> None:
+    """Issue 10.2 repro: Ju = 0.007 with random actions went non-finite at step 1533 while
+    the observation read -50. Now the states stay finite (shorter sub-steps)."""
+    env = RotorFrictionEnv(params=RotorParams(Ju=0.007))
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(1600):
+        _, r, _, _, info = env.step(env.action_space.sample())
+        assert np.all(np.isfinite(info["state"])) and np.isfinite(r)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference import TABLE_I, tfl_slip
 
@@ -173,3 +173,67 @@ def test_friction_exports_write_the_law_once() -> None:
     np.testing.assert_allclose(stribeck_magnitude_slope(v, P), fd, rtol=1e-7, atol=1e-9)
     with pytest.raises(ValueError, match="slip direction"):
         slip_branch(P, 0.0)
+
+
+# ------------------------------------------------------ issue 10.4: the exact minimum slope
+def test_min_slope_steep_stribeck_is_exact() -> None:
+    """w2 = 1e3 gave -109.8 and w2 = 1e4 gave -131 (coarse grid); the infimum is the limit
+    at 0+, T1 w1/2 + T2 w2/2 + bl."""
+    for w2 in (1e3, 1e4):
+        q = P.replace(w2=w2)
+        r = stribeck_min_slope(q)
+        exact = 0.5 * (q.T1 * q.w1 + q.T2 * q.w2) + q.bl
+        assert r.slope == pytest.approx(exact, rel=1e-12) and r.omega == 0.0
+        with pytest.raises(ValueError, match="monotone"):
+            loop_transform(q, 0.5 * (exact + (-109.8 if w2 == 1e3 else -131.0)))
+    assert loop_transform(P) == pytest.approx(-0.0208613784805, rel=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(1e-3, 0.3),
+    st.floats(-0.3, -1e-3),
+    st.floats(1e-2, 1e4),
+    st.floats(1e-2, 1e4),
+    st.floats(0.0, 0.1),
+    st.booleans(),
+)
+def test_min_slope_matches_dense_grid(
+    t1: float, t2: float, w1: float, w2: float, bl: float, swap: bool
+) -> None:
+    """Against a dense log grid (plus a fine grid around the returned point): never above
+    the grid minimum, and attained to 1e-9 relative."""
+    if swap:
+        t1, t2 = -t1, -t2
+    q = P.replace(T1=t1, T2=t2, w1=w1, w2=w2, bl=bl)
+    r = stribeck_min_slope(q)
+    lo = 1e-9 / max(w1, w2)
+    grid = np.geomspace(lo, 200.0 / min(w1, w2), 200_001)
+    if math.isfinite(r.omega) and r.omega > 0.0:
+        grid = np.concatenate([grid, r.omega * (1.0 + np.linspace(-1e-3, 1e-3, 2001))])
+    s = np.asarray(friction_slope(grid, q))
+    scale = abs(r.slope) + 1e-12
+    assert r.slope <= s.min() + 1e-9 * scale
+    # attained: the grid gets within 1e-9 relative (limits at 0+ / inf included)
+    near = min(s.min(), float(friction_slope(lo, q)), bl)
+    assert near - r.slope <= 1e-9 * scale
+
+
+def test_params_refuse_only_what_cannot_be_finite() -> None:
+    """Issue 10.2: stiff parameter sets are integrated with shorter steps; only beyond the
+    stiffness bound (or absurd magnitudes) the constructor refuses, naming the fields."""
+    from rotor_gym.params import STIFFNESS_MAX
+
+    assert P.stiffness == pytest.approx(8.9, abs=0.05)
+    RotorParams(Ju=0.007)  # stiff, accepted: the steppers shorten their steps
+    RotorParams(bup=1e4)
+    with pytest.raises(ValueError, match=r"bup\)/Ju.*1e\+05|bup\)/Ju"):
+        RotorParams(Ju=1e-6)
+    with pytest.raises(ValueError, match="Jl"):
+        RotorParams(Jl=1e-6)
+    assert RotorParams(Ju=1e-3).stiffness < STIFFNESS_MAX
+    with pytest.raises(ValueError, match=r"km.*magnitude"):
+        RotorParams(km=1e300)
+    for bad in (True, "0.5", 1 + 0j, {"v": 1}):
+        with pytest.raises(ValueError, match="Ju"):
+            RotorParams(Ju=bad)  # type: ignore[arg-type]

@@ -128,3 +128,66 @@ def test_perturbed_params_match_reference() -> None:
     pq = dict(TABLE_I, Jl=0.05, Tsl=0.2, bup=0.0)
     R = reference_run(np.zeros(3), u, 0.01, pq)
     assert np.abs(X - R).max() <= 1e-5
+
+
+# ------------------------------------------------------------- issue 10.3: exact everywhere
+_X1, _V = 50.0, 30.0  # |x1| <= 50 rad, |x2|, |x3| <= 30 rad/s
+
+
+@st.composite
+def _start_and_inputs(draw: st.DrawFn, max_segments: int, max_len: int) -> tuple:
+    """A start in the box of issue 10.3 (sometimes stuck) and piecewise-constant inputs."""
+    x1 = draw(st.floats(-_X1, _X1))
+    x2 = draw(st.floats(-_V, _V))
+    x3 = draw(st.one_of(st.just(0.0), st.floats(-_V, _V)))
+    segs = draw(
+        st.lists(
+            st.tuples(st.floats(-5.0, 5.0), st.integers(1, max_len)),
+            min_size=1,
+            max_size=max_segments,
+        )
+    )
+    u = np.concatenate([np.full(n, v) for v, n in segs])
+    return np.array([x1, x2, x3]), u
+
+
+def _max_error(x0: np.ndarray, u: np.ndarray) -> float:
+    return float(np.abs(simulate(x0, u, 0.01, P) - reference_run(x0, u, 0.01)).max())
+
+
+def test_steep_stribeck_crossing_is_exact() -> None:
+    """The start of the issue: x0 = (40, 0, -30) crossed the Stribeck region with a local
+    error of ~8e-5 per 10 ms step (total 1.5e-4); the steepness rule splits those steps."""
+    assert _max_error(np.array([40.0, 0.0, -30.0]), np.zeros(300)) <= 1e-6
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_start_and_inputs(max_segments=3, max_len=40))
+def test_any_start_and_input_matches_reference_fast(case: tuple) -> None:
+    x0, u = case
+    assert _max_error(x0, u) <= 1e-6
+
+
+@pytest.mark.slow
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_start_and_inputs(max_segments=8, max_len=150))
+def test_any_start_and_input_matches_reference_heavy(case: tuple) -> None:
+    x0, u = case
+    assert _max_error(x0, u) <= 1e-6
+
+
+def test_stiff_parameters_step_rule_finite_and_accurate() -> None:
+    """Issue 10.2: the fixed 10 ms RK4 step went unstable for bup/Ju > ~278 (Ju = 0.007
+    became non-finite). The step rule h <= 0.1/stiffness keeps it finite and accurate."""
+    from reference import TABLE_I
+
+    from rotor_gym.simulation import STIFFNESS_STEP, RotorStepper
+
+    q = P.replace(Ju=0.007)
+    assert RotorStepper(q).h_max == pytest.approx(STIFFNESS_STEP / q.stiffness)
+    assert RotorStepper(P).h_max == 0.01  # Table I: the rule is inactive at 10 ms
+    rng = np.random.default_rng(3)
+    u = np.repeat(rng.uniform(-5.0, 5.0, 20), 10)
+    X = simulate(np.array([1.0, 0.0, 0.0]), u, 0.01, q)
+    R = reference_run(np.array([1.0, 0.0, 0.0]), u, 0.01, dict(TABLE_I, Ju=0.007))
+    assert np.all(np.isfinite(X)) and np.abs(X - R).max() <= 1e-5

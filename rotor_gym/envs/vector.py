@@ -13,6 +13,7 @@ the batched spaces, the per-sub-env random streams, autoreset and rendering.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import Any
 
@@ -328,6 +329,11 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         task = self.task
         np.multiply(a, task.params.u_max, out=u)
         self._stepper.advance(X, u, task.dt)
+        if not math.isfinite(float(np.add.reduce(X[:3].ravel()))) and not np.isfinite(X).all():
+            bad = np.flatnonzero(~np.isfinite(X[:3]).all(axis=0)).tolist()
+            raise FloatingPointError(
+                f"the simulated states of sub-envs {bad} became non-finite; reset the env"
+            )
         self._theta_l += X[3]
         self._steps += 1
         r = reward(task, X[2], a)
