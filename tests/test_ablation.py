@@ -89,7 +89,7 @@ def test_shipped_grids_load():
     assert {"default-v1", "full-v1"} <= set(list_grids())
     g = load_grid("default")
     assert g.name == "default-v1"
-    assert set(g.observers) == {"spr", "luenberger", "numdiff", "ekf", "oracle"}
+    assert set(g.observers) == {"spr", "luenberger", "numdiff", "ekf", "oracle", "encoder"}
     assert len(g.cells()) == len(g.observers) * len(g.conditions)
     assert load_grid("full").name == "full-v1"
     assert AblationGrid.from_dict(g.to_dict()) == g  # round trip

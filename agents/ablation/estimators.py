@@ -19,6 +19,7 @@ from observers.rotor import (
     SmoothedFrictionEKF,
     SPREstimator,
 )
+from observers.rotor.encoders import EncoderObserver
 from observers.rotor.estimator import Estimator
 from rotor_gym import DEFAULT_PARAMS, RotorParams
 
@@ -62,6 +63,10 @@ def _oracle(params: RotorParams, dt: float, **options: Any) -> Estimator:
     return OracleEstimator(dt, **options)
 
 
+def _encoder(params: RotorParams, dt: float, **options: Any) -> Estimator:
+    return EncoderObserver(params, dt, **options)
+
+
 #: Observer type -> (builder(params, dt, **options), allowed option names, class).
 OBSERVERS: dict[str, ObserverEntry] = {
     "spr": ObserverEntry(_spr, SPREstimator.observer_options, SPREstimator),
@@ -71,6 +76,7 @@ OBSERVERS: dict[str, ObserverEntry] = {
     "numdiff": ObserverEntry(_numdiff, _keyword_options(NumDiffEstimator), NumDiffEstimator),
     "ekf": ObserverEntry(_ekf, _keyword_options(SmoothedFrictionEKF), SmoothedFrictionEKF),
     "oracle": ObserverEntry(_oracle, _keyword_options(OracleEstimator), OracleEstimator),
+    "encoder": ObserverEntry(_encoder, EncoderObserver.observer_options, EncoderObserver),
 }
 
 
