@@ -216,15 +216,35 @@ def _env_factory(config: TrainConfig, rank: int) -> Callable[[], gym.Env[Any, An
     return factory
 
 
-def make_training_env(config: TrainConfig) -> Any:
+def make_training_env(config: TrainConfig, *, batched: bool = True) -> Any:
     """The training ``VecEnv``: ``config.n_envs`` policy envs (seeded by the model).
 
-    The one place :func:`train` creates envs; it returns an SB3 ``VecEnv`` whose episode
-    statistics come from ``Monitor`` (``rollout/ep_*`` logs).
+    The one place :func:`train` creates envs. ``batched`` (default): the policy env's
+    vector entry point (:class:`agents.vector_envs.PolicyVectorEnv`: all plants and
+    observers stepped together, the full 10-sub-step observer unless ``observer_kwargs``
+    says otherwise) behind :class:`agents.vec_env.SB3VecEnv` and ``VecMonitor``;
+    otherwise a ``DummyVecEnv`` of ``Monitor``-ed single envs, which gives the same
+    observations, rewards and episodes. Both log ``rollout/ep_*``.
     """
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    if not batched:
+        from stable_baselines3.common.vec_env import DummyVecEnv
 
-    return DummyVecEnv([_env_factory(config, i) for i in range(config.n_envs)])
+        return DummyVecEnv([_env_factory(config, i) for i in range(config.n_envs)])
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from agents.vec_env import SB3VecEnv
+
+    vector_env = gym.make_vec(
+        config.env_key,
+        num_envs=config.n_envs,
+        vectorization_mode="vector_entry_point",
+        randomize=dict(config.randomize),
+        shaping=config.shaping,
+        n_frames=config.n_frames,
+        observer_kwargs=dict(config.observer_kwargs),
+        **config.env_kwargs,
+    )
+    return VecMonitor(SB3VecEnv(vector_env))
 
 
 def make_vec_env(config: TrainConfig) -> Any:

@@ -155,3 +155,27 @@ def test_split_info_honours_masks_and_nesting() -> None:
         "final_obs": np.array([None, None]), "_final_obs": np.array([False, False]),
     }  # fmt: skip
     assert split_info(info, 2) == [{"a": 1, "d": {"x": 3}}, {"d": {"x": 4}}]
+
+
+@pytest.mark.slow  # two tiny PPO trainings on the observed env (~10-25 s on 2 shared cores)
+def test_training_env_is_batched_and_trains_as_dummy_vec_env() -> None:
+    """agents.training's default env (batched + adapter) gives the same PPO weights as
+    the DummyVecEnv of single envs, same seed."""
+    import torch
+
+    from agents.training import make_config, make_training_env
+
+    cfg = make_config("ppo", "RotorFrictionObservedIntegral-v0",
+                      overrides={"n_envs": 2, "env_kwargs": {"horizon": 0.3}})  # fmt: skip
+    assert cfg.env_kwargs == {"horizon": 0.3, "reward_width": 0.15}
+    assert cfg.shaping == 1.0 and cfg.observer_kwargs == {}  # the full 10-sub-step observer
+    params = []
+    for batched in (True, False):
+        env = make_training_env(cfg, batched=batched)
+        assert isinstance(getattr(env, "venv", None), SB3VecEnv) == batched
+        model = PPO("MlpPolicy", env, n_steps=32, batch_size=32, n_epochs=2, seed=0,
+                    device="cpu")  # fmt: skip
+        model.learn(128)
+        params.append(torch.nn.utils.parameters_to_vector(model.policy.parameters()))
+        assert len(model.ep_info_buffer) >= 2
+    assert torch.equal(params[0], params[1])
