@@ -49,11 +49,18 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from observers.implicit_kernel import (
+    kernel_coefficients,
+    kernels,
+    state_rows,
+    stribeck_form,
+    work_rows,
+)
 from observers.lure import LureSystem, as_matrix
 from observers.monotone import MonotoneMap
 from observers.spr import observer_matrices
@@ -167,6 +174,37 @@ class ImplicitLureStep:
         x_th = r @ self._S_T - (self._th * w)[..., None] * self._SG
         x_next = x_th if self.theta == 1.0 else 2.0 * x_th - x
         return x_next, z, w
+
+    def affine_maps(
+        self, B: NDArray[np.float64], L: NDArray[np.float64], K: NDArray[np.float64]
+    ) -> dict[str, Any]:
+        """The step as affine maps of ``x``, ``u`` and a scalar output ``y`` for the
+        observer ``v = B u + L y``, ``d = K y`` (``p = 1``), see
+        :mod:`observers.implicit_kernel`::
+
+            a = m_x . x + alpha . u + beta y,   x_next = P x + Gamma u + delta y - eps w.
+
+        Returns
+        -------
+        dict
+            ``m_x`` (n), ``alpha`` (m), ``P`` (n, n), ``Gamma`` (n, m), ``delta`` (n),
+            ``eps`` (n), ``b`` and ``beta`` (floats).
+        """
+        S = self._S_T.T
+        n = S.shape[0]
+        th = self._th
+        f = 1.0 if self.theta == 1.0 else 2.0  # x_next = x_theta, or 2 x_theta - x
+        L_col = np.asarray(L, dtype=np.float64).reshape(n)
+        return {
+            "m_x": self._MS.copy(),
+            "alpha": th * (self._MS @ B),
+            "P": S.copy() if f == 1.0 else 2.0 * S - np.eye(n),
+            "Gamma": f * th * (S @ B),
+            "delta": f * th * (S @ L_col),
+            "eps": f * th * self._SG,
+            "b": self.b,
+            "beta": float(th * (self._MS @ L_col) + np.asarray(K, dtype=np.float64).item()),
+        }
 
     @classmethod
     def for_plant(
@@ -323,6 +361,27 @@ class SPRObserver:
         self._B_T = np.ascontiguousarray(system.B.T)
         self._L_T = np.ascontiguousarray(self.L.T)
         self._K_row = self.K[0].copy()
+        # the compiled kernel (observers.implicit_kernel): Stribeck-form rho, scalar y
+        form = stribeck_form(system.rho) if system.n_outputs == 1 else None
+        self._coef: NDArray[np.float64] | None = None
+        self._kernel = None
+        if form is not None:
+            self._kernel = kernels()
+        if self._kernel is not None:
+            assert form is not None
+            maps = (
+                self._step.affine_maps(system.B, self.L, self.K),
+                self._half.affine_maps(system.B, self.L, self.K),
+            )
+            self._coef = kernel_coefficients(
+                form=form,
+                steps=maps,
+                substeps=self.substeps,
+                damping=self.transition_damping,
+                stiff=self.stiff_output,
+                degree=self._degree,
+                weights=[self._interp_weights(q) for q in range(self._degree + 1)],
+            )
         self._x0 = self._state(x0_hat)
         self.reset(self._x0, y0)
 
@@ -337,12 +396,15 @@ class SPRObserver:
             raise ValueError("x0_hat must be finite")
         return x
 
-    def _signal(self, value: ArrayLike, name: str, width: int) -> NDArray[np.float64]:
+    def _signal(
+        self, value: ArrayLike, name: str, width: int, batch: tuple[int, ...] | None = None
+    ) -> NDArray[np.float64]:
         try:
             arr = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError):
             raise ValueError(f"{name} must be numeric, got {value!r}") from None
-        batch = self._x.shape[:-1]
+        if batch is None:
+            batch = self._batch
         if arr.shape == (*batch, width):
             pass
         elif width == 1 and arr.shape == batch:
@@ -357,24 +419,53 @@ class SPRObserver:
             raise ValueError(f"{name} must be finite")
         return arr
 
+    def _scalar(self, value: Any, name: str) -> float:
+        """A finite scalar sample of an unbatched observer (``1`` wide), fast for the
+        common float / ``(1,)`` array / one-element list."""
+        t = type(value)
+        if t is float:
+            v = value
+        elif t is np.ndarray and value.shape == (1,) and value.dtype.kind in "fiu":
+            v = float(value[0])
+        elif t is list and len(value) == 1 and type(value[0]) is float:
+            v = value[0]
+        else:
+            return float(self._signal(value, name, 1).reshape(-1)[0])
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be finite")
+        return v
+
     @property
     def batch_shape(self) -> tuple[int, ...]:
         """Batch shape of the estimate (``()`` for a single observer)."""
-        return tuple(self._x.shape[:-1])
+        return self._batch
+
+    @property
+    def uses_kernel(self) -> bool:
+        """Whether the compiled kernel (:mod:`observers.implicit_kernel`) steps this observer
+        (numba available, ``rho`` of the Stribeck form, scalar output); else numpy."""
+        return self._coef is not None
 
     @property
     def x_hat(self) -> NDArray[np.float64]:
         """Current estimate (a copy), shape ``batch_shape + (n,)``."""
+        if self._coef is not None:
+            n = self.system.n
+            if not self._batch:
+                return self._S[n : 2 * n, 0].copy()
+            return np.ascontiguousarray(self._S[n : 2 * n].T).reshape(*self._batch, n)
         return self._out.copy()
 
     @property
     def t(self) -> float:
-        """Time since the last reset."""
+        """Time since the last :meth:`reset` (:meth:`restart` does not change it)."""
         return self._k * self.dt
 
     @property
     def friction_argument(self) -> NDArray[np.float64]:
         """``(H - KC) x^ + K y`` at the last substep's evaluation point (0.0 in stick)."""
+        if self._coef is not None:
+            return self._S[2 * self.system.n].reshape(self._batch).copy()
         return self._z.copy()
 
     # -- operation --------------------------------------------------------------------
@@ -399,22 +490,83 @@ class SPRObserver:
             On bad shapes or non-finite values (the observer is left unchanged).
         """
         x = self._x0.copy() if x0_hat is None else self._state(x0_hat)
-        old = getattr(self, "_x", None)
+        batch = tuple(x.shape[:-1])
+        p = self.system.n_outputs
+        y_first = None if y0 is None else self._signal(y0, "y0", p, batch)
+        self._batch = batch
+        self._k = 0
+        if self._coef is not None:
+            n, m = self.system.n, self.system.n_inputs
+            N = math.prod(batch)
+            S = np.zeros((state_rows(n), N))
+            S[:n] = x.reshape(N, n).T
+            S[n : 2 * n] = S[:n]
+            if y_first is not None:
+                S[2 * n + 2] = 1.0
+                S[2 * n + 3] = y_first.reshape(N)
+            self._S = S
+            self._work = np.zeros((work_rows(n, self.substeps), N))
+            self._uy = np.zeros((m + 1, N))
+            self._uy_flat = self._uy.reshape(-1)
+            return self.x_hat
         self._x = x
-        try:
-            y_first = None if y0 is None else self._signal(y0, "y0", self.system.n_outputs)
-        except ValueError:
-            if old is not None:
-                self._x = old
-            raise
         self._hist: deque[NDArray[np.float64]] = deque(maxlen=self._degree)
         if y_first is not None:
             self._hist.append(y_first.copy())
-        self._k = 0
         self._z = np.zeros(x.shape[:-1])
         self._z_prev: NDArray[np.float64] | None = None
         self._out = x.copy()
         return self._out.copy()
+
+    def restart(self, index: ArrayLike, x0_hat: ArrayLike, y0: ArrayLike | None = None) -> None:
+        """Restart some observers of a batch at time 0, leaving the others unchanged.
+
+        For batches of independent episodes (one observer per sub-environment of a vector
+        env, each reset when its episode ends). :attr:`t` is not changed.
+
+        Parameters
+        ----------
+        index : array_like of int, shape (k,)
+            Positions in the flattened (C-order) batch.
+        x0_hat : array_like, shape (k, n) or (n,)
+            Initial estimates of those observers.
+        y0 : array_like, shape (k,) or (k, 1), optional
+            Their output samples at the restart.
+
+        Raises
+        ------
+        ValueError
+            On bad indices, shapes or values (nothing changed).
+        NotImplementedError
+            When the observer runs on the numpy path (:attr:`uses_kernel` false), whose
+            batch shares one sample history.
+        """
+        if self._coef is None:
+            raise NotImplementedError(
+                "SPRObserver.restart needs the compiled kernel (numba, a Stribeck-form rho "
+                "and a scalar output); use one observer per episode instead"
+            )
+        n = self.system.n
+        N = self._S.shape[1]
+        try:
+            idx = np.asarray(index, dtype=np.int64).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(f"index must be integers, got {index!r}") from None
+        if idx.size and (idx.min() < 0 or idx.max() >= N):
+            raise ValueError(f"index must lie in [0, {N}), got {idx.tolist()}")
+        x = np.asarray(self._state(x0_hat))
+        if x.shape == (n,):
+            x = np.broadcast_to(x, (idx.size, n))
+        if x.shape != (idx.size, n):
+            raise ValueError(f"x0_hat must have shape ({idx.size}, {n}) or ({n},), got {x.shape}")
+        y = None if y0 is None else self._signal(y0, "y0", 1, (idx.size,)).reshape(-1)
+        S = self._S
+        S[:, idx] = 0.0
+        S[:n, idx] = x.T
+        S[n : 2 * n, idx] = x.T
+        if y is not None:
+            S[2 * n + 2, idx] = 1.0
+            S[2 * n + 3, idx] = y
 
     def _interp_weights(self, n_past: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         W = self._weights.get(n_past)
@@ -444,6 +596,8 @@ class SPRObserver:
         ValueError
             On bad shapes or non-finite values; the state is not changed then.
         """
+        if self._coef is not None:
+            return self._update_kernel(u, y)
         u_ = self._signal(u, "u", self.system.n_inputs)
         y_ = self._signal(y, "y", self.system.n_outputs)
         samples = [*self._hist, y_]
@@ -477,3 +631,29 @@ class SPRObserver:
         self._hist.append(y_.copy())
         self._k += 1
         return out.copy()
+
+    def _update_kernel(self, u: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
+        """:meth:`update` by the compiled kernel (all observers in one call)."""
+        m = self.system.n_inputs
+        uy = self._uy
+        if not self._batch:
+            if m == 1:
+                self._uy_flat[0] = self._scalar(u, "u")
+            else:
+                uy[:m, 0] = self._signal(u, "u", m)
+            self._uy_flat[m] = self._scalar(y, "y")
+        else:
+            N = uy.shape[1]
+            U = self._signal(u, "u", m)
+            Y = self._signal(y, "y", 1)
+            uy[:m] = U.reshape(N, m).T
+            uy[m] = Y.reshape(N)
+        assert self._kernel is not None and self._coef is not None
+        bad = self._kernel(self._coef, self._S, uy, self._work)
+        if bad >= 0:
+            raise ValueError(
+                f"the estimate of observer {bad} became non-finite (inputs too large?); "
+                "the state is not changed"
+            )
+        self._k += 1
+        return self.x_hat

@@ -14,6 +14,7 @@ import functools
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from observers.implicit_kernel import StribeckForm
 from observers.lmi import SPRDesign, certify_spr_gains, design_spr_observer
 from observers.lure import LureSystem
 from observers.monotone import check_resolvent_args
@@ -21,6 +22,7 @@ from rotor_gym.friction import (
     friction_interval,
     friction_resolvent,
     loop_transform,
+    stribeck_coefficients,
     transformed_friction,
 )
 from rotor_gym.lure import lure_matrices
@@ -76,6 +78,12 @@ class RotorFriction:
             return np.asarray(friction_resolvent(a, b, self.params, self.m), dtype=np.float64)
         a_arr, b_arr = check_resolvent_args(a, b)
         return np.asarray(friction_resolvent(a_arr, b_arr, self.params, self.m), dtype=np.float64)
+
+    def stribeck_form(self) -> StribeckForm:
+        """``T~fl`` as ``(Tsl, T1, w1/2, T2, w2/2, bl - m)`` for the compiled observer step
+        (:mod:`observers.implicit_kernel`; same coefficients as :meth:`resolvent`)."""
+        c = stribeck_coefficients(self.params)
+        return StribeckForm(c.tsl, c.t1, c.c1, c.t2, c.c2, c.bl - self.m)
 
 
 def rotor_lure_system(

@@ -1,0 +1,609 @@
+"""Compiled kernel of the SPR observer's implicit discretisation (5), (10).
+
+:class:`~observers.discrete.SPRObserver` spends its time in many tiny operations: ten
+implicit sub-steps per sample, each a few 3-vector operations and one scalar resolvent.
+This module does the same arithmetic for ``N`` observers at once, in one compiled call
+per sample, with everything that depends only on the gains, ``h`` and the sub-step count
+precomputed:
+
+* each implicit step (main step ``h`` with rule ``theta``; Euler half-step ``h/2``) is an
+  affine map once the friction value ``w`` is fixed (module docstring of
+  :mod:`observers.discrete`)::
+
+      a      = m_x . x + alpha . u + beta y_i                 (argument of the resolvent)
+      z      = (I + b rho)^-1 (a),   w = (a - z)/b
+      x_next = P x + Gamma u + delta y_i - eps w
+
+  with ``S = (I - theta h F)^-1``, ``m_x = M S``, ``alpha = theta h M S B``,
+  ``beta = theta h M S L + K``, ``b = theta h M S G`` and, for the midpoint rule (10),
+  ``P = 2S - I``, ``(Gamma, delta, eps) = 2 theta h S (B, L, G)`` (implicit Euler:
+  ``P = S``, ``(Gamma, delta, eps) = theta h S (B, L, G)``);
+* ``y_i`` is the polynomial interpolant of the samples (Lagrange weights per sub-step,
+  for every number of past samples held after a reset).
+
+Exact resolvent
+---------------
+For maps of the *Stribeck form* (:class:`StribeckForm`: the loop-transformed friction
+(13)-(14), :class:`~observers.monotone.DryFriction`, :class:`~observers.monotone.LinearMap`)
+stick is decided exactly (``|a| <= b level`` gives ``z = 0.0``), and in slip
+``s = |z|`` solves ``g(s) = s + b (t1 tanh(c1 s) + t2 tanh(c2 s) + viscous s) - r = 0``,
+``r = |a| - b level``, which is strictly increasing (``g' >= 1``). Newton's method is run
+from the previous solution of the same observer (an *anchor* ``s*`` with its
+``tanh(c1 s*)``, ``tanh(c2 s*)``; the equation only moves by one sub-step between calls),
+and ``tanh`` at a new iterate ``s* + d`` comes from the addition theorem
+``tanh(t + x) = (tanh t + tanh x)/(1 + tanh t tanh x)`` with ``tanh x`` by its odd series
+(``|x| <= 0.03``, truncation below 1e-19). A step ``d`` is accepted when the Newton error
+bound ``K d^2``, ``K = max|g''|/(2 min g') <= 0.385 b (|t1| c1^2 + |t2| c2^2)``, is below
+``1e-16 max(1, s)``: the result is the root to round-off, as with
+:func:`rotor_gym.friction.friction_resolvent`, at about one series evaluation per call
+instead of three ``tanh`` pairs. The anchor's ``tanh`` values are recomputed exactly every
+``_ANCHOR_AGE`` updates (bounded round-off), and an iterate that leaves ``(0, r]`` or does
+not settle falls back to the safeguarded (bracketed) Newton iteration.
+
+Compilation
+-----------
+The kernel is compiled with numba (a dependency) on first use, ``cache=True``: a fresh
+install compiles once (seconds), later processes load the cache. Without numba, or with
+``OBSERVERS_JIT=0`` in the environment, :func:`kernels` returns ``None`` and
+:class:`~observers.discrete.SPRObserver` uses its numpy path (same estimates, slower).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from collections.abc import Callable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from observers.monotone import DryFriction, LinearMap, MonotoneMap
+
+__all__ = [
+    "HIST_MAX",
+    "StribeckForm",
+    "StribeckFormMap",
+    "jit_enabled",
+    "kernel_coefficients",
+    "kernels",
+    "state_rows",
+    "stribeck_form",
+    "work_rows",
+]
+
+#: Most past output samples a state holds (cubic interpolation uses 3).
+HIST_MAX = 3
+
+# header of the coefficient vector (floats; integers stored exactly)
+_N, _M, _NSUB, _DAMP, _STIFF, _DEG = 0, 1, 2, 3, 4, 5
+_LEVEL, _T1, _C1, _T2, _C2, _VISC, _SLOPE0 = 6, 7, 8, 9, 10, 11, 12
+_B, _BETA, _KB = 13, 15, 17  # per step k (0: main step, 1: Euler half-step): [_B + k] ...
+_OFF = 19  # offsets of (m_x, alpha, P, Gamma, delta, eps) per step, then W[q], W_end[q]
+_HEADER = _OFF + 12 + 2 * (HIST_MAX + 1)
+_ANCHOR_AGE = 64.0  # recompute the anchor's tanh exactly after this many series updates
+_SERIES_MAX = 0.03  # |x| up to which tanh(x) is taken from its series
+
+
+class StribeckForm(NamedTuple):
+    """A scalar monotone map of the Stribeck form, ``rho(0) = [-level, level]`` and::
+
+        rho(z) = (level + t1 tanh(c1 |z|) + t2 tanh(c2 |z|)) sign(z) + viscous z,  z != 0.
+
+    The loop-transformed friction (13)-(14) is ``(Tsl, T1, w1/2, T2, w2/2, bl - m)``; dry
+    friction has ``t1 = t2 = 0``, a linear map ``level = t1 = t2 = 0``. The map must be
+    monotone (``rho(z) - level`` non-decreasing for ``z > 0``), which whoever builds the
+    form guarantees (e.g. :func:`rotor_gym.friction.loop_transform` checks ``m``).
+    """
+
+    level: float
+    t1: float
+    c1: float
+    t2: float
+    c2: float
+    viscous: float
+
+
+@runtime_checkable
+class StribeckFormMap(Protocol):
+    """A :class:`~observers.monotone.MonotoneMap` that states its :class:`StribeckForm`."""
+
+    def stribeck_form(self) -> StribeckForm:
+        """The coefficients of the map (exactly what its ``resolvent`` uses)."""
+        ...
+
+
+def stribeck_form(rho: MonotoneMap) -> StribeckForm | None:
+    """The :class:`StribeckForm` of ``rho``, or ``None`` when it has none.
+
+    :class:`~observers.monotone.LinearMap` and :class:`~observers.monotone.DryFriction` are
+    recognised; any other map opts in with a ``stribeck_form()`` method.
+
+    Raises
+    ------
+    ValueError
+        If ``rho.stribeck_form()`` returns something else than a finite
+        :class:`StribeckForm` with ``level >= 0``.
+    """
+    if isinstance(rho, LinearMap):
+        return StribeckForm(0.0, 0.0, 0.0, 0.0, 0.0, rho.slope)
+    if isinstance(rho, DryFriction):
+        return StribeckForm(rho.level, 0.0, 0.0, 0.0, 0.0, rho.viscous)
+    if isinstance(rho, StribeckFormMap):
+        form = rho.stribeck_form()
+        if not isinstance(form, StribeckForm):
+            raise ValueError(
+                f"{type(rho).__name__}.stribeck_form() must return a StribeckForm, "
+                f"got {type(form).__name__}"
+            )
+        if not all(math.isfinite(v) for v in form) or form.level < 0.0:
+            raise ValueError(f"StribeckForm must be finite with level >= 0, got {form}")
+        return form
+    return None
+
+
+def state_rows(n: int) -> int:
+    """Rows of the state array ``(rows, N)``: ``x`` (n), reported ``x^`` (n), ``z``,
+    has-previous-substep flag, number of past samples, ``HIST_MAX`` samples (oldest
+    first), the resolvent anchor ``(s*, tanh(c1 s*), tanh(c2 s*), age)``."""
+    return 2 * n + 6 + HIST_MAX + 1
+
+
+def work_rows(n: int, substeps: int) -> int:
+    """Rows of the scratch array ``(rows, N)`` of :func:`kernels`' update."""
+    return 5 * n + 12 + 2 * substeps
+
+
+def kernel_coefficients(
+    *,
+    form: StribeckForm,
+    steps: tuple[dict[str, Any], dict[str, Any]],
+    substeps: int,
+    damping: bool,
+    stiff: bool,
+    degree: int,
+    weights: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+) -> NDArray[np.float64]:
+    """Pack every constant of an observer update into one read-only float vector.
+
+    Parameters
+    ----------
+    form : StribeckForm
+        The map ``rho``.
+    steps : (dict, dict)
+        Main step and Euler half-step, each with ``m_x`` (n), ``alpha`` (m), ``P`` (n, n),
+        ``Gamma`` (n, m), ``delta`` (n), ``eps`` (n) and the floats ``b``, ``beta``.
+    substeps : int
+        Implicit steps per sample.
+    damping, stiff : bool
+        Transition damping; stiff output (both only for the midpoint rule).
+    degree : int
+        Interpolation degree = past samples kept (``1 .. HIST_MAX``).
+    weights : list of (W, W_end)
+        For ``q = 0 .. degree`` past samples: Lagrange weights ``(substeps, q + 1)`` at the
+        evaluation points and at the sub-step ends (columns: past samples oldest first,
+        then the new sample).
+
+    Returns
+    -------
+    ndarray
+        The coefficient vector read by the kernel.
+
+    Raises
+    ------
+    ValueError
+        If ``degree`` and ``weights`` do not match.
+    """
+    n = int(np.shape(steps[0]["P"])[0])
+    m = int(np.size(steps[0]["alpha"]))
+    if not 1 <= degree <= HIST_MAX or len(weights) != degree + 1:
+        raise ValueError(f"degree must be in 1..{HIST_MAX} with degree + 1 weight pairs")
+    head = np.zeros(_HEADER)
+    head[[_N, _M, _NSUB, _DAMP, _STIFF, _DEG]] = (
+        n, m, substeps, float(damping), float(stiff), degree,
+    )  # fmt: skip
+    head[_LEVEL : _VISC + 1] = form
+    # slope of z + b (rho(z) - level) at 0+, for the first Newton start (as
+    # friction_resolvent), and the Newton constant K / b = max|rho''|/2 (g' >= 1)
+    head[_SLOPE0] = max(form.t1 * form.c1 + form.t2 * form.c2 + form.viscous, 0.0)
+    curv = 2.0 / (3.0 * math.sqrt(3.0)) * (abs(form.t1) * form.c1**2 + abs(form.t2) * form.c2**2)
+    for k, step in enumerate(steps):
+        head[_B + k] = float(step["b"])
+        head[_BETA + k] = float(step["beta"])
+        head[_KB + k] = float(step["b"]) * curv
+    blocks: list[NDArray[np.float64]] = []
+    pos = _HEADER
+    slot = _OFF
+    for step in steps:
+        for key in ("m_x", "alpha", "P", "Gamma", "delta", "eps"):
+            arr = np.ascontiguousarray(step[key], dtype=np.float64).ravel()
+            head[slot] = pos
+            blocks.append(arr)
+            pos += arr.size
+            slot += 1
+    for q in range(HIST_MAX + 1):
+        W, W_end = weights[min(q, degree)]
+        head[slot] = pos
+        head[slot + HIST_MAX + 1] = pos + W.size
+        blocks += [np.ascontiguousarray(W).ravel(), np.ascontiguousarray(W_end).ravel()]
+        pos += W.size + W_end.size
+        slot += 1
+    out = np.concatenate([head, *blocks])
+    out.setflags(write=False)
+    return out
+
+
+# ---------------------------------------------------------------------- the kernel
+# Plain Python, compiled by numba (see kernels()). Arrays: c (coefficients), S (state rows
+# x N), UY (m + 1 rows: u, then y; x N), work (work_rows x N). Loops over the N observers
+# are innermost (vectorised by LLVM), except in the resolvent.
+
+
+def _tanh_shift(e: float, x: float) -> float:
+    """``tanh(t + x)`` from ``e = tanh(t)``, ``|x| <= _SERIES_MAX`` (addition theorem with
+    the odd series of ``tanh x`` to ``x^9``)."""
+    x2 = x * x
+    tx = x * (
+        1.0 + x2 * (-1.0 / 3.0 + x2 * (2.0 / 15.0 + x2 * (-17.0 / 315.0 + x2 * (62.0 / 2835.0))))
+    )
+    return (e + tx) / (1.0 + e * tx)
+
+
+def _slip_bracketed(
+    r: float, b: float, t1: float, c1: float, t2: float, c2: float, visc: float, slope0: float
+) -> float:
+    """Root ``s`` of ``g`` by the safeguarded Newton iteration of
+    :func:`rotor_gym.friction.friction_resolvent` (bracket ``[0, r]``)."""
+    lo = 0.0
+    hi = r
+    s = r / (1.0 + b * slope0)
+    for _ in range(100):
+        e1 = math.tanh(c1 * s)
+        e2 = math.tanh(c2 * s)
+        g = s + b * (t1 * e1 + t2 * e2 + visc * s) - r
+        if g < 0.0:
+            lo = s
+        elif g > 0.0:
+            hi = s
+        else:
+            break
+        dg = 1.0 + b * (t1 * c1 * (1.0 - e1 * e1) + t2 * c2 * (1.0 - e2 * e2) + visc)
+        sn = s - g / dg if dg > 0.0 else 0.5 * (lo + hi)
+        if not (lo < sn < hi):
+            sn = 0.5 * (lo + hi)
+        if abs(sn - s) <= 4e-16 * max(1.0, s):
+            s = sn
+            break
+        s = sn
+    return s
+
+
+def _resolvent(
+    c: Any, k: int, a: float, sa: float, e1: float, e2: float, age: float
+) -> tuple[float, float, float, float, float]:
+    """``z = (I + b_k rho)^-1 (a)`` and the updated anchor ``(s*, tanh(c1 s*),
+    tanh(c2 s*), age)`` (``s* <= 0``: none). NaN in, NaN out."""
+    b = c[_B + k]
+    r = abs(a) - b * c[_LEVEL]
+    if r <= 0.0:
+        return 0.0, sa, e1, e2, age  # stick, decided exactly
+    if not r < math.inf:
+        return math.nan, sa, e1, e2, age
+    t1 = c[_T1]
+    c1 = c[_C1]
+    t2 = c[_T2]
+    c2 = c[_C2]
+    visc = c[_VISC]
+    kb = c[_KB + k]
+    if sa > 0.0:
+        s = sa
+        if age >= _ANCHOR_AGE:
+            e1 = math.tanh(c1 * s)
+            e2 = math.tanh(c2 * s)
+            age = 0.0
+    else:
+        s = r / (1.0 + b * c[_SLOPE0])
+        e1 = math.tanh(c1 * s)
+        e2 = math.tanh(c2 * s)
+        age = 0.0
+    for _ in range(8):
+        g = s + b * (t1 * e1 + t2 * e2 + visc * s) - r
+        dg = 1.0 + b * (t1 * c1 * (1.0 - e1 * e1) + t2 * c2 * (1.0 - e2 * e2) + visc)
+        d = -g / dg
+        sn = s + d
+        if not (0.0 < sn <= r):
+            break
+        if kb * d * d <= 1e-16 * max(1.0, sn):
+            return (sn if a > 0.0 else -sn), s, e1, e2, age
+        x1 = c1 * d
+        x2 = c2 * d
+        if abs(x1) <= _SERIES_MAX and abs(x2) <= _SERIES_MAX:
+            e1 = _tanh_shift(e1, x1)
+            e2 = _tanh_shift(e2, x2)
+            age += 1.0
+        else:
+            e1 = math.tanh(c1 * sn)
+            e2 = math.tanh(c2 * sn)
+            age = 0.0
+        s = sn
+    s = _slip_bracketed(r, b, t1, c1, t2, c2, visc, c[_SLOPE0])
+    return (s if a > 0.0 else -s), s, math.tanh(c1 * s), math.tanh(c2 * s), 0.0
+
+
+def _step_all(
+    c: Any, k: int, work: Any, src: int, dst: int, ysrc: Any, yrow: int, switches: bool
+) -> bool:
+    """Implicit step ``k`` for every observer: ``work[src:src+n] -> work[dst:dst+n]``
+    with the interpolated output ``ysrc[yrow]``; ``z`` into the ZN row. With
+    ``switches``, flag the observers whose stick/slip status changed against the ZP row
+    (SW row) and return whether any did."""
+    n = int(c[_N])
+    N = work.shape[1]
+    o_mx = int(c[_OFF + 6 * k])
+    o_P = int(c[_OFF + 6 * k + 2])
+    o_de = int(c[_OFF + 6 * k + 4])
+    o_ep = int(c[_OFF + 6 * k + 5])
+    b = c[_B + k]
+    beta = c[_BETA + k]
+    A = 3 * n
+    WW = A + 1
+    ZN = A + 2
+    ZP = A + 3
+    HP = A + 4
+    SW = A + 5
+    AU = A + 6 + k
+    GU = 3 * n + 8 + k * n
+    ANC = 5 * n + 8
+    yv = ysrc[yrow]
+    av = work[A]
+    for e in range(N):
+        av[e] = work[AU, e] + beta * yv[e]
+    for j in range(n):
+        cm = c[o_mx + j]
+        xs = work[src + j]
+        for e in range(N):
+            av[e] += cm * xs[e]
+    damp = switches and c[_DAMP] != 0.0
+    bl = b * c[_LEVEL]
+    anyswitch = False
+    for e in range(N):
+        a = av[e]
+        if abs(a) <= bl:
+            z = 0.0  # stick (decided as in _resolvent, without the call)
+        else:
+            z, sa, e1, e2, age = _resolvent(
+                c, k, a, work[ANC, e], work[ANC + 1, e], work[ANC + 2, e], work[ANC + 3, e]
+            )
+            work[ANC, e] = sa
+            work[ANC + 1, e] = e1
+            work[ANC + 2, e] = e2
+            work[ANC + 3, e] = age
+        work[WW, e] = (a - z) / b
+        work[ZN, e] = z
+        if damp:
+            sw = work[HP, e] != 0.0 and ((z == 0.0) != (work[ZP, e] == 0.0))
+            work[SW, e] = 1.0 if sw else 0.0
+            anyswitch = anyswitch or sw
+    wv = work[WW]
+    for i in range(n):
+        out = work[dst + i]
+        gi = work[GU + i]
+        de = c[o_de + i]
+        ep = c[o_ep + i]
+        for e in range(N):
+            out[e] = gi[e] + de * yv[e] - ep * wv[e]
+        for j in range(n):
+            p = c[o_P + i * n + j]
+            xs = work[src + j]
+            for e in range(N):
+                out[e] += p * xs[e]
+    return anyswitch
+
+
+def _step_one(c: Any, k: int, work: Any, src: int, dst: int, e: int, yv: float) -> float:
+    """Implicit step ``k`` of observer ``e`` alone (same arithmetic as :func:`_step_all`);
+    returns ``z``."""
+    n = int(c[_N])
+    o_mx = int(c[_OFF + 6 * k])
+    o_P = int(c[_OFF + 6 * k + 2])
+    o_de = int(c[_OFF + 6 * k + 4])
+    o_ep = int(c[_OFF + 6 * k + 5])
+    b = c[_B + k]
+    AU = 3 * n + 6 + k
+    GU = 3 * n + 8 + k * n
+    ANC = 5 * n + 8
+    a = work[AU, e] + c[_BETA + k] * yv
+    for j in range(n):
+        a += c[o_mx + j] * work[src + j, e]
+    z, sa, e1, e2, age = _resolvent(
+        c, k, a, work[ANC, e], work[ANC + 1, e], work[ANC + 2, e], work[ANC + 3, e]
+    )
+    work[ANC, e] = sa
+    work[ANC + 1, e] = e1
+    work[ANC + 2, e] = e2
+    work[ANC + 3, e] = age
+    w = (a - z) / b
+    for i in range(n):
+        s = work[GU + i, e] + c[o_de + i] * yv - c[o_ep + i] * w
+        for j in range(n):
+            s += c[o_P + i * n + j] * work[src + j, e]
+        work[dst + i, e] = s
+    return z
+
+
+def _interpolate(c: Any, S: Any, UY: Any, work: Any) -> None:
+    """The interpolated outputs of every sub-step (YI rows) and sub-step end (YE rows)."""
+    n = int(c[_N])
+    m = int(c[_M])
+    nsub = int(c[_NSUB])
+    N = S.shape[1]
+    Q = 2 * n + 2
+    H0 = 2 * n + 3
+    YI = 5 * n + 12
+    y = UY[m]
+    q0 = int(S[Q, 0])
+    uniform = True
+    for e in range(N):
+        if S[Q, e] != S[Q, 0]:
+            uniform = False
+            break
+    for end in range(2):
+        rows = YI + end * nsub
+        if uniform:
+            o_w = int(c[_OFF + 12 + end * (HIST_MAX + 1) + q0])
+            for i in range(nsub):
+                out = work[rows + i]
+                wy = c[o_w + i * (q0 + 1) + q0]
+                for e in range(N):
+                    out[e] = wy * y[e]
+                for j in range(q0):
+                    wj = c[o_w + i * (q0 + 1) + j]
+                    hj = S[H0 + j]
+                    for e in range(N):
+                        out[e] += wj * hj[e]
+        else:
+            for e in range(N):
+                q = int(S[Q, e])
+                o_w = int(c[_OFF + 12 + end * (HIST_MAX + 1) + q])
+                for i in range(nsub):
+                    v = c[o_w + i * (q + 1) + q] * y[e]
+                    for j in range(q):
+                        v += c[o_w + i * (q + 1) + j] * S[H0 + j, e]
+                    work[rows + i, e] = v
+
+
+def _update(c: Any, S: Any, UY: Any, work: Any) -> int:
+    """One sampling period of all ``N`` observers, in place: state ``S`` (state_rows, N),
+    held inputs ``UY[:m]`` and new output samples ``UY[m]``. Returns ``-1``, or the first
+    observer whose state became non-finite (then ``S`` is left unchanged)."""
+    n = int(c[_N])
+    m = int(c[_M])
+    nsub = int(c[_NSUB])
+    stiff = c[_STIFF] != 0.0
+    deg = int(c[_DEG])
+    N = S.shape[1]
+    CUR, NEW, HALF = 0, n, 2 * n
+    ZN, ZP, HP, SW = 3 * n + 2, 3 * n + 3, 3 * n + 4, 3 * n + 5
+    AU, GU, ANC = 3 * n + 6, 3 * n + 8, 5 * n + 8
+    YI = 5 * n + 12
+    YE = YI + nsub
+    Z, HAS, Q, H0, SA = 2 * n, 2 * n + 1, 2 * n + 2, 2 * n + 3, 2 * n + 3 + HIST_MAX
+    # input terms of both steps: alpha_k . u and Gamma_k u
+    for k in range(2):
+        o_al = int(c[_OFF + 6 * k + 1])
+        o_Ga = int(c[_OFF + 6 * k + 3])
+        au = work[AU + k]
+        for e in range(N):
+            au[e] = 0.0
+        for j in range(m):
+            cj = c[o_al + j]
+            uj = UY[j]
+            for e in range(N):
+                au[e] += cj * uj[e]
+        for i in range(n):
+            gu = work[GU + k * n + i]
+            for e in range(N):
+                gu[e] = 0.0
+            for j in range(m):
+                cij = c[o_Ga + i * m + j]
+                uj = UY[j]
+                for e in range(N):
+                    gu[e] += cij * uj[e]
+    _interpolate(c, S, UY, work)
+    for j in range(n):
+        for e in range(N):
+            work[CUR + j, e] = S[j, e]
+    for e in range(N):
+        work[ZP, e] = S[Z, e]
+        work[HP, e] = S[HAS, e]
+        for j in range(4):
+            work[ANC + j, e] = S[SA + j, e]
+    for i in range(nsub):
+        if _step_all(c, 0, work, CUR, NEW, work, YI + i, True):
+            # stick/slip switch: two implicit Euler half-steps instead (L-stable)
+            for e in range(N):
+                if work[SW, e] != 0.0:
+                    _step_one(c, 1, work, CUR, HALF, e, work[YI + i, e])
+                    work[ZN, e] = _step_one(c, 1, work, HALF, NEW, e, work[YE + i, e])
+        if stiff and i == nsub - 1:
+            # x_bar = (x_k + x_{k+1})/2 of the last step
+            for j in range(n):
+                for e in range(N):
+                    work[HALF + j, e] = 0.5 * (work[CUR + j, e] + work[NEW + j, e])
+        for j in range(n):
+            for e in range(N):
+                work[CUR + j, e] = work[NEW + j, e]
+        for e in range(N):
+            work[ZP, e] = work[ZN, e]
+            work[HP, e] = 1.0
+    if stiff:
+        # reported estimate: implicit Euler half-step from x_bar with the new sample
+        _step_all(c, 1, work, HALF, NEW, UY, m, False)
+    OUT = NEW if stiff else CUR
+    for e in range(N):
+        if not work[ZP, e] == work[ZP, e]:
+            return e
+        for j in range(n):
+            if not (abs(work[CUR + j, e]) < math.inf and abs(work[OUT + j, e]) < math.inf):
+                return e
+    y = UY[m]
+    for e in range(N):
+        q = int(S[Q, e])
+        keep = q + 1 if q < deg else deg
+        first = q + 1 - keep
+        for j in range(keep - 1):
+            S[H0 + j, e] = S[H0 + first + j, e]
+        S[H0 + keep - 1, e] = y[e]
+        S[Q, e] = keep
+        S[Z, e] = work[ZP, e]
+        S[HAS, e] = 1.0
+        for j in range(4):
+            S[SA + j, e] = work[ANC + j, e]
+        for j in range(n):
+            S[j, e] = work[CUR + j, e]
+            S[n + j, e] = work[OUT + j, e]
+    return -1
+
+
+# ---------------------------------------------------------------------- compilation
+_KERNEL: Callable[..., int] | None = None
+_JIT: bool | None = None
+
+
+def jit_enabled() -> bool:
+    """Whether the compiled kernel is in use (numba importable, ``OBSERVERS_JIT`` not 0)."""
+    kernels()
+    return bool(_JIT)
+
+
+def kernels() -> Callable[..., int] | None:
+    """The compiled update ``update(c, S, UY, work) -> int`` (see :func:`_update`), or
+    ``None`` without numba or with ``OBSERVERS_JIT=0``.
+
+    Compilation is lazy (the first update) and cached on disk by numba (``cache=True``).
+    A missing numba is reported once with a ``RuntimeWarning``.
+    """
+    global _KERNEL, _JIT
+    if _JIT is not None:
+        return _KERNEL
+    if os.environ.get("OBSERVERS_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
+        _JIT = False
+        return None
+    try:
+        import numba
+        from numba.extending import register_jitable
+    except ImportError as exc:  # a broken install: say so once, keep working
+        warnings.warn(
+            f"numba is not importable ({exc}); the SPR observer falls back to its numpy "
+            "path (same estimates, about 100x slower). Install numba to restore speed.",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        _JIT = False
+        return None
+    for helper in (_tanh_shift, _slip_bracketed, _resolvent, _step_all, _step_one, _interpolate):
+        register_jitable(helper)  # callable from compiled code; still plain Python here
+    _KERNEL = numba.njit(cache=True, nogil=True)(_update)
+    _JIT = True
+    return _KERNEL
