@@ -173,11 +173,13 @@ def _recorded_class_name(item: Mapping[str, Any]) -> str | None:
 
 
 @functools.cache
-def _algo_attributes(algo: str) -> tuple[frozenset[str], frozenset[str]]:
-    """(attributes a model of ``algo`` has, its own constructor hyperparameters).
+def _algo_attributes(algo: str) -> tuple[dict[str, Any], frozenset[str]]:
+    """(attributes of a model of ``algo`` with their default values, the algorithm's
+    own constructor hyperparameters).
 
-    From a fresh model on a 1-d Box env: a ``data`` key must be one of the first set,
-    and every name of the second set must be present.
+    From a fresh model on a 1-d Box env: a ``data`` key must be one of the first, a
+    plain value must have the default's kind (bool, number), and every name of the
+    second set must be present.
     """
 
     class _Spaces(gym.Env[Any, Any]):
@@ -189,9 +191,21 @@ def _algo_attributes(algo: str) -> tuple[frozenset[str], frozenset[str]]:
     if algo == "a2c":
         extra.pop("batch_size")
     fresh = cls("MlpPolicy", _Spaces(), device="cpu", **extra)
-    attrs = frozenset(fresh.__dict__)
+    attrs = dict(fresh.__dict__)
     params = frozenset(inspect.signature(cls.__init__).parameters)
-    return attrs, frozenset(p for p in params & attrs if p not in ("env", "policy", "device"))
+    return attrs, frozenset(p for p in params & set(attrs) if p not in ("env", "policy", "device"))
+
+
+def _kind(value: Any) -> str | None:
+    """``"bool"``, ``"number"`` or ``"mapping"`` for the values whose kind is checked,
+    else None."""
+    if isinstance(value, Mapping):
+        return "mapping"
+    if isinstance(value, (bool, np.bool_)):
+        return "bool"
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return "number"
+    return None
 
 
 #: Modules whose names may appear in the pickle blobs of an SB3 ``data`` member (the
@@ -417,13 +431,26 @@ def _custom_objects(
             f"uses {expected}: the file does not hold a {algo.upper()} model",
         )
     attrs, own = _algo_attributes(algo)
-    unknown = sorted(set(data) - attrs)
+    unknown = sorted(set(data) - set(attrs))
     missing = sorted(own - set(data))
     if unknown or missing:
         raise _fail(
             path,
             f"its entries do not match {algo.upper()} (unknown: {unknown}, missing: {missing}); "
             "is the algorithm in agent.json right?",
+        )
+    wrong = sorted(
+        k
+        for k, v in data.items()
+        if not (isinstance(v, Mapping) and ":serialized:" in v)
+        and _kind(attrs[k])
+        and _kind(v) != _kind(attrs[k])
+    )
+    if wrong:
+        raise _fail(
+            path,
+            "entries of the wrong kind: "
+            + ", ".join(f"{k} = {data[k]!r} (expected a {_kind(attrs[k])})" for k in wrong),
         )
     objects: dict[str, Any] = {"policy_class": policy_class}
     for key in ("observation_space", "action_space"):
@@ -528,17 +555,16 @@ def load_sb3_model(
     load: Callable[..., Any] = cls.load
     try:
         return load(io.BytesIO(raw), env=env, device=device, custom_objects=objects, **kwargs)
-    except (
-        zipfile.BadZipFile,
-        EOFError,
-        KeyError,
-        AssertionError,
-        RuntimeError,
-        TypeError,
-        pickle.UnpicklingError,  # torch.load(weights_only=True) refusing a member
-    ) as exc:
-        raise _fail(p, f"cannot load the model (corrupt or mismatched?): {exc}") from None
-    except ValueError as exc:
-        if isinstance(exc, CorruptFileError):
-            raise
-        raise _fail(p, f"cannot load the model: {exc}") from None
+    except CorruptFileError:
+        raise
+    except (MemoryError, RecursionError):
+        raise
+    except Exception as exc:
+        # whatever SB3/torch raise while building from this file (bad shapes, a member
+        # torch.load(weights_only=True) refuses, ...) is a fault of the file
+        kind = (
+            "refused by torch.load(weights_only=True)"
+            if isinstance(exc, pickle.UnpicklingError)
+            else "corrupt or mismatched?"
+        )
+        raise _fail(p, f"cannot load the model ({kind}): {type(exc).__name__}: {exc}") from exc
