@@ -150,8 +150,8 @@ def load_agent(path: str | Path, device: str = "cpu") -> Agent:
         If ``agent.json`` names an unknown algorithm or variant, or a bad ``n_frames``.
     """
     p = Path(path)
-    if not p.exists() and isinstance(path, str) and path in list_pretrained():
-        p = pretrained_path(path)
+    if not p.exists() and len(p.parts) == 1 and p.name in list_pretrained():
+        p = pretrained_path(p.name)
     if p.is_dir() and (p / "final").is_dir() and not (p / "model.zip").exists():
         p = p / "final"
     model_path = p if p.suffix == ".zip" else p / "model.zip"

@@ -372,8 +372,8 @@ def _check_run_folder(out: Path, config: TrainConfig, resume: bool) -> bool:
     saved = read_json(cfg_path)
     if not resume:
         raise ValueError(
-            f"{out} already holds a run (config.json); pass resume=True "
-            "to continue it or choose a new folder"
+            f"{out} already holds a run (config.json); resume it (--resume on the "
+            "command line, resume=True in Python) or choose a new folder"
         )
     if not isinstance(saved, dict) or saved.get("fingerprint") != config.fingerprint():
         got = saved.get("config") if isinstance(saved, dict) else saved

@@ -127,9 +127,9 @@ def test_shipped_agents_load_by_name_and_act_as_their_weights(name: str) -> None
     obs = np.random.default_rng(0).normal(size=(256, d)).astype(np.float32)
     ref = _policy_mean_action(PRETRAINED / name / "model.zip", obs)
     np.testing.assert_allclose(agent(obs), ref, rtol=0, atol=1e-6)
-    # same model by path
-    by_path = load_agent(PRETRAINED / name)
-    assert np.array_equal(by_path(obs), agent(obs))
+    # same model by path, and by name given as a Path (as the command line passes it)
+    for other in (load_agent(PRETRAINED / name), load_agent(Path(name))):
+        assert np.array_equal(other(obs), agent(obs))
 
 
 def test_unknown_name_lists_the_shipped_agents() -> None:
