@@ -8,6 +8,7 @@ interface, :class:`PolicyAdapter`, with ``reset(context)`` before each episode a
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -107,9 +108,8 @@ class PolicyAdapter:
 
 
 def _is_sb3(policy: Any) -> bool:
-    try:
-        from stable_baselines3.common.base_class import BaseAlgorithm
-    except ImportError:  # pragma: no cover - SB3 is a dependency
+    # an SB3 model exists only if SB3 was imported: do not import it (torch, seconds) to ask
+    if "stable_baselines3" not in sys.modules:
         return False
     return isinstance(policy, BaseAlgorithm)
 

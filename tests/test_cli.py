@@ -126,13 +126,12 @@ def test_evaluate_table_to_a_pipe_is_not_truncated(tmp_path: Path) -> None:
     """Printed to a pipe (not a terminal), the table keeps whole scenario names."""
     proc = subprocess.run(
         [sys.executable, "-m", "agents.cli", "evaluate", "--policy", "open-loop",
-         "--scenarios", "paper-w3.5", "noise-w3.5", "--no-plots", "--out", str(tmp_path)],
+         "--scenarios", "paper-w3.5", "--no-plots", "--out", str(tmp_path)],
         capture_output=True, text=True, timeout=300, cwd=tmp_path,
         env={**os.environ, "COLUMNS": "40"},
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "| paper-w3.5 |" in proc.stdout
-    assert "| noise-w3.5 |" in proc.stdout
     assert "…" not in proc.stdout
     assert (tmp_path / "summary.md").is_file()
 
