@@ -111,6 +111,8 @@ def _is_sb3(policy: Any) -> bool:
     # an SB3 model exists only if SB3 was imported: do not import it (torch, seconds) to ask
     if "stable_baselines3" not in sys.modules:
         return False
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
     return isinstance(policy, BaseAlgorithm)
 
 
