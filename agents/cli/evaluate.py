@@ -21,6 +21,7 @@ EPILOG = """examples:
   rotor-gym evaluate --load runs/ppo-obs --policy lqi --suite default-v1 --out runs/eval \\
       --n-jobs 2
   rotor-gym evaluate --policy lqi --sweep setpoint --out runs/sweeps
+  rotor-gym evaluate --policy lqi --measurement encoders --out runs/eval-encoders
 """
 
 _BUILTIN = ("open-loop", "lqi", "lqi-state")
@@ -57,7 +58,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         type=Path,
-        help="trained agent: run folder, agent folder or model.zip; repeatable",
+        help="trained agent: shipped name (agents.list_pretrained()), run folder, agent "
+        "folder or model.zip; repeatable",
     )
     p.add_argument(
         "--suite",
@@ -74,6 +76,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--n-jobs", type=positive_int, default=1, help="worker processes")
     p.add_argument("--no-plots", action="store_true", help="no trajectories, no PNG figures")
+    p.add_argument(
+        "--measurement",
+        choices=("y", "encoders"),
+        default="y",
+        help="what the observer of x_hat uses: y (the SPR observer, default) or both encoder "
+        "angles (observers.rotor.encoders)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -97,6 +106,11 @@ def run(args: argparse.Namespace) -> int:
             steps, wall = agent.meta.get("num_timesteps"), agent.meta.get("train_wall_time_s")
             if steps is not None and wall is not None:
                 training[agent.name] = f"{steps} steps, {wall / 60:.1f} min"
+    extra: dict[str, Any] = {}
+    if args.measurement == "encoders":  # the encoder observer behind every x_hat
+        extra = {"env_kwargs": {"observe_encoders": True}}
+        extra["observer_kwargs"] = {"measurement": "encoders"}
+        policies = [(p, f"{label}, encoders") for p, label in policies]
     for policy, label in policies:
         res = evaluate(
             policy,
@@ -105,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
             n_jobs=args.n_jobs,
             record=not args.no_plots,
             name=label,
+            **extra,
         )
         print_table(f"{res.policy} on {res.suite}\n\n{res.table()}\n", res.rich_table())
         res.save(args.out / _slug(label), plots=not args.no_plots)
