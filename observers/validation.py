@@ -1,7 +1,11 @@
 """Argument checks of the generic observer library: clear ``ValueError``s naming the argument.
 
 The library (:mod:`observers.lure` ... :mod:`observers.discrete`) depends on no plant, so
-it keeps its own check instead of importing the rotor package's.
+it keeps its own copy of the project's coercion policy (that of
+:mod:`rotor_gym.validation`; a test keeps the two equal): a **real number** is a Python
+``int`` or ``float``, a numpy integer or floating scalar, or a 0-d numpy array of such a
+dtype. ``bool`` (``True`` is not 1.0), ``complex``, strings (``"0.5"`` is not parsed),
+``None`` and other objects are rejected.
 """
 
 from __future__ import annotations
@@ -9,7 +13,27 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 __all__ = ["real_number"]
+
+_REAL_KINDS = ("i", "u", "f")
+
+
+def _as_real(name: str, value: Any) -> float:
+    """``value`` as a float if it is a real number under the policy, else ``ValueError``."""
+    t = type(value)
+    if t is float or t is int:
+        return float(value)
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be a real number, not a bool, got {value!r}")
+    if isinstance(value, (np.integer, np.floating)):
+        return float(value)
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in _REAL_KINDS:
+        return float(value)
+    if isinstance(value, (int, float)):  # subclasses (not bool, handled above)
+        return float(value)
+    raise ValueError(f"{name} must be a real number, got {value!r}")
 
 
 def real_number(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -20,7 +44,7 @@ def real_number(name: str, value: Any, *, positive: bool = False, nonneg: bool =
     name : str
         Argument name used in the error message.
     value : Any
-        The value to check; ``bool`` is refused (``True`` is not a number here).
+        The value to check (see the module docstring for what counts as a real number).
     positive, nonneg : bool
         Require ``> 0`` or ``>= 0``.
 
@@ -34,12 +58,7 @@ def real_number(name: str, value: Any, *, positive: bool = False, nonneg: bool =
     ValueError
         Naming ``name``, if the value is not a finite real number in range.
     """
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    v = _as_real(name, value)
     if not math.isfinite(v):
         raise ValueError(f"{name} must be finite, got {value!r}")
     if positive and v <= 0.0:

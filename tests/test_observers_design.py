@@ -344,7 +344,10 @@ def test_printed_bound_8_is_not_implied():
     assert true > 5 * printed_bound_8(t, e0, P, r.Q)
 
 
-_GENERIC = ("lure", "monotone", "spr", "lmi", "bound", "discrete", "validation")
+_GENERIC = (
+    "lure", "monotone", "spr", "lmi", "bound", "discrete", "implicit_kernel", "disturbance",
+    "validation",
+)  # fmt: skip
 
 
 def _run_python(code: str) -> str:
@@ -459,3 +462,26 @@ def test_rate_cap_option_and_no_solver_warning_at_the_numerical_limit():
             design_spr_observer(s, rate_cap=bad)
     with pytest.raises(ValueError, match="backoff"):
         design_spr_observer(s, backoff="some")
+
+
+_POLICY_VALUES = [
+    1, 2.5, -3, np.float32(0.5), np.int64(7), np.array(4.0), True, np.bool_(False),
+    1 + 0j, "0.5", None, [1.0], np.array([1.0]), np.nan, np.inf, 0.0, -1e-300,
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("value", _POLICY_VALUES, ids=repr)
+@pytest.mark.parametrize("kw", [{}, {"positive": True}, {"nonneg": True}], ids=str)
+def test_library_number_check_follows_the_project_policy(value, kw):
+    # the generic library keeps its own copy of rotor_gym.validation.real_number
+    from observers.validation import real_number as lib
+    from rotor_gym.validation import real_number as project
+
+    def outcome(check):
+        try:
+            return check("arg", value, **kw)
+        except ValueError as exc:
+            assert "arg" in str(exc)  # names the argument
+            return "refused"
+
+    assert outcome(lib) == outcome(project)
