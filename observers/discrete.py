@@ -55,11 +55,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from observers.implicit_kernel import (
+    buffer_rows,
     kernel_coefficients,
     kernels,
     state_rows,
     stribeck_form,
-    work_rows,
 )
 from observers.lure import LureSystem, as_matrix
 from observers.monotone import MonotoneMap
@@ -425,8 +425,8 @@ class SPRObserver:
         t = type(value)
         if t is float:
             v = value
-        elif t is np.ndarray and value.shape == (1,) and value.dtype.kind in "fiu":
-            v = float(value[0])
+        elif t is np.ndarray and value.shape == (1,) and type(v := value.item()) is float:
+            pass
         elif t is list and len(value) == 1 and type(value[0]) is float:
             v = value[0]
         else:
@@ -498,16 +498,17 @@ class SPRObserver:
         if self._coef is not None:
             n, m = self.system.n, self.system.n_inputs
             N = math.prod(batch)
-            S = np.zeros((state_rows(n), N))
+            rows = state_rows(n)
+            buf = np.zeros((buffer_rows(n, m, self.substeps), N))
+            S = buf[:rows]
             S[:n] = x.reshape(N, n).T
             S[n : 2 * n] = S[:n]
             if y_first is not None:
                 S[2 * n + 2] = 1.0
                 S[2 * n + 3] = y_first.reshape(N)
-            self._S = S
-            self._work = np.zeros((work_rows(n, self.substeps), N))
-            self._uy = np.zeros((m + 1, N))
-            self._uy_flat = self._uy.reshape(-1)
+            self._buf, self._S, self._uy = buf, S, buf[rows : rows + m + 1]
+            self._uy_flat = buf[rows : rows + m + 1, 0]  # (m + 1,) view for one observer
+            self._out_view = buf[n : 2 * n, 0]
             return self.x_hat
         self._x = x
         self._hist: deque[NDArray[np.float64]] = deque(maxlen=self._degree)
@@ -637,11 +638,18 @@ class SPRObserver:
         m = self.system.n_inputs
         uy = self._uy
         if not self._batch:
+            flat = self._uy_flat
             if m == 1:
-                self._uy_flat[0] = self._scalar(u, "u")
+                flat[0] = self._scalar(u, "u")
             else:
-                uy[:m, 0] = self._signal(u, "u", m)
-            self._uy_flat[m] = self._scalar(y, "y")
+                flat[:m] = self._signal(u, "u", m)
+            flat[m] = self._scalar(y, "y")
+            if self._kernel(self._coef, self._buf) >= 0:  # type: ignore[misc]
+                raise ValueError(
+                    "the estimate became non-finite (inputs too large?); the state is not changed"
+                )
+            self._k += 1
+            return self._out_view.copy()
         else:
             N = uy.shape[1]
             U = self._signal(u, "u", m)
@@ -649,7 +657,7 @@ class SPRObserver:
             uy[:m] = U.reshape(N, m).T
             uy[m] = Y.reshape(N)
         assert self._kernel is not None and self._coef is not None
-        bad = self._kernel(self._coef, self._S, uy, self._work)
+        bad = self._kernel(self._coef, self._buf)
         if bad >= 0:
             raise ValueError(
                 f"the estimate of observer {bad} became non-finite (inputs too large?); "

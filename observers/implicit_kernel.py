@@ -65,6 +65,7 @@ __all__ = [
     "HIST_MAX",
     "StribeckForm",
     "StribeckFormMap",
+    "buffer_rows",
     "jit_enabled",
     "kernel_coefficients",
     "kernels",
@@ -84,6 +85,7 @@ _OFF = 19  # offsets of (m_x, alpha, P, Gamma, delta, eps) per step, then W[q], 
 _HEADER = _OFF + 12 + 2 * (HIST_MAX + 1)
 _ANCHOR_AGE = 64.0  # recompute the anchor's tanh exactly after this many series updates
 _SERIES_MAX = 0.03  # |x| up to which tanh(x) is taken from its series
+_SMALL_N = 4  # up to this many observers, steps run per observer (no row loops)
 
 
 class StribeckForm(NamedTuple):
@@ -151,8 +153,14 @@ def state_rows(n: int) -> int:
 
 
 def work_rows(n: int, substeps: int) -> int:
-    """Rows of the scratch array ``(rows, N)`` of :func:`kernels`' update."""
+    """Rows of the scratch part of the kernel's buffer."""
     return 5 * n + 12 + 2 * substeps
+
+
+def buffer_rows(n: int, m: int, substeps: int) -> int:
+    """Rows of the kernel's buffer ``(rows, N)``: state (:func:`state_rows`), then ``u``
+    (``m`` rows) and ``y`` (one row), then scratch (:func:`work_rows`)."""
+    return state_rows(n) + m + 1 + work_rows(n, substeps)
 
 
 def kernel_coefficients(
@@ -235,9 +243,9 @@ def kernel_coefficients(
 
 
 # ---------------------------------------------------------------------- the kernel
-# Plain Python, compiled by numba (see kernels()). Arrays: c (coefficients), S (state rows
-# x N), UY (m + 1 rows: u, then y; x N), work (work_rows x N). Loops over the N observers
-# are innermost (vectorised by LLVM), except in the resolvent.
+# Plain Python, compiled by numba (see kernels()). Arrays: c (coefficients), and views of
+# one buffer: S (state rows x N), UY (m + 1 rows: u, then y; x N), work (work_rows x N).
+# Loops over the N observers are innermost (vectorised by LLVM), except in the resolvent.
 
 
 def _tanh_shift(e: float, x: float) -> float:
@@ -416,13 +424,16 @@ def _step_one(c: Any, k: int, work: Any, src: int, dst: int, e: int, yv: float) 
     a = work[AU, e] + c[_BETA + k] * yv
     for j in range(n):
         a += c[o_mx + j] * work[src + j, e]
-    z, sa, e1, e2, age = _resolvent(
-        c, k, a, work[ANC, e], work[ANC + 1, e], work[ANC + 2, e], work[ANC + 3, e]
-    )
-    work[ANC, e] = sa
-    work[ANC + 1, e] = e1
-    work[ANC + 2, e] = e2
-    work[ANC + 3, e] = age
+    if abs(a) <= b * c[_LEVEL]:
+        z = 0.0  # stick (decided as in _resolvent, without the call)
+    else:
+        z, sa, e1, e2, age = _resolvent(
+            c, k, a, work[ANC, e], work[ANC + 1, e], work[ANC + 2, e], work[ANC + 3, e]
+        )
+        work[ANC, e] = sa
+        work[ANC + 1, e] = e1
+        work[ANC + 2, e] = e2
+        work[ANC + 3, e] = age
     w = (a - z) / b
     for i in range(n):
         s = work[GU + i, e] + c[o_de + i] * yv - c[o_ep + i] * w
@@ -443,7 +454,7 @@ def _interpolate(c: Any, S: Any, UY: Any, work: Any) -> None:
     YI = 5 * n + 12
     y = UY[m]
     q0 = int(S[Q, 0])
-    uniform = True
+    uniform = N > _SMALL_N  # row loops pay off for many observers only
     for e in range(N):
         if S[Q, e] != S[Q, 0]:
             uniform = False
@@ -473,13 +484,18 @@ def _interpolate(c: Any, S: Any, UY: Any, work: Any) -> None:
                     work[rows + i, e] = v
 
 
-def _update(c: Any, S: Any, UY: Any, work: Any) -> int:
-    """One sampling period of all ``N`` observers, in place: state ``S`` (state_rows, N),
-    held inputs ``UY[:m]`` and new output samples ``UY[m]``. Returns ``-1``, or the first
-    observer whose state became non-finite (then ``S`` is left unchanged)."""
+def _update(c: Any, buf: Any) -> int:
+    """One sampling period of all ``N`` observers, in place. ``buf`` (``buffer_rows`` x N)
+    stacks the state ``S`` (``state_rows``), the held inputs ``u`` and the new output
+    samples ``y`` (``m + 1`` rows), and the scratch rows (one array: a cheaper call).
+    Returns ``-1``, or the first observer whose state became non-finite (then ``S`` is
+    left unchanged)."""
     n = int(c[_N])
     m = int(c[_M])
     nsub = int(c[_NSUB])
+    S = buf[: 2 * n + 7 + HIST_MAX]
+    UY = buf[2 * n + 7 + HIST_MAX : 2 * n + 8 + HIST_MAX + m]
+    work = buf[2 * n + 8 + HIST_MAX + m :]
     stiff = c[_STIFF] != 0.0
     deg = int(c[_DEG])
     N = S.shape[1]
@@ -493,23 +509,20 @@ def _update(c: Any, S: Any, UY: Any, work: Any) -> int:
     for k in range(2):
         o_al = int(c[_OFF + 6 * k + 1])
         o_Ga = int(c[_OFF + 6 * k + 3])
-        au = work[AU + k]
         for e in range(N):
-            au[e] = 0.0
+            work[AU + k, e] = 0.0
         for j in range(m):
             cj = c[o_al + j]
-            uj = UY[j]
             for e in range(N):
-                au[e] += cj * uj[e]
+                work[AU + k, e] += cj * UY[j, e]
         for i in range(n):
-            gu = work[GU + k * n + i]
+            g = GU + k * n + i
             for e in range(N):
-                gu[e] = 0.0
+                work[g, e] = 0.0
             for j in range(m):
                 cij = c[o_Ga + i * m + j]
-                uj = UY[j]
                 for e in range(N):
-                    gu[e] += cij * uj[e]
+                    work[g, e] += cij * UY[j, e]
     _interpolate(c, S, UY, work)
     for j in range(n):
         for e in range(N):
@@ -519,8 +532,18 @@ def _update(c: Any, S: Any, UY: Any, work: Any) -> int:
         work[HP, e] = S[HAS, e]
         for j in range(4):
             work[ANC + j, e] = S[SA + j, e]
+    damp = c[_DAMP] != 0.0
+    small = N <= _SMALL_N
     for i in range(nsub):
-        if _step_all(c, 0, work, CUR, NEW, work, YI + i, True):
+        if small:  # few observers: scalar steps (same arithmetic, no row loops)
+            for e in range(N):
+                z = _step_one(c, 0, work, CUR, NEW, e, work[YI + i, e])
+                work[ZN, e] = z
+                if damp and work[HP, e] != 0.0 and ((z == 0.0) != (work[ZP, e] == 0.0)):
+                    work[SW, e] = 1.0
+                    _step_one(c, 1, work, CUR, HALF, e, work[YI + i, e])
+                    work[ZN, e] = _step_one(c, 1, work, HALF, NEW, e, work[YE + i, e])
+        elif _step_all(c, 0, work, CUR, NEW, work, YI + i, True):
             # stick/slip switch: two implicit Euler half-steps instead (L-stable)
             for e in range(N):
                 if work[SW, e] != 0.0:
@@ -539,7 +562,11 @@ def _update(c: Any, S: Any, UY: Any, work: Any) -> int:
             work[HP, e] = 1.0
     if stiff:
         # reported estimate: implicit Euler half-step from x_bar with the new sample
-        _step_all(c, 1, work, HALF, NEW, UY, m, False)
+        if small:
+            for e in range(N):
+                _step_one(c, 1, work, HALF, NEW, e, UY[m, e])
+        else:
+            _step_all(c, 1, work, HALF, NEW, UY, m, False)
     OUT = NEW if stiff else CUR
     for e in range(N):
         if not work[ZP, e] == work[ZP, e]:
@@ -578,7 +605,7 @@ def jit_enabled() -> bool:
 
 
 def kernels() -> Callable[..., int] | None:
-    """The compiled update ``update(c, S, UY, work) -> int`` (see :func:`_update`), or
+    """The compiled update ``update(c, buf) -> int`` (see :func:`_update`), or
     ``None`` without numba or with ``OBSERVERS_JIT=0``.
 
     Compilation is lazy (the first update) and cached on disk by numba (``cache=True``).
