@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 from rotor_gym.roots import hermite_root_batched, newton_time_batched
 from rotor_gym.simulation import DEFAULT_MAX_STEP, STEEP_TOL, RotorStepper
-from rotor_gym.validation import check_params, real_number
+from rotor_gym.validation import check_params, real_array, real_number
 
 __all__ = ["BatchedRotorStepper", "batched_transition"]
 
@@ -782,21 +782,16 @@ def batched_transition(
     ValueError
         On a wrong shape or non-finite values.
     """
-    x = np.asarray(states, dtype=np.float64)
-    if x.ndim != 2 or x.shape[1] != 3 or not np.all(np.isfinite(x)):
+    x = real_array("states", states)
+    if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"states must be a finite array of shape (N, 3), got shape {x.shape}")
     n = x.shape[0]
-    uu = np.asarray(u, dtype=np.float64)
+    uu = real_array("u", u)
     if uu.ndim == 0:
         uu = np.full(n, float(uu))
-    if uu.shape != (n,) or not np.all(np.isfinite(uu)):
+    if uu.shape != (n,):
         raise ValueError(f"u must be finite with shape ({n},) or scalar, got shape {uu.shape}")
-    try:
-        dtf = float(dt)
-    except (TypeError, ValueError):
-        raise ValueError(f"dt must be a real number, got {dt!r}") from None
-    if not (math.isfinite(dtf) and dtf > 0.0):
-        raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+    dtf = real_number("dt", dt, positive=True)
     st = stepper if stepper is not None else BatchedRotorStepper(params, max_step)
     X = np.zeros((4, n))
     X[:3] = x.T

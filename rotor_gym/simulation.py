@@ -39,6 +39,7 @@ from rotor_gym.friction import slip_branch, stribeck_coefficients
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 from rotor_gym.reference import reference_step, simulate_reference
 from rotor_gym.roots import hermite_root, newton_time
+from rotor_gym.validation import check_params, real_array, real_number
 
 __all__ = [
     "DEFAULT_MAX_STEP",
@@ -86,11 +87,9 @@ class RotorStepper:
     """
 
     def __init__(self, params: RotorParams = DEFAULT_PARAMS, max_step: float = DEFAULT_MAX_STEP):
-        if not (math.isfinite(max_step) and max_step > 0.0):
-            raise ValueError(f"max_step must be finite and > 0, got {max_step!r}")
-        p = params
+        p = check_params(params)
         self.params = p
-        self.max_step = float(max_step)
+        self.max_step = real_number("max_step", max_step, positive=True)
         #: largest sub-step actually used: max_step, or less for a stiff parameter set
         self.h_max = min(self.max_step, STIFFNESS_STEP / stiffness(p))
         self.a21 = -p.k_theta / p.Ju
@@ -425,10 +424,15 @@ def transition(
     params: RotorParams = DEFAULT_PARAMS,
     max_step: float = DEFAULT_MAX_STEP,
 ) -> NDArray[np.float64]:
-    """Pure transition function: the exact state after ``dt`` with input ``u`` [V] held."""
-    x = np.asarray(state, dtype=np.float64).reshape(3)
-    st = get_stepper(params, max_step)
-    return np.array(st.step(float(x[0]), float(x[1]), float(x[2]), float(u), float(dt))[:3])
+    """Pure transition function: the exact state after ``dt`` with input ``u`` [V] held.
+
+    Raises ``ValueError`` (naming the argument) for a state that is not a finite
+    ``(3,)`` array of real numbers, a non-real or non-finite ``u``, or ``dt <= 0``."""
+    x = real_array("state", state, (3,))
+    uf = real_number("u", u)
+    dtf = real_number("dt", dt, positive=True)
+    st = get_stepper(check_params(params), real_number("max_step", max_step, positive=True))
+    return np.array(st.step(float(x[0]), float(x[1]), float(x[2]), uf, dtf)[:3])
 
 
 def simulate(
@@ -445,19 +449,15 @@ def simulate(
     ``method="event"`` is the fast exact event-driven stepper, ``"accurate"`` the
     :func:`simulate_reference` integrator.
     """
-    if not (math.isfinite(dt) and dt > 0.0):
-        raise ValueError(f"dt must be finite and > 0, got {dt!r}")
-    x = np.asarray(x0, dtype=np.float64)
-    if x.shape != (3,) or not np.all(np.isfinite(x)):
-        raise ValueError(f"x0 must be a finite array of shape (3,), got {x!r}")
-    uu = np.asarray(u, dtype=np.float64).reshape(-1)
-    if not np.all(np.isfinite(uu)):
-        raise ValueError("inputs u must be finite")
+    dt = real_number("dt", dt, positive=True)
+    x = real_array("x0", x0, (3,))
+    uu = real_array("u", u).reshape(-1)
+    params = check_params(params)
     if method == "accurate":
         return simulate_reference(x, uu, dt, params)
     if method != "event":
         raise ValueError(f"unknown method {method!r}; use 'event' or 'accurate'")
-    st = get_stepper(params, max_step)
+    st = get_stepper(params, real_number("max_step", max_step, positive=True))
     out = np.empty((uu.size + 1, 3))
     out[0] = x
     a, b, c = float(x[0]), float(x[1]), float(x[2])

@@ -54,7 +54,9 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     exact in the sense of nonsmooth mechanics: stick is exact (``x3 == 0.0`` while
     ``|k_theta x1| <= Tsl``), switching instants are located inside the control period and
     the smooth phases are integrated with RK4 (``integrator="event"``, max state error
-    ~1e-7 against a tolerance-1e-12 reference over the paper's 20 s run) or by the
+    7e-8 against a tolerance-1e-12 reference over the paper's 20 s run, <= 1e-6 from any
+    start with ``|x1| <= 50``, ``|x2|, |x3| <= 30`` rad/s under any piecewise-constant
+    ``u`` in ``[-5, 5]`` V; sub-steps shortened for stiff parameters) or by the
     reference itself (``integrator="accurate"``, scipy DOP853 with event location).
 
     ## Action Space
