@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from agents.baselines import LQIController
 from agents.evaluation import EvaluationResult, compare_table, evaluate
@@ -28,6 +27,10 @@ from agents.io import atomic_write_json, atomic_write_text
 from agents.plotting import plot_overview, plot_scenario, save_figure
 from agents.scenarios import load_suite, make_suite
 from rotor_gym import DEFAULT_PARAMS
+from rotor_gym.extras import requires_extra
+
+with requires_extra("agents.demo (the demo's figures)"):
+    from matplotlib.figure import Figure
 
 __all__ = ["PRETRAINED", "DemoResult", "pretrained_agent_path", "run_demo"]
 

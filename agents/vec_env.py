@@ -28,8 +28,12 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv, VectorEnv
 from numpy.typing import NDArray
-from stable_baselines3.common.env_util import is_wrapped
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn
+
+from rotor_gym.extras import requires_extra
+
+with requires_extra("agents.vec_env (the SB3 adapter)"):
+    from stable_baselines3.common.env_util import is_wrapped
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn
 
 __all__ = ["SB3VecEnv", "split_info"]
 

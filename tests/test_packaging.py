@@ -113,6 +113,12 @@ def test_require_reports_a_missing_module(monkeypatch: pytest.MonkeyPatch) -> No
         ("stable_baselines3", "from agents import load_agent", "agents"),
         ("yaml", "import agents.training", "agents"),
         ("matplotlib", "import agents.plotting", "plots"),
+        ("matplotlib", "from agents.demo import run_demo", "plots"),
+        ("matplotlib", "from agents.ablation.plots import write_plots\nwrite_plots(None, None)",
+         "plots"),
+        ("tqdm", "from agents.ablation.runner import _progress\n_progress(1, True, 'cells')",
+         "agents"),
+        ("stable_baselines3", "from agents import SB3VecEnv", "agents"),
         (
             "pygame",
             "import gymnasium as gym, rotor_gym\n"

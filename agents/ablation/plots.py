@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.ablation.results import AblationResult, format_value
+from rotor_gym.extras import requires_extra
 
 __all__ = ["write_plots"]
 
@@ -14,7 +15,8 @@ __all__ = ["write_plots"]
 def write_plots(result: AblationResult, out: Path) -> dict[str, Path]:
     """Write ``residual.png``, ``closed_loop.png`` (if the grid has a closed loop) and
     ``traces.png`` (``|e(t)|`` of every observer in the first condition) into ``out``."""
-    from matplotlib.figure import Figure
+    with requires_extra("the ablation's figures (or pass plots=False / --no-plots)"):
+        from matplotlib.figure import Figure
 
     from agents.plotting import save_figure
 

@@ -16,12 +16,14 @@ from agents.ablation.records import load_record, store_record
 from agents.ablation.results import COLUMNS, SEED_COLUMNS, AblationResult, markdown_report, to_csv
 from agents.ablation.versions import SCHEMA_VERSION
 from agents.io import atomic_write_json, atomic_write_text
+from rotor_gym.extras import requires_extra
 
 __all__ = ["run_ablation"]
 
 
 def _progress(total: int, enabled: bool, desc: str) -> Any:
-    from tqdm.auto import tqdm
+    with requires_extra("the ablation's progress bar (or pass progress=False / --no-progress)"):
+        from tqdm.auto import tqdm
 
     return tqdm(total=total, disable=not enabled, desc=desc, unit="cell", dynamic_ncols=True)
 
