@@ -55,6 +55,7 @@ __all__ = [
     "POLICY_ENVS",
     "TRAINING_RANDOMIZE",
     "VARIANTS",
+    "EstimatorObservation",
     "FrameStackFeatures",
     "IntegralErrorFeature",
     "ObservationScale",
@@ -63,6 +64,7 @@ __all__ = [
     "TrackingShaping",
     "TrueStateObservation",
     "base_observation",
+    "build_estimator",
     "check_randomize",
     "env_key",
     "make_base_env",
@@ -72,6 +74,7 @@ __all__ = [
     "randomize_tuple",
     "setpoint_rng",
     "split_env_key",
+    "split_observer_kwargs",
 ]
 
 BASE_ENV_ID = "RotorFriction-v0"
@@ -430,6 +433,135 @@ class FrameStackFeatures(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
         return self._obs(), reward, terminated, truncated, info
 
 
+class EstimatorObservation(gym.Wrapper[NDArray[np.float64], Any, Any, Any]):
+    """Observe the estimate ``x_hat`` of any :class:`observers.rotor.estimator.Estimator`.
+
+    The estimators of the observer ablation (:data:`agents.ablation.estimators.OBSERVERS`:
+    Luenberger, encoder differentiation, EKF, encoder observer, oracle, ...) in the loop,
+    as :class:`observers.ObserverWrapper` puts the SPR observer there: the estimator gets
+    the measurement it names (``y``, the encoder triple of ``observe_encoders=True``, or
+    the true state) and the applied voltage ``info["u"]``; ``info`` gains ``"x_hat"`` and
+    ``"estimation_error"``.
+
+    Parameters
+    ----------
+    env : gym.Env
+        ``RotorFriction-v0`` (with ``observe_encoders=True`` for an ``"encoders"``
+        estimator).
+    estimator : Estimator
+        Batch shape ``()`` (one env).
+    x0_hat : array_like, shape (3,)
+        Initial estimate at every reset (``options["x0_hat"]`` overrides it).
+    """
+
+    def __init__(
+        self, env: gym.Env[Any, Any], estimator: Any, x0_hat: Sequence[float] = (3.0, 3.0, 3.0)
+    ) -> None:
+        super().__init__(env)
+        self.estimator = estimator
+        self.x0_hat = _check_x0(x0_hat, "x0_hat")
+        width = env.observation_space.shape
+        if estimator.measurement == "encoders" and width != (3,):
+            raise ValueError(
+                "an 'encoders' estimator needs RotorFriction-v0(observe_encoders=True)"
+            )
+        self.observation_space = spaces.Box(-1e6, 1e6, shape=(3,), dtype=np.float64)
+
+    def _measurement(self, obs: Any, info: dict[str, Any]) -> NDArray[np.float64]:
+        if self.estimator.measurement == "state":
+            return np.asarray(info["state"], dtype=np.float64)
+        m = np.asarray(obs, dtype=np.float64).reshape(-1)
+        return m[:3].copy() if self.estimator.measurement == "encoders" else m[:1].copy()
+
+    def _info(self, info: dict[str, Any], x_hat: NDArray[np.float64]) -> dict[str, Any]:
+        info = dict(info)
+        info["x_hat"] = x_hat.copy()
+        if "state" in info:
+            info["estimation_error"] = np.asarray(info["state"], dtype=np.float64) - x_hat
+        return info
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        opts = None if options is None else dict(options)
+        x0 = self.x0_hat
+        if opts is not None and "x0_hat" in opts:
+            x0 = _check_x0(opts.pop("x0_hat"), 'options["x0_hat"]')
+        obs, info = self.env.reset(seed=seed, options=opts)
+        x_hat = np.asarray(
+            self.estimator.reset(x0, self._measurement(obs, info)), dtype=np.float64
+        )
+        return x_hat.copy(), self._info(info, x_hat)
+
+    def step(
+        self, action: Any
+    ) -> tuple[NDArray[np.float64], SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        u = np.array([float(info["u"])])
+        x_hat = np.asarray(
+            self.estimator.update(u, self._measurement(obs, info)), dtype=np.float64
+        )
+        return x_hat.copy(), reward, terminated, truncated, self._info(info, x_hat)
+
+
+def _check_x0(value: Any, name: str) -> NDArray[np.float64]:
+    try:
+        x = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite [x1, x2, x3], got {value!r}") from None
+    if x.shape != (3,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} must be a finite [x1, x2, x3], got {value!r}")
+    return x
+
+
+def build_estimator(
+    name: str, options: Mapping[str, Any] | None, nominal: RotorParams, dt: float
+) -> Any:
+    """An estimator of the observer ablation's table by name, on the ``nominal`` model.
+
+    Raises
+    ------
+    ValueError
+        Unknown name or option.
+    """
+    from agents.ablation.estimators import OBSERVERS
+
+    if name not in OBSERVERS:
+        raise ValueError(f"unknown estimator {name!r}; choose one of {sorted(OBSERVERS)}")
+    entry = OBSERVERS[name]
+    opts = dict(options or {})
+    unknown = sorted(set(opts) - set(entry.options))
+    if unknown:
+        raise ValueError(
+            f"estimator {name!r} has no options {unknown}; allowed: {sorted(entry.options)}"
+        )
+    return entry.build(nominal, dt, **opts)
+
+
+def split_observer_kwargs(
+    observer_kwargs: Mapping[str, Any] | None,
+) -> tuple[str | None, dict[str, Any], dict[str, Any]]:
+    """``(estimator name or None, its options, the rest)`` of an ``observer_kwargs``.
+
+    ``observer_kwargs["estimator"]`` names an estimator of the ablation's table (``None``
+    or absent: the SPR :class:`observers.ObserverWrapper`), ``"estimator_options"`` its
+    options; the rest (``x0_hat``, or the ``ObserverWrapper``'s own) stays.
+    """
+    rest = dict(observer_kwargs or {})
+    name = rest.pop("estimator", None)
+    options = dict(rest.pop("estimator_options", None) or {})
+    if name is None and options:
+        raise ValueError("observer_kwargs: estimator_options without an estimator")
+    if name is not None and not isinstance(name, str):
+        raise ValueError(f"observer_kwargs['estimator'] must be a name, got {name!r}")
+    if name is not None and set(rest) - {"x0_hat"}:
+        raise ValueError(
+            f"observer_kwargs for estimator {name!r} may hold only x0_hat besides "
+            f"estimator/estimator_options, got {sorted(rest)}"
+        )
+    return name, options, rest
+
+
 def make_base_env(
     observation: str,
     *,
@@ -450,21 +582,38 @@ def make_base_env(
     nominal_params : RotorParams, optional
         The model the observer is built on (default: the plant's parameters).
     observer_kwargs : dict, optional
-        Extra arguments of ``ObserverWrapper`` (e.g. ``x0_hat``).
+        Extra arguments of ``ObserverWrapper`` (e.g. ``x0_hat``); with ``"estimator"``
+        (and ``"estimator_options"``), that estimator of the ablation's table instead of
+        the SPR observer (:class:`EstimatorObservation`, :func:`split_observer_kwargs`).
     randomize : (low, high, p_rest), optional
         Wrap in :class:`SetpointRandomizer` (training).
     """
     if observation not in ("x_hat", "y", "state"):
         raise ValueError(f"observation must be 'x_hat', 'y' or 'state', got {observation!r}")
     kwargs = dict(env_kwargs or {})
+    name, est_options, okw = split_observer_kwargs(observer_kwargs)
+    if observation != "x_hat" and name is not None:
+        raise ValueError(
+            f"observer_kwargs['estimator'] needs the x_hat observation, not {observation!r}"
+        )
+    estimator: Any = None
+    if name is not None:
+        probe: Any = gym.make(BASE_ENV_ID, **kwargs).unwrapped
+        nominal = nominal_params if nominal_params is not None else probe.params
+        estimator = build_estimator(name, est_options, nominal, float(probe.dt))
+        probe.close()
+        if estimator.measurement == "encoders":
+            kwargs["observe_encoders"] = True
     env: gym.Env[Any, Any] = gym.make(BASE_ENV_ID, **kwargs)
     if randomize is not None:
         env = SetpointRandomizer(env, *randomize)
-    if observation == "x_hat":
+    if estimator is not None:
+        env = EstimatorObservation(env, estimator, **okw)
+    elif observation == "x_hat":
         plant = _base(env).params
         nominal = nominal_params if nominal_params is not None else plant
         cls: Any = observer_wrapper_class()
-        env = cls(env, nominal_params=nominal, **dict(observer_kwargs or {}))
+        env = cls(env, nominal_params=nominal, **okw)
     elif observation == "state":
         env = TrueStateObservation(env)
     return env

@@ -37,11 +37,14 @@ from agents.envs import (
     BASE_ENV_ID,
     TRAINING_RANDOMIZE,
     ObservationScale,
+    _check_x0,
     base_observation,
+    build_estimator,
     check_randomize,
     randomize_tuple,
     setpoint_rng,
     split_env_key,
+    split_observer_kwargs,
 )
 from rotor_gym.rewards import stick_slip_reward
 
@@ -160,9 +163,32 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self.n_frames = int(n_frames)
 
         base = base_observation(self.variant)
-        if base == "x_hat":
-            okw = {"nominal_params": nominal, **dict(observer_kwargs or {})}
-            self.inner: Any = _observed_vector_env(n, mode, okw, env_kwargs)
+        name, est_options, okw = split_observer_kwargs(observer_kwargs)
+        if name is not None and base != "x_hat":
+            raise ValueError(
+                f"observer_kwargs['estimator'] needs an observer variant, not {self.variant!r}"
+            )
+        self._estimators: list[Any] = []
+        self.inner: Any
+        if name is not None:
+            # the ablation's estimator: one per sub-env (a batch of estimators cannot
+            # restart single rows), fed by the native vector env
+            self._estimators = [
+                build_estimator(name, est_options, nominal, self.dt) for _ in range(n)
+            ]
+            self._measurement = self._estimators[0].measurement
+            self._x0 = _check_x0(okw.get("x0_hat", (3.0, 3.0, 3.0)), "x0_hat")
+            self._xhat = np.zeros((n, 3))
+            ekw = dict(env_kwargs)
+            if self._measurement == "encoders":
+                ekw["observe_encoders"] = True
+            self.inner = gym.make_vec(
+                BASE_ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                autoreset_mode=mode, **ekw,
+            )  # fmt: skip
+        elif base == "x_hat":
+            okw = {"nominal_params": nominal, **okw}
+            self.inner = _observed_vector_env(n, mode, okw, env_kwargs)
         else:
             self.inner = gym.make_vec(
                 BASE_ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
@@ -214,6 +240,13 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             w_arr = np.broadcast_to(np.asarray(w_opt, dtype=np.float64), (n,))
             if not np.all(np.isfinite(w_arr)):
                 raise ValueError(f"options['omega_ref'] must be finite, got {w_opt!r}")
+        x0 = None
+        if self._estimators:
+            x0 = (
+                self._x0
+                if "x0_hat" not in opts
+                else _check_x0(opts.pop("x0_hat"), 'options["x0_hat"]')
+            )
         inner_opts = dict(opts)
         if not mask.all():
             inner_opts["reset_mask"] = mask
@@ -223,6 +256,8 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             self.omega_ref[mask] = w_arr[mask]
         obs, info = self._rest(obs, info, rest, opts)
         self._pending[mask] = False
+        if x0 is not None:
+            obs = self._estimate(obs, info, mask, x0, None)
         return self._features(obs, info, mask, None), info
 
     def step(
@@ -235,6 +270,10 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         if pend.any():
             rest = self._draw(pend, [None] * self.num_envs, given_state=False)
             obs, info = self._rest(obs, info, rest, {})
+        if self._estimators:
+            obs = self._estimate(
+                obs, info, pend, self._x0, np.asarray(info["u"], dtype=np.float64)
+            )
         x3 = np.asarray(info["state"], dtype=np.float64)[:, 2]
         w = self.omega_ref
         reward: F64 = stick_slip_reward(x3, w, a, self.reward_width, self.effort_weight)  # type: ignore[call-overload]
@@ -301,6 +340,28 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             arr[rest] = np.asarray(value)[rest]
             info[key] = arr
         return obs, info
+
+    def _estimate(
+        self,
+        obs: Any,
+        info: dict[str, Any],
+        new: NDArray[np.bool_],
+        x0: F64,
+        u: F64 | None,
+    ) -> F64:
+        """Restart the estimators of ``new``, advance the others with ``u`` (None: the
+        others keep their estimate); ``info`` gains ``x_hat``/``estimation_error``."""
+        kind = self._measurement
+        m = np.asarray(info["state"] if kind == "state" else obs, dtype=np.float64)
+        m = m[:, :3] if kind != "y" else m[:, :1]
+        for i, est in enumerate(self._estimators):
+            if new[i]:
+                self._xhat[i] = est.reset(x0, m[i].copy())
+            elif u is not None:
+                self._xhat[i] = est.update(u[i : i + 1], m[i].copy())
+        info["x_hat"] = self._xhat.copy()
+        info["estimation_error"] = np.asarray(info["state"], dtype=np.float64) - self._xhat
+        return self._xhat.copy()
 
     def _features(
         self, obs: Any, info: dict[str, Any], new: NDArray[np.bool_], a: F64 | None

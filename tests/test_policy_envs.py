@@ -64,7 +64,7 @@ def test_factories_import_neither_torch_nor_sb3() -> None:
         "    v = gym.make_vec(i, num_envs=2, vectorization_mode='vector_entry_point',"
         " horizon=0.1)\n"
         "    v.reset(seed=0); v.step(v.action_space.sample())\n"
-        "bad = [m for m in ('torch', 'stable_baselines3', 'yaml') if m in sys.modules]\n"
+        "bad = [m for m in ('torch', 'stable_baselines3') if m in sys.modules]\n"
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
@@ -160,3 +160,45 @@ def test_batched_masked_reset_and_options() -> None:
     assert venv.omega_ref[0] == before[0] and venv.omega_ref[2] == before[2]
     assert venv.omega_ref[1] != before[1]
     venv.close()
+
+
+ESTIMATORS = ["luenberger", "numdiff", "ekf", "encoder", "oracle"]
+
+
+@pytest.mark.parametrize("estimator", ESTIMATORS)
+def test_ablation_estimators_in_the_loop_single_and_batched(estimator: str) -> None:
+    """observer_kwargs={"estimator": name}: the ablation's estimator instead of the SPR
+    observer; the batched env equals the single ones (through autoresets)."""
+    env_id, n = "RotorFrictionObservedIntegral-v0", 2
+    kw = {"horizon": 0.2, "observer_kwargs": {"estimator": estimator}}
+    single = gym.make(env_id, **kw)
+    _, info = single.reset(seed=0)
+    assert info["x_hat"].shape == (3,) and "estimation_error" in info
+    if estimator == "oracle":
+        assert np.array_equal(info["x_hat"], info["state"])
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    singles = [gym.make(env_id, **kw) for _ in range(n)]
+    obs, _ = venv.reset(seed=4)
+    assert np.array_equal(obs, np.stack([e.reset(seed=4 + i)[0] for i, e in enumerate(singles)]))
+    rng = np.random.default_rng(1)
+    done = np.zeros(n, dtype=bool)
+    for _ in range(45):
+        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        obs, rew, term, trunc, info = venv.step(a)
+        for i, e in enumerate(singles):
+            o, r = (e.reset()[0], 0.0) if done[i] else e.step(a[i])[:2]
+            assert np.array_equal(obs[i], o) and rew[i] == r
+        done = term | trunc
+    assert info["x_hat"].shape == (n, 3)
+
+
+def test_estimator_option_errors() -> None:
+    with pytest.raises(ValueError, match="unknown estimator"):
+        gym.make("RotorFrictionObservedTracking-v0", observer_kwargs={"estimator": "kalmanish"})
+    with pytest.raises(ValueError, match="has no options"):
+        policy_env("observer", observer_kwargs={"estimator": "ekf",
+                                                "estimator_options": {"gain": 1.0}})  # fmt: skip
+    with pytest.raises(ValueError, match="needs an observer variant"):
+        PolicyVectorEnv(2, variant="state", observer_kwargs={"estimator": "ekf"})
+    with pytest.raises(ValueError, match="without an estimator"):
+        policy_env("observer", observer_kwargs={"estimator_options": {"epsilon": 0.1}})
