@@ -21,6 +21,12 @@ import numpy as np
 import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
 from rotor_gym.simulation import simulate, simulate_reference
 
+#: The envs measured beside Pendulum-v1: id -> keyword arguments of ``gym.make``. Every
+#: case is stepped in the same rounds (interleaved with Pendulum) and gets its own ratio.
+CASES: dict[str, dict[str, object]] = {
+    "RotorFriction-v0": {},
+}
+
 
 def steps_per_second(env_id: str, n: int, seed: int = 0, **kwargs: object) -> float:
     env = gym.make(env_id, **kwargs)
@@ -43,11 +49,14 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
 
-    rotor, pend = [], []
+    rates: dict[str, list[float]] = {name: [] for name in CASES}
+    pend = []
     for _ in range(args.rounds):
-        rotor.append(steps_per_second("RotorFriction-v0", args.steps))
+        for name, kwargs in CASES.items():
+            rates[name].append(steps_per_second(name, args.steps, **kwargs))
         pend.append(steps_per_second("Pendulum-v1", args.steps))
-    r, p = float(np.median(rotor)), float(np.median(pend))
+    med = {name: float(np.median(v)) for name, v in rates.items()}
+    r, p = med["RotorFriction-v0"], float(np.median(pend))
 
     # accuracy at the default settings: the paper's 20 s stick-slip run, every instant
     u = np.full(2000, 2.0)
@@ -59,15 +68,20 @@ def main() -> None:
         "rotor_steps_per_s": r,
         "pendulum_steps_per_s": p,
         "ratio": r / p,
+        "cases": {name: {"steps_per_s": v, "ratio": v / p} for name, v in med.items()},
         "max_state_error_paper_run": err,
         "rounds": args.rounds,
         "steps": args.steps,
     }
     print("| env (gym.make, 1 env) | steps/s (median) |")
     print("|---|---|")
-    print(f"| RotorFriction-v0 | {r:,.0f} |")
+    for name, v in med.items():
+        print(f"| {name} | {v:,.0f} |")
     print(f"| Pendulum-v1 | {p:,.0f} |")
     print(f"\nratio RotorFriction-v0 / Pendulum-v1 = {r / p:.2f}  (required >= 1, goal >= 3)")
+    for name, v in med.items():
+        if name != "RotorFriction-v0":
+            print(f"ratio {name} / Pendulum-v1 = {v / p:.2f}")
     print(f"max state error vs DOP853 reference, paper run, 2000 instants = {err:.2e}")
     if args.json:
         args.json.write_text(json.dumps(out, indent=2))
