@@ -117,6 +117,10 @@ def test_shipped_grids_load():
         ({"run__open_loop": {"u": 7.0}}, "hardware limit"),
         ({"run__closed_loop": {"omega_ref": 0.0}}, "non-zero"),
         ({"run__dt": "fast"}, "run.dt must be a real number"),
+        ({"run__dt": "0.01"}, "run.dt must be a real number"),
+        ({"run__open_loop": {"u": True}}, "open_loop.u must be a real number, not a bool"),
+        ({"conditions": {"c": {"delay": True}}}, "delay must be an integer"),
+        ({"conditions": {"c": {"quantization": [0.1]}}}, "quantization must be a real number"),
         ({"extra": 1}, r"unknown key\(s\) \['extra'\]"),
     ],
 )

@@ -48,6 +48,12 @@ def test_bad_scenario_definitions_raise() -> None:
         Scenario.from_dict({"name": "a", "omega_ref": 1.0, "horizon": 5.0, "t_transient": 6})
     with pytest.raises(ValueError, match="duplicate"):
         make_suite("d", [{"name": "a", "omega_ref": 1.0}, {"name": "a", "omega_ref": 2.0}])
+    with pytest.raises(ValueError, match="scenario 'a': omega_ref must be a real number"):
+        Scenario.from_dict({"name": "a", "omega_ref": "3.5"})
+    with pytest.raises(ValueError, match="scenario 'a': noise_std must be a real number, not a"):
+        Scenario.from_dict({"name": "a", "omega_ref": 1.0, "noise_std": True})
+    with pytest.raises(ValueError, match=r"scenario 'a': plant_scale\['Tsl'\] must be >= 0"):
+        Scenario.from_dict({"name": "a", "omega_ref": 1.0, "plant_scale": {"Tsl": -1.0}})
 
 
 def test_nan_and_wrong_shape_policies_name_scenario_and_step() -> None:
