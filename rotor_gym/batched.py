@@ -166,34 +166,34 @@ class BatchedRotorStepper:
 
     # ------------------------------------------------------------------ stick phase
     def _modal(self, x1: F64, x2: F64, u: F64) -> tuple[F64, _Coef, _Coef]:
-        """Coefficients of ``x1(t) = x1eq + c1 e^{lam1 t} + c2 e^{lam2 t}`` (or the repeated
-        root form ``x1eq + (c1 + c2 t) e^{lam t}``)."""
+        """Coefficients of ``x1(t) = x1eq + mc1 e^{lam1 t} + mc2 e^{lam2 t}`` (or the repeated
+        root form ``x1eq + (mc1 + mc2 t) e^{lam t}``)."""
         x1eq = -self.b2 * u / self.a21
         d1 = x1 - x1eq
         if self.repeated:
             lam = self._lam1
             return x1eq, d1.astype(np.complex128), x2 - lam * d1
-        c1 = (x2 - self._lam2 * d1) / (self._lam1 - self._lam2)
-        return x1eq, c1, d1 - c1
+        mc1 = (x2 - self._lam2 * d1) / (self._lam1 - self._lam2)
+        return x1eq, mc1, d1 - mc1
 
     def _stick_eval(
-        self, x1eq: F64, c1: _Coef, c2: _Coef, t: F64
+        self, x1eq: F64, mc1: _Coef, mc2: _Coef, t: F64
     ) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any]]:
         """``(x1(t), x2(t), x2'(t))`` of the stick solution, element-wise."""
         if self.repeated:
             lam = self._lam1
             e = np.exp(lam * t)
-            q = c1 + c2 * t
+            q = mc1 + mc2 * t
             return (
                 x1eq + (q * e).real,
-                ((lam * q + c2) * e).real,
-                ((lam * lam * q + 2.0 * lam * c2) * e).real,
+                ((lam * q + mc2) * e).real,
+                ((lam * lam * q + 2.0 * lam * mc2) * e).real,
             )
         l1, l2 = self._lam1, self._lam2
         e1 = np.exp(l1 * t)
         e2 = np.exp(l2 * t)
-        p1 = c1 * e1
-        p2 = c2 * e2
+        p1 = mc1 * e1
+        p2 = mc2 * e2
         return (
             x1eq + (p1 + p2).real,
             (l1 * p1 + l2 * p2).real,
@@ -201,7 +201,7 @@ class BatchedRotorStepper:
         )
 
     def _stick_err(
-        self, x1eq: F64, c1: _Coef, c2: _Coef, t: F64
+        self, x1eq: F64, mc1: _Coef, mc2: _Coef, t: F64
     ) -> tuple[NDArray[Any], NDArray[Any]]:
         """Bounds on the rounding errors of ``x1(t)`` and ``x2(t)`` from
         :meth:`_stick_eval` (the modal sum cancels: ``|c_i| >> |x1 - x1eq|`` for large
@@ -209,13 +209,13 @@ class BatchedRotorStepper:
         if self.repeated:
             lam = self._lam1
             e = np.abs(np.exp(lam * t))
-            q = np.abs(c1) + np.abs(c2) * t
+            q = np.abs(mc1) + np.abs(mc2) * t
             a1 = np.abs(x1eq) + q * e
-            a2 = (abs(lam) * q + np.abs(c2)) * e
+            a2 = (abs(lam) * q + np.abs(mc2)) * e
         else:
             l1, l2 = self._lam1, self._lam2
-            p1 = np.abs(c1 * np.exp(l1 * t))
-            p2 = np.abs(c2 * np.exp(l2 * t))
+            p1 = np.abs(mc1 * np.exp(l1 * t))
+            p2 = np.abs(mc2 * np.exp(l2 * t))
             a1 = np.abs(x1eq) + p1 + p2
             a2 = abs(l1) * p1 + abs(l2) * p2
         return _ERR * a1, _ERR * a2
@@ -225,8 +225,8 @@ class BatchedRotorStepper:
         P = self._stick_maps.get(h)
         if P is None:
             eye = np.eye(3)
-            x1eq, c1, c2 = self._modal(eye[0], eye[1], eye[2])
-            a, v, _ = self._stick_eval(x1eq, c1, c2, np.full(3, h))
+            x1eq, mc1, mc2 = self._modal(eye[0], eye[1], eye[2])
+            a, v, _ = self._stick_eval(x1eq, mc1, mc2, np.full(3, h))
             P = np.ascontiguousarray(np.stack((a, v)))
             if len(self._stick_maps) > 16:
                 self._stick_maps.clear()
@@ -249,7 +249,7 @@ class BatchedRotorStepper:
         extremum of ``x1`` by Newton (tens of iterations: ``x2(t)`` is evaluated with
         cancellation, so only bisection reaches its stopping rule) and tests
         ``|k_theta x1| > Tsl`` there. With real distinct eigenvalues the extremum has the
-        closed form ``t = log(-lam2 c2 / (lam1 c1)) / (lam1 - lam2)``; rotors whose extremum
+        closed form ``t = log(-lam2 mc2 / (lam1 mc1)) / (lam1 - lam2)``; rotors whose extremum
         is below the static level by a relative margin of 1e-9 (far above round-off) cannot
         hit and skip the Newton iteration; the others (and all rotors for complex or
         repeated eigenvalues) take the scalar algorithm.
@@ -270,8 +270,8 @@ class BatchedRotorStepper:
 
         Element-wise the algorithm of ``RotorStepper._stick``."""
         k, tsl = self.k_theta, self.tsl
-        x1eq, c1, c2 = self._modal(x1, x2, u)
-        n1, n2, _ = self._stick_eval(x1eq, c1, c2, h)
+        x1eq, mc1, mc2 = self._modal(x1, x2, u)
+        n1, n2, _ = self._stick_eval(x1eq, mc1, mc2, h)
         tau = h.copy()
         side = np.zeros(x1.shape)
         big = np.abs(k * n1) > tsl
@@ -279,10 +279,10 @@ class BatchedRotorStepper:
         hend = h.copy()
         ext = np.flatnonzero(~big & (x2 * n2 < 0.0))
         if ext.size:
-            ext = ext[self._extremum_may_hit(x1eq[ext], c1[ext], c2[ext], h[ext])]
+            ext = ext[self._extremum_may_hit(x1eq[ext], mc1[ext], mc2[ext], h[ext])]
         if ext.size:
             # x1 has an extremum inside: is the threshold touched (and left again)?
-            q0, q1, q2 = x1eq[ext], c1[ext], c2[ext]
+            q0, q1, q2 = x1eq[ext], mc1[ext], mc2[ext]
             sg = np.where(x2[ext] < 0.0, 1.0, -1.0)
 
             def dfun(t: F64) -> tuple[F64, F64, F64]:
@@ -300,7 +300,7 @@ class BatchedRotorStepper:
         j = np.flatnonzero(side)
         if j.size:
             sd = side[j]
-            q0, q1, q2 = x1eq[j], c1[j], c2[j]
+            q0, q1, q2 = x1eq[j], mc1[j], mc2[j]
 
             def gfun(t: F64) -> tuple[F64, F64, F64]:
                 a, v, _ = self._stick_eval(q0, q1, q2, t)
@@ -479,18 +479,18 @@ class BatchedRotorStepper:
             st_gi = steep if idx is None else idx[steep]
             st_start = X0[:, steep]
             st_h = h if isinstance(h, float) else h[steep]
-        bad = np.flatnonzero(c)
+        ended = np.flatnonzero(c)
         ev_idx: I64 = _NO_IDX
         ev_rem = _NO_REM
-        if bad.size:
-            x3b = X0[2, bad]
+        if ended.size:
+            x3b = X0[2, ended]
             graze = x3b == 0.0
             if graze.any():
                 # Leaving x3 = 0 (breakaway), x3 grows like |k_theta x2| t^2/(2 Jl): a
                 # non-positive end value is round-off over a vanishing interval or grazing
                 # of the static level; the disc is (still) at rest at the end.
-                out[2, bad[graze]] = 0.0
-            ev = bad[~graze]
+                out[2, ended[graze]] = 0.0
+            ev = ended[~graze]
             if 0 < ev.size <= self.scalar_max:
                 gi = ev if idx is None else idx[ev]
                 start = X0[:, ev]
@@ -647,10 +647,10 @@ class BatchedRotorStepper:
 
         ``start (4, m)``: their state at the start of the time ``rem`` that is left (rows
         ``x1, x2, x3`` and the accumulated angle increment). This is
-        ``RotorStepper.finish``, the inner event loop of ``RotorStepper.step``, so these
+        ``RotorStepper.advance_substep``, the inner event loop of ``RotorStepper.step``, so these
         rotors get the scalar results bit for bit.
         """
-        finish = self._scalar.finish
+        finish = self._scalar.advance_substep
         rems = [rem] * idx.size if isinstance(rem, float) else rem.tolist()
         cols = start.T.tolist()
         us = u[idx].tolist()

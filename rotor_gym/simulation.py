@@ -124,44 +124,44 @@ class RotorStepper:
 
     # ------------------------------------------------------------------ stick phase
     def _stick_modal(self, x1: float, x2: float, u: float) -> tuple[float, complex, complex]:
-        """Coefficients of ``x1(t) = x1eq + c1 e^{lam1 t} + c2 e^{lam2 t}`` (or the repeated
-        root form ``x1eq + (c1 + c2 t) e^{lam t}``)."""
+        """Coefficients of ``x1(t) = x1eq + mc1 e^{lam1 t} + mc2 e^{lam2 t}`` (or the repeated
+        root form ``x1eq + (mc1 + mc2 t) e^{lam t}``)."""
         x1eq = -self.b2 * u / self.a21  # = km u / k_theta
         d1 = x1 - x1eq
         if self.repeated:
             lam = self.lam1
             return x1eq, complex(d1), x2 - lam * d1
-        # c1 + c2 = d1, lam1 c1 + lam2 c2 = x2
-        c1 = (x2 - self.lam2 * d1) / (self.lam1 - self.lam2)
-        return x1eq, c1, d1 - c1
+        # mc1 + mc2 = d1, lam1 mc1 + lam2 mc2 = x2
+        mc1 = (x2 - self.lam2 * d1) / (self.lam1 - self.lam2)
+        return x1eq, mc1, d1 - mc1
 
     def _stick_eval(
         self, modal: tuple[float, complex, complex], t: float
     ) -> tuple[float, float, float]:
         """``(x1(t), x2(t), x2'(t))`` of the stick solution."""
-        x1eq, c1, c2 = modal
+        x1eq, mc1, mc2 = modal
         if t == self._cache_t and not self.repeated:
             e1, e2 = self._cache_e1, self._cache_e2
             l1, l2 = self.lam1, self.lam2
             return (
-                x1eq + (c1 * e1 + c2 * e2).real,
-                (l1 * c1 * e1 + l2 * c2 * e2).real,
-                (l1 * l1 * c1 * e1 + l2 * l2 * c2 * e2).real,
+                x1eq + (mc1 * e1 + mc2 * e2).real,
+                (l1 * mc1 * e1 + l2 * mc2 * e2).real,
+                (l1 * l1 * mc1 * e1 + l2 * l2 * mc2 * e2).real,
             )
         if self.repeated:
             lam = self.lam1
             e = cmath.exp(lam * t)
-            x1 = x1eq + ((c1 + c2 * t) * e).real
-            x2 = ((lam * (c1 + c2 * t) + c2) * e).real
-            dx2 = ((lam * lam * (c1 + c2 * t) + 2.0 * lam * c2) * e).real
+            x1 = x1eq + ((mc1 + mc2 * t) * e).real
+            x2 = ((lam * (mc1 + mc2 * t) + mc2) * e).real
+            dx2 = ((lam * lam * (mc1 + mc2 * t) + 2.0 * lam * mc2) * e).real
             return x1, x2, dx2
         e1 = cmath.exp(self.lam1 * t)
         e2 = cmath.exp(self.lam2 * t)
         l1, l2 = self.lam1, self.lam2
         return (
-            x1eq + (c1 * e1 + c2 * e2).real,
-            (l1 * c1 * e1 + l2 * c2 * e2).real,
-            (l1 * l1 * c1 * e1 + l2 * l2 * c2 * e2).real,
+            x1eq + (mc1 * e1 + mc2 * e2).real,
+            (l1 * mc1 * e1 + l2 * mc2 * e2).real,
+            (l1 * l1 * mc1 * e1 + l2 * l2 * mc2 * e2).real,
         )
 
     def _stick(self, x1: float, x2: float, u: float, h: float) -> tuple[float, float, float]:
@@ -348,7 +348,7 @@ class RotorStepper:
             return 0.0
         return 1.0 if x1 > 0.0 else -1.0  # breakaway: string torque beyond the static level
 
-    def finish(
+    def advance_substep(
         self, x1: float, x2: float, x3: float, dtheta: float, u: float, mode: float, rem: float
     ) -> tuple[float, float, float, float, float]:
         """Advance by ``rem`` (at most one sub-step) from a state in ``mode``, handling every
@@ -374,6 +374,8 @@ class RotorStepper:
                 return x1, x2, x3, dtheta, mode
             rem -= tau
         raise RuntimeError(f"more than {_MAX_EVENTS} stick/slip switches in one step")
+
+    finish = advance_substep  # the former name, kept for callers
 
     def step(
         self, x1: float, x2: float, x3: float, u: float, dt: float
@@ -405,7 +407,7 @@ class RotorStepper:
         mode = self.mode(x1, x3)
         dtheta = 0.0
         for _ in range(n_sub):
-            x1, x2, x3, dtheta, mode = self.finish(x1, x2, x3, dtheta, u, mode, h_sub)
+            x1, x2, x3, dtheta, mode = self.advance_substep(x1, x2, x3, dtheta, u, mode, h_sub)
         return x1, x2, x3, dtheta
 
 
