@@ -85,10 +85,10 @@ Results
 -------
 Every finished cell is written atomically to ``<out>/cells/<key>.json``; ``key`` is a
 stable hash of the cell's full specification: observer and options, resolved condition,
-run settings and the versions of :mod:`agents.ablation.versions` (record schema, package
-version, a fingerprint of the code of ``rotor_gym``, ``observers`` and ``agents``, the
-nominal physics). Reruns skip finished cells (``force=True`` recomputes), a changed grid
-or changed code recomputes only what changed, and a cell file that fails the schema
+run settings and the versions of :mod:`agents.ablation.versions` (record schema, a
+fingerprint of the code a cell runs, the nominal physics). Reruns skip finished cells
+(``force=True`` recomputes), a changed grid recomputes only the changed cells, changed
+code or physics every cell, and a cell file that fails the schema
 check or its checksum (:mod:`agents.ablation.records`) gives a warning naming the file
 and is recomputed. Then ``ablation.csv`` (one row per cell and loop),
 ``ablation_seeds.csv`` (per seed), ``ablation.json`` (rows, grid, run metadata),

@@ -11,7 +11,11 @@ controller or the runner gives new keys, and stale cell files are never reused.
   it without anyone having to remember a bump.
 * ``physics``: the nominal model (Table I, :data:`rotor_gym.DEFAULT_PARAMS`) and the
   env id the plant runs in.
-* ``package``: the installed distribution version (``"unknown"`` in a bare checkout).
+
+The installed distribution's version is deliberately not part of it: the code
+fingerprint already tells versions apart, and a Ray worker that runs the driver's
+checkout through ``runtime_env={"working_dir": ...}`` may have another (or no) rotor-gym
+installed while computing exactly the same numbers.
 """
 
 from __future__ import annotations
@@ -20,7 +24,6 @@ import dataclasses
 import functools
 import hashlib
 import importlib.util
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -84,18 +87,10 @@ def code_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
-def _package_version() -> str:
-    try:
-        return metadata.version("rotor-gym")
-    except metadata.PackageNotFoundError:  # pragma: no cover - bare checkout
-        return "unknown"
-
-
 def cell_versions() -> dict[str, Any]:
-    """``{"schema", "package", "code", "physics"}`` of this process (JSON)."""
+    """``{"schema", "code", "physics"}`` of this process (JSON)."""
     return {
         "schema": SCHEMA_VERSION,
-        "package": _package_version(),
         "code": code_fingerprint(),
         "physics": {"env": ENV_ID, "nominal": dataclasses.asdict(DEFAULT_PARAMS)},
     }
