@@ -22,6 +22,7 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
     },
     "RotorFrictionObserved-v0": {
         "entry_point": "observers.rotor.wrapper:ObservedRotorEnv",
+        "vector_entry_point": "observers.rotor.observed_vector:ObservedRotorVectorEnv",
     },
     # the encoder observer in the loop (observers.rotor.encoders; issue 12)
     "RotorFrictionObservedEncoders-v0": {
