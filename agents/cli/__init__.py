@@ -71,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``rotor-gym`` argument parser with every subcommand."""
     parser = argparse.ArgumentParser(
         prog="rotor-gym",
-        description="Two-disc rotor with set-valued Stribeck friction: env, SPR observer, "
+        description="Two-disc rotor with set-valued Stribeck friction: env, SPR observer,\n"
         "controllers and agents (Juloski et al.).",
         epilog=_EPILOG,
         formatter_class=HelpFormatter,
@@ -87,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "bench",
                     help="benchmarks: single env (accuracy, steps/s) and vector env",
                     description="Benchmarks; each prints ratios against a peer measured in "
-                    "the same run (absolute numbers vary with machine load).",
+                    "the same run\n(absolute numbers vary with machine load).",
                     epilog="examples:\n  rotor-gym bench env --quick\n"
                     "  rotor-gym bench vector --quick\n",
                     formatter_class=HelpFormatter,
