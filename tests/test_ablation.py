@@ -597,15 +597,20 @@ def test_jobs_caps_tasks_in_flight_on_a_cluster(monkeypatch, tmp_path):
     assert fake.init_kwargs["address"] == address
     assert fake.max_in_flight == 2
     assert fake.options["max_retries"] == 1
-    assert fake.options["runtime_env"] == {"pip": ["rotor-gym"]}
+    # connected here: the runtime_env is the job's, so it may name a local working_dir
+    assert fake.init_kwargs["runtime_env"] == {"pip": ["rotor-gym"]}
+    assert "runtime_env" not in fake.options
     assert not fake.initialised  # connected here, so shut down here
     # without --jobs, a cluster gets every cell at once
     fake2 = _FakeRay()
     monkeypatch.setitem(sys.modules, "ray", fake2)
     fake2.initialised = True  # an initialised Ray is used as it is
-    res = run_ablation(g, tmp_path / "b", backend="ray", progress=False, plots=False,
-                       ray_options={"address": "auto"})  # fmt: skip
+    opts = {"address": "auto", "runtime_env": {"env_vars": {"A": "1"}}}
+    res = run_ablation(
+        g, tmp_path / "b", backend="ray", progress=False, plots=False, ray_options=opts
+    )
     assert res.jobs is None and fake2.max_in_flight == 8 and fake2.initialised
+    assert fake2.options["runtime_env"] == {"env_vars": {"A": "1"}}  # per task then
 
 
 def test_unreachable_ray_address_fails_fast_with_a_clear_error(tmp_path):

@@ -8,8 +8,10 @@ Ray (:func:`execute_ray`, options in :class:`RayOptions`): without an address it
 a local Ray with ``jobs`` CPUs (or uses an initialised one); with an address it first
 checks that the head is reachable (TCP connect, then ``ray.init`` under the same
 deadline), so a wrong address fails within ``connect_timeout`` seconds instead of
-hanging. Per-task resources, retries and a ``runtime_env`` go to ``.options(...)`` of
-every task; ``jobs`` caps the tasks in flight.
+hanging. Per-task resources and retries go to ``.options(...)`` of every task; the
+``runtime_env`` is the job's (``ray.init``) when Ray is started or connected here, so
+it may name a local ``working_dir``, else that of every task (then Ray accepts only
+remote URIs and packages); ``jobs`` caps the tasks in flight.
 """
 
 from __future__ import annotations
@@ -55,8 +57,9 @@ class RayOptions:
         Retries of a task whose worker died (node lost, out of memory); an exception
         raised by the cell itself is deterministic and not retried.
     runtime_env : dict, optional
-        Ray runtime environment of every task, e.g. ``{"pip": ["rotor-gym"]}`` or
-        ``{"working_dir": "."}`` for nodes that lack the package.
+        Ray runtime environment of the job (or of every task, if Ray was initialised
+        before), e.g. ``{"pip": ["rotor-gym"]}`` or ``{"working_dir": "."}`` for nodes
+        that lack the package.
     connect_timeout : float
         Seconds to reach a cluster at ``address`` before giving up.
     """
@@ -95,8 +98,9 @@ class RayOptions:
             raise ValueError(f"ray runtime_env must be a mapping, got {self.runtime_env!r}")
         real_number("ray connect_timeout", self.connect_timeout, positive=True)
 
-    def task_options(self) -> dict[str, Any]:
-        """Keyword arguments of ``remote_function.options(...)``."""
+    def task_options(self, with_runtime_env: bool = True) -> dict[str, Any]:
+        """Keyword arguments of ``remote_function.options(...)`` (``with_runtime_env``:
+        include the runtime environment, for a Ray initialised elsewhere)."""
         opts: dict[str, Any] = {
             "num_cpus": self.num_cpus,
             "num_gpus": self.num_gpus,
@@ -107,7 +111,7 @@ class RayOptions:
             opts["memory"] = self.memory
         if self.resources:
             opts["resources"] = dict(self.resources)
-        if self.runtime_env is not None:
+        if with_runtime_env and self.runtime_env is not None:
             opts["runtime_env"] = dict(self.runtime_env)
         return opts
 
@@ -172,7 +176,7 @@ def _connect(ray: Any, options: RayOptions) -> None:
 
     def init() -> None:
         try:
-            ray.init(address=address, log_to_driver=False)
+            ray.init(address=address, log_to_driver=False, runtime_env=options.runtime_env)
         except BaseException as exc:  # handed to the caller below
             errors.append(exc)
 
@@ -211,13 +215,18 @@ def execute_ray(
     started = False
     if not ray.is_initialized():
         if options.address is None:
-            ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
+            ray.init(
+                num_cpus=jobs,
+                include_dashboard=False,
+                log_to_driver=False,
+                runtime_env=options.runtime_env,
+            )
         else:
             _connect(ray, options)
         started = True
     try:
         _check_feasible(ray, options)
-        remote = ray.remote(run_cell).options(**options.task_options())
+        remote = ray.remote(run_cell).options(**options.task_options(not started))
         queue = list(pending)
         limit = len(queue) if jobs is None else max(1, int(jobs))
         refs: dict[Any, Cell] = {}
