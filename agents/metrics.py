@@ -12,10 +12,10 @@ a slipping disc essentially never has an exactly zero speed at a sampling instan
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from rotor_gym.validation import real_number
 
 __all__ = [
     "after_transient",
@@ -50,9 +50,8 @@ def after_transient(t: ArrayLike, t_transient: float) -> NDArray[np.bool_]:
     tt = _vector("t", t)
     if np.any(np.diff(tt) < 0.0):
         raise ValueError("t must be non-decreasing")
-    if not math.isfinite(float(t_transient)):
-        raise ValueError(f"t_transient must be finite, got {t_transient!r}")
-    mask = tt >= float(t_transient)
+    t0 = real_number("t_transient", t_transient)
+    mask = tt >= t0
     if not np.any(mask):
         raise ValueError(
             f"no samples after the transient: t_transient = {t_transient} s > last time {tt[-1]} s"
@@ -77,10 +76,9 @@ def stuck_fraction(t: ArrayLike, x3: ArrayLike, t_transient: float = 0.0) -> flo
 
 def tracking_rms(t: ArrayLike, x3: ArrayLike, omega_ref: float, t_transient: float = 0.0) -> float:
     """Root mean square of ``x3 - omega_ref`` after the transient [rad/s]."""
-    if not math.isfinite(float(omega_ref)):
-        raise ValueError(f"omega_ref must be finite, got {omega_ref!r}")
+    w_ref = real_number("omega_ref", omega_ref)
     w = _window(t, x3, t_transient, "x3")
-    return float(np.sqrt(np.mean((w - float(omega_ref)) ** 2)))
+    return float(np.sqrt(np.mean((w - w_ref) ** 2)))
 
 
 def peak_to_peak(t: ArrayLike, x3: ArrayLike, t_transient: float = 0.0) -> float:

@@ -63,3 +63,7 @@ def test_empty_and_nonfinite_reference() -> None:
         metrics.effort_rms([])
     with pytest.raises(ValueError, match="omega_ref"):
         metrics.tracking_rms([0.0, 1.0], [1.0, 1.0], float("nan"))
+    with pytest.raises(ValueError, match="omega_ref must be a real number"):
+        metrics.tracking_rms([0.0, 1.0], [1.0, 1.0], "3.5")
+    with pytest.raises(ValueError, match="t_transient must be finite"):
+        metrics.stuck_fraction([0.0, 1.0], [1.0, 1.0], float("inf"))
