@@ -20,7 +20,8 @@ x0 : [x1, x2, x3] or null
 x0_hat : [x1, x2, x3]
     Initial observer estimate.
 noise_std, quantization : float
-    Measurement noise std [rad] and encoder resolution [rad] (0: off).
+    Std of the measurement noise on ``y`` [rad] (the env's ``noise_std``) and encoder
+    resolution [rad] (0: off).
 plant_scale : {field: factor}
     Plant parameters = nominal (Table I) with these :class:`RotorParams` fields multiplied
     (parameter mismatch; the controller and observer keep the nominal model).
