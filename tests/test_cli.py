@@ -144,3 +144,31 @@ def test_console_script_is_installed() -> None:
     proc = subprocess.run([str(exe), "--version"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("rotor-gym ")
+
+
+def test_bench_vector_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "vector.json"
+    argv = ["bench", "vector", "--quick", "--sizes", "1", "8", "--window", "0.005"]
+    assert main([*argv, "--out", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "| native vector env | random | 8 |" in out
+    res = json.loads(path.read_text())
+    assert res["windows"] == 6
+    rows = {(r["workload"], r["num_envs"]): r for r in res["rows"]}
+    assert set(rows) == {(w, n) for w in ("random", "stick-slip") for n in (1, 8)}
+    assert all(r["ratio_vs_pendulum"] > 0 for r in rows.values())
+
+
+@pytest.mark.slow
+def test_demo_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The README's main job: figures, summaries and the paper's open-loop figures."""
+    out = tmp_path / "main"
+    assert main(["demo", "--out", str(out), "--jobs", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert "LQI baseline: 5/5 scenarios stick-slip free and settled." in printed
+    ol = json.loads((out / "open_loop.json").read_text())
+    assert ol["stuck_fraction_after_10s"] == pytest.approx(0.156, abs=1e-3)  # README: 15.6 %
+    assert ol["stick_slip_period_s"] == pytest.approx(4.47, abs=0.01)  # README: 4.47 s
+    assert ol["max_state_error_vs_reference"] < 1e-6  # README: 7.0e-8
+    for name in ("open_loop.png", "summary.md", "summary.json", "baseline_overview.png"):
+        assert (out / name).is_file(), name
