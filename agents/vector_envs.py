@@ -276,7 +276,9 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             )
         x3 = np.asarray(info["state"], dtype=np.float64)[:, 2]
         w = self.omega_ref
-        reward: F64 = stick_slip_reward(x3, w, a, self.reward_width, self.effort_weight)  # type: ignore[call-overload]
+        reward: F64 = stick_slip_reward(  # type: ignore[call-overload]
+            x3, w, a, self.reward_width, self.effort_weight, exp=np.exp
+        )
         reward[pend] = 0.0
         if self.shaping > 0.0:
             info["env_reward"] = reward.copy()

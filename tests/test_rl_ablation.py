@@ -1,0 +1,72 @@
+"""RL observer ablation (agents.rl_ablation): tiny budgets, resumable, local and Ray."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from agents.rl_ablation import RL_ESTIMATORS, rl_estimator_spec, run_rl_ablation
+
+TINY = {"n_envs": 2, "n_steps": 64, "batch_size": 128, "n_epochs": 1}
+KW = {"n_timesteps": 128, "suite": "smoke-v1", "overrides": TINY}
+
+
+def test_specs_name_the_estimator_and_its_grid_options() -> None:
+    spec = rl_estimator_spec("numdiff", 1, **KW)
+    assert spec["env_id"] == "RotorFrictionObservedTracking-v0"
+    okw = spec["overrides"]["env_kwargs"]["observer_kwargs"]
+    assert okw == {"estimator": "numdiff", "estimator_options": {"cutoff_hz": 10.0, "order": 2}}
+    assert rl_estimator_spec("framestack", 0)["env_id"] == "RotorFrictionFrameStack-v0"
+    assert rl_estimator_spec("spr", 0)["observer_kwargs"] == {}
+    assert set(RL_ESTIMATORS) >= {"spr", "luenberger", "numdiff", "ekf", "state", "framestack"}
+    with pytest.raises(ValueError, match="unknown estimator"):
+        rl_estimator_spec("kalmanish", 0)
+    with pytest.raises(ValueError, match="seed"):
+        rl_estimator_spec("spr", -1)
+    with pytest.raises(ValueError, match="n_timesteps"):
+        rl_estimator_spec("spr", 0, n_timesteps=0)
+
+
+def test_bad_arguments_run_nothing(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="backend"):
+        run_rl_ablation(tmp_path, backend="slurm")
+    with pytest.raises(ValueError, match="jobs"):
+        run_rl_ablation(tmp_path, jobs=0)
+    with pytest.raises(ValueError, match="distinct seeds"):
+        run_rl_ablation(tmp_path, seeds=[0, 0])
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.slow  # 2 tiny trainings + smoke-v1 evaluations (~10-30 s on 2 shared cores)
+def test_tiny_run_writes_table_and_resumes(tmp_path: Path) -> None:
+    seen: list[str] = []
+    two = {"estimators": ["numdiff", "framestack"], "seeds": [0], **KW}
+    res = run_rl_ablation(tmp_path, progress=lambda r: seen.append(r["spec"]["estimator"]), **two)
+    assert seen == ["numdiff", "framestack"]
+    assert [r["estimator"] for r in res.table()] == ["numdiff", "framestack"]
+    assert all(r["num_timesteps"] >= 128 for r in res.runs)
+    md = (tmp_path / "results.md").read_text()
+    assert "| numdiff | 1 |" in md and "stuck %" in md
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert len(saved["runs"]) == 2
+    # the same command again: nothing retrained
+    again = run_rl_ablation(tmp_path, progress=lambda r: seen.append("again"), **two)
+    assert "again" not in seen and again.runs == res.runs
+    # an interrupted run (no result.json) resumes from its checkpoint, no new steps
+    (tmp_path / "runs" / "numdiff" / "seed0" / "result.json").unlink()
+    third = run_rl_ablation(tmp_path, estimators=["numdiff"], seeds=[0], **KW)
+    assert third.runs[0]["num_timesteps"] == res.runs[0]["num_timesteps"]
+    # another configuration into the same folder is refused
+    with pytest.raises(ValueError, match="another configuration"):
+        run_rl_ablation(tmp_path, estimators=["numdiff"], seeds=[0],
+                        **{**KW, "n_timesteps": 256})  # fmt: skip
+
+
+@pytest.mark.slow  # starts a local Ray
+def test_ray_backend_runs_the_same(tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    res = run_rl_ablation(tmp_path, estimators=["state"], seeds=[0], backend="ray", jobs=1, **KW)
+    assert (tmp_path / "runs" / "state" / "seed0" / "result.json").is_file()
+    assert res.table()[0]["estimator"] == "state"
