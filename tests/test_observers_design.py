@@ -420,9 +420,12 @@ def test_rotor_default_design_is_not_capped(design):
     s = rotor_lure_system(TABLE_I)
     assert default_rate_cap(s) == pytest.approx(2.0 * np.linalg.norm(s.A, 2), rel=1e-15)
     assert not design.rate_capped and design.max_rate < default_rate_cap(s)
-    assert design.decay_rate == pytest.approx(4.199, abs=1e-3)
-    np.testing.assert_allclose(design.L.ravel(), [10.834, 0.590, -58.559], atol=1e-3)
-    assert design.K[0, 0] == pytest.approx(-4.848, abs=1e-3)
+    assert design.decay_rate == pytest.approx(4.199237, rel=1e-6)
+    assert design.K[0, 0] == pytest.approx(-4.848162, rel=1e-6)
+    assert design.condition_number == pytest.approx(98.9909, rel=1e-5)
+    # L is determined only to ~1e-4 at the min-cond(P) optimum (a face of the LMI set):
+    # a 1-ulp change of m moves it by 6e-5 relative while P, K and the rate stay to 1e-9
+    np.testing.assert_allclose(design.L.ravel(), [10.834, 0.590, -58.56], rtol=5e-4)
 
 
 def test_balanced_default_gives_sane_gains_on_a_benign_system():
