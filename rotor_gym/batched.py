@@ -531,32 +531,43 @@ class BatchedRotorStepper:
         self, x3: F64, n3: F64, K: F64, h: float | F64, slipping: NDArray[np.bool_] | None
     ) -> I64:
         """Rotors whose slip step crosses the steep Stribeck region fast (indices into the
-        step's set): the rule of ``RotorStepper._pieces``, cheap bound first, vectorised.
-        ``K`` as returned by :meth:`_rk4` (increments for a scalar ``h``)."""
+        step's set): the rule of ``RotorStepper._pieces``, vectorised. ``K`` as returned by
+        :meth:`_rk4` (increments ``(h/2) x3'(0)``, ``h x3'_4`` for a scalar ``h``).
+
+        Hot path: one conservative bound in four numpy calls, ``|(x3'(0), x3'_4)| h``
+        (``hypot`` of the increments, times 2) against ``(h^-1 STEEP_TOL/wsum)^(1/4)``;
+        the few candidates get the exact test."""
         sc = self._scalar
         if isinstance(h, float):
-            f0 = np.abs(K[0, 2]) * (2.0 / h)
-            d3 = np.abs(K[3, 2]) * (1.0 / h)
+            r = np.hypot(K[0, 2], K[3, 2])  # >= max(|x3'(0)| h/2, |x3'_4| h)
+            cand = r > 0.5 * (sc._steep_lim / h) ** 0.25
         else:
-            f0 = np.abs(K[0, 2])
-            d3 = np.abs(K[3, 2])
-        v = np.maximum(f0, d3)
-        v *= h
-        v *= v
-        e = v * v
-        e *= h
-        cand = e * sc._wsum > STEEP_TOL
-        if slipping is not None:
-            cand &= slipping
+            r = np.hypot(K[0, 2], K[3, 2]) * h
+            cand = r * r * r * r * h > sc._steep_lim
         ci = np.flatnonzero(cand)
         if not ci.size:
             return _NO_IDX
+        if slipping is not None:
+            ci = ci[slipping[ci]]
+        if isinstance(h, float):
+            f0 = np.abs(K[0, 2, ci]) * (2.0 / h)
+            d3 = np.abs(K[3, 2, ci]) * (1.0 / h)
+            hc: float | F64 = h
+        else:
+            f0 = np.abs(K[0, 2, ci])
+            d3 = np.abs(K[3, 2, ci])
+            hc = h[ci]
+        v = np.maximum(f0, d3) * hc
+        v *= v
+        e = v * v * hc
+        keep = e > sc._steep_lim
+        ci, e = ci[keep], e[keep]
         a, b = x3[ci], n3[ci]
         m = np.where(a * b <= 0.0, 0.0, np.minimum(np.abs(a), np.abs(b)))
         t1 = np.tanh(sc.c1 * m)
         t2 = np.tanh(sc.c2 * m)
-        ec = e[ci] * (sc._w1 * (1.0 - t1 * t1) + sc._w2 * (1.0 - t2 * t2))
-        return ci[ec > STEEP_TOL]
+        e *= sc._w1 * (1.0 - t1 * t1) + sc._w2 * (1.0 - t2 * t2)
+        return ci[e > STEEP_TOL]
 
     @staticmethod
     def _write_slip(X: F64, out: F64, idx: I64 | None, slipping: NDArray[np.bool_] | None) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any, overload
 
 import numpy as np
@@ -13,7 +14,12 @@ __all__ = ["stick_slip_reward"]
 
 @overload
 def stick_slip_reward(
-    speed: float, target: float, action: float, width: float, effort_weight: float
+    speed: float,
+    target: float,
+    action: float,
+    width: float,
+    effort_weight: float,
+    exp: Callable[[float], float] = ...,
 ) -> float: ...
 @overload
 def stick_slip_reward(
@@ -22,16 +28,22 @@ def stick_slip_reward(
     action: NDArray[np.float64],
     width: float,
     effort_weight: float,
+    exp: Callable[[NDArray[np.float64]], NDArray[np.float64]] = ...,
 ) -> NDArray[np.float64]: ...
 def stick_slip_reward(
-    speed: Any, target: float, action: Any, width: float, effort_weight: float
+    speed: Any,
+    target: float,
+    action: Any,
+    width: float,
+    effort_weight: float,
+    exp: Callable[[Any], Any] = math.exp,
 ) -> Any:
     """Reward of ``RotorFriction-v0``: Gaussian tracking of the lower-disc speed minus a
     small effort cost, ``exp(-0.5 ((speed - target)/width)^2) - effort_weight * a^2``,
     bounded in ``[-effort_weight, 1]``.
 
-    Plain floats (the single env's hot path, ``math.exp``) or float64 arrays of sub-envs
-    (``np.exp``); the same operations in the same order, so both agree bit for bit."""
+    Plain floats with ``math.exp`` (the single env's hot path) or float64 arrays of
+    sub-envs with ``exp=np.exp``; the same operations in the same order, so both agree
+    bit for bit."""
     z = (speed - target) / width
-    e = math.exp(-0.5 * z * z) if type(z) is float else np.exp(-0.5 * z * z)
-    return e - effort_weight * action * action
+    return exp(-0.5 * z * z) - effort_weight * action * action

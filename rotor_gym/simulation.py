@@ -108,6 +108,10 @@ class RotorStepper:
         self._w1 = _STEEP_K * abs(self._g1) * self.c1**4
         self._w2 = _STEEP_K * abs(self._g2) * self.c2**4
         self._wsum = self._w1 + self._w2
+        # the cheap bound v^4 h^5 wsum <= STEEP_TOL as v^4 h^5 <= _steep_lim (hot path)
+        self._steep_lim = STEEP_TOL / self._wsum if self._wsum > 0.0 else math.inf
+        self._fast_dt = 0.0  # the step length the fast path's bound below is for
+        self._fast_lim = 0.0  # _steep_lim / dt^5
         # Stick subsystem z = (x1, x2): z' = [[0, 1], [a21, a22]] z + [0, b2] u.
         # Eigenvalues of s^2 - a22 s - a21 = 0 (a21 < 0, so never zero).
         disc = cmath.sqrt(self.a22 * self.a22 + 4.0 * self.a21)
@@ -262,9 +266,12 @@ class RotorStepper:
         (then ``x3 == 0.0`` exactly)."""
         rk4 = self._rk4
         n1, n2, n3, _, _, d3, dth, f0 = rk4(x1, x2, x3, u, s, h)
-        q = self._pieces(x3, n3, f0, d3, h)
-        if q > 1:
-            return self._slip_pieces(x1, x2, x3, u, s, h, q)
+        v2 = f0 * f0 + d3 * d3  # >= max(f0^2, d3^2): a cheaper, conservative bound
+        h2 = h * h
+        if v2 * v2 * (h2 * h2 * h) > self._steep_lim:  # cheap bound of _pieces failed
+            q = self._pieces(x3, n3, f0, d3, h)
+            if q > 1:
+                return self._slip_pieces(x1, x2, x3, u, s, h, q)
         if s * n3 > 0.0:
             return n1, n2, n3, dth, h
         if x3 == 0.0:
@@ -309,7 +316,7 @@ class RotorStepper:
         v *= h
         v *= v
         e = v * v * h
-        if e * self._wsum <= STEEP_TOL:
+        if e <= self._steep_lim:
             return 1
         m = 0.0 if x3 * n3 <= 0.0 else min(abs(x3), abs(n3))
         t1 = math.tanh(self.c1 * m)
@@ -395,10 +402,10 @@ class RotorStepper:
             s = 1.0 if x3 > 0.0 else -1.0
             n1, n2, n3, _, _, d3, dth, f0 = self._rk4(x1, x2, x3, u, s, dt)
             if s * n3 > 0.0:
-                v = abs(f0) if abs(f0) > abs(d3) else abs(d3)
-                v *= dt
-                v *= v
-                if v * v * dt * self._wsum <= STEEP_TOL:  # not steep: see _pieces
+                if dt != self._fast_dt:
+                    self._fast_dt, self._fast_lim = dt, self._steep_lim / dt**5
+                v2 = f0 * f0 + d3 * d3  # not steep (cheap bound of _pieces, conservative)
+                if v2 * v2 <= self._fast_lim:
                     return n1, n2, n3, dth
         n_sub = max(1, math.ceil(dt / self.h_max - 1e-9))
         h_sub = dt / n_sub

@@ -233,7 +233,10 @@ def reward(task: RotorTask, x3: F64, action: F64) -> F64: ...
 def reward(task: RotorTask, x3: Any, action: Any) -> Any:
     """``exp(-0.5 ((x3 - omega_ref)/reward_width)^2) - effort_weight a^2`` at the end of
     the step, in ``[-effort_weight, 1]``; ``action`` is the clipped normalised action."""
-    return stick_slip_reward(x3, task.omega_ref, action, task.reward_width, task.effort_weight)
+    exp = math.exp if isinstance(x3, float) else np.exp
+    return stick_slip_reward(
+        x3, task.omega_ref, action, task.reward_width, task.effort_weight, exp
+    )
 
 
 # ---------------------------------------------------------------- argument checks
