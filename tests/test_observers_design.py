@@ -488,3 +488,17 @@ def test_library_number_check_follows_the_project_policy(value, kw):
             return "refused"
 
     assert outcome(lib) == outcome(project)
+
+
+@pytest.mark.parametrize("a", [-1.0, 0.5, 3.0])
+def test_scalar_system_design_matches_the_analytic_certificate(a):
+    # x' = a x - rho(x), y = x, G = H = 1: (6b) gives P = 1 - K, (6a) gives
+    # Q = 2 (L - a) P, so the certified rate lambda_min(Q, P)/2 is exactly L - a, and any
+    # rate is certifiable; the default design sits at the cap 2 |a|
+    s = LureSystem([[a]], [[0.0]], [[1.0]], [[1.0]], [[1.0]], DryFriction())
+    d = design_spr_observer(s)
+    assert d.rate_capped and d.target_rate == pytest.approx(2.0 * abs(a), rel=1e-14)
+    assert d.decay_rate == pytest.approx(d.L[0, 0] - a, rel=1e-9)
+    assert d.P[0, 0] == pytest.approx(1.0 - d.K[0, 0], rel=1e-12)
+    assert d.Q[0, 0] == pytest.approx(2.0 * (d.L[0, 0] - a) * d.P[0, 0], rel=1e-9)
+    assert d.poles[0] == pytest.approx(a - d.L[0, 0])
