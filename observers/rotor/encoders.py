@@ -63,7 +63,7 @@ __all__ = [
 ENCODER_TUNING: dict[str, float] = {
     "torque_drift": 0.1,  # N m / sqrt(s): white-noise intensity of d_u, d_l
     "acceleration_noise": 0.03,  # rad/s^2 / sqrt(Hz) on x2 and x3 (inertia mismatch)
-    "encoder_noise": 1e-3,  # rad, std of each encoder angle
+    "encoder_noise": 3e-3,  # rad, std of each encoder angle (the grid spans 1e-3..1e-2)
     "speed_weight": 0.1,  # weight of the state error (x1, x2, x3) in the cost
 }
 
