@@ -436,6 +436,84 @@ def test_bad_actions_raise_and_leave_state_unchanged() -> None:
         _vector(2).step(np.zeros((2, 1), dtype=np.float32))
 
 
+def test_rejected_reset_changes_nothing_and_coercion_policy() -> None:
+    """Issue 10.6 for the vector env: a bad option rejects the whole reset (states, seeds
+    and noise streams stay), constructor arguments follow the one coercion policy."""
+    env = _vector(3, noise_std=0.01)
+    env.reset(seed=4)
+    env.step(np.full((3, 1), 0.4, dtype=np.float32))
+    snap = (env.states, env.time.copy(), env.np_random_seed, env._npos.copy())
+    mask = np.array([True, False, True])
+    for options in (
+        {"state": [[np.nan, 0.0, 0.0]] * 3, "reset_mask": mask},
+        {"state": [[0.0, 0.0, True]] * 3},
+        {"state": "zeros"},
+        {"state": np.zeros((3, 3), dtype=complex)},
+        {"reset_mask": [True, False, True]},
+    ):
+        with pytest.raises(ValueError, match="options"):
+            env.reset(seed=9, options=options)
+        np.testing.assert_array_equal(env.states, snap[0])
+        np.testing.assert_array_equal(env.time, snap[1])
+        assert env.np_random_seed == snap[2]
+        np.testing.assert_array_equal(env._npos, snap[3])
+    for kwargs, field in (
+        ({"observe_encoders": "no"}, "observe_encoders"),
+        ({"omega_ref": True}, "omega_ref"),
+        ({"dt": "0.01"}, "dt"),
+        ({"noise_std": 1j}, "noise_std"),
+    ):
+        with pytest.raises(ValueError, match=field):
+            RotorFrictionVectorEnv(num_envs=2, **kwargs)  # type: ignore[arg-type]
+
+
+def test_non_finite_states_raise(monkeypatch: pytest.MonkeyPatch) -> None:
+    env = _vector(2)
+    env.reset(seed=0)
+
+    def blow_up(X: np.ndarray, u: np.ndarray, dt: float) -> None:
+        X[1, 1] = np.inf
+
+    monkeypatch.setattr(env._stepper, "advance", blow_up)
+    with pytest.raises(FloatingPointError, match=r"sub-envs \[1\]"):
+        env.step(np.zeros((2, 1), dtype=np.float32))
+
+
+def test_steep_stribeck_crossings_equal_single_envs() -> None:
+    """Large voltages and start speeds cross the steep Stribeck region fast: the vector
+    env splits those sub-steps exactly like the single env (scalar code)."""
+    n = 20
+    rng = np.random.default_rng(7)
+    states = np.column_stack(
+        (rng.uniform(-40, 40, n), rng.uniform(-20, 20, n), rng.uniform(-25, 25, n))
+    )
+    vec = _vector(n)
+    vec.reset(options={"state": states})
+    singles = [RotorFrictionEnv() for _ in range(n)]
+    for e, x in zip(singles, states, strict=True):
+        e.reset(options={"state": x})
+    a = np.zeros((n, 1), dtype=np.float32)
+    steep = 0
+    find = vec._stepper._steep
+
+    def counting(*args: Any) -> Any:
+        nonlocal steep
+        out = find(*args)
+        steep += out.size
+        return out
+
+    vec._stepper._steep = counting  # type: ignore[method-assign]
+    for k in range(120):
+        if k % 10 == 0:
+            a = rng.uniform(-1.0, 1.0, (n, 1)).astype(np.float32)
+        vec.step(a)
+        for e, ai in zip(singles, a, strict=True):
+            e.step(ai)
+    ref = np.array([e.state for e in singles])
+    assert steep > 0  # the vectorised path met steep crossings
+    np.testing.assert_allclose(vec.states, ref, rtol=0, atol=ATOL)
+
+
 def test_gymnasium_vector_wrappers_and_pickle() -> None:
     env = gym.wrappers.vector.RecordEpisodeStatistics(_vector(3, horizon=0.05))
     env.reset(seed=0)
