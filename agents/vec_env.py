@@ -53,15 +53,13 @@ def split_info(info: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
         if key in _FINAL_KEYS or (key.startswith("_") and key[1:] in info):
             continue
         mask = info.get("_" + key)
-        if isinstance(value, dict):
-            parts = split_info(value, num_envs)
-            for i in range(num_envs):
-                if mask is None or mask[i]:
-                    out[i][key] = parts[i]
-            continue
-        for i in range(num_envs):
-            if mask is None or mask[i]:
-                out[i][key] = value[i]
+        rows = split_info(value, num_envs) if isinstance(value, dict) else list(value)
+        if mask is None or bool(np.all(mask)):
+            for d, v in zip(out, rows, strict=True):
+                d[key] = v
+        else:
+            for i in np.flatnonzero(mask).tolist():
+                out[i][key] = rows[i]
     return out
 
 

@@ -10,9 +10,10 @@ Sub-env ``i`` is the single policy env of the same id (:func:`agents.envs.policy
 reset with seed ``s + i``: the same set-point draws (:func:`agents.envs.setpoint_rng`),
 starts, observer estimates, features and rewards, step for step
 (``tests/test_sb3_adapter.py`` compares them through the SB3 adapter). The rotors, and
-the SPR observers where the variant has one, are stepped by a vector env in numpy:
-``RotorFriction-v0``'s native vector env, or ``RotorFrictionObserved-v0``'s when it has a
-``vector_entry_point`` (otherwise a ``SyncVectorEnv`` of observed envs); the features,
+the SPR observers where the variant has one, are stepped by a native vector env:
+``RotorFriction-v0``'s, or ``RotorFrictionObserved-v0``'s (plants and observers together);
+an estimator of the ablation's table (``observer_kwargs={"estimator": ...}``) runs one
+instance per sub-env beside ``RotorFriction-v0``'s. The features,
 the set-points, the reward at each sub-env's set-point and the training-only shaping are
 computed here on ``(N, ...)`` arrays.
 
@@ -52,27 +53,6 @@ __all__ = ["OBSERVED_ENV_ID", "PolicyVectorEnv"]
 
 OBSERVED_ENV_ID = "RotorFrictionObserved-v0"
 F64 = NDArray[np.float64]
-
-
-def _observed_vector_env(
-    num_envs: int, mode: AutoresetMode, observer_kwargs: dict[str, Any], env_kwargs: dict[str, Any]
-) -> VectorEnv[Any, Any, Any]:
-    """N plants with their SPR observers: the batched observed env when registered."""
-    spec = gym.spec(OBSERVED_ENV_ID)
-    if spec.vector_entry_point is not None:
-        return gym.make_vec(
-            OBSERVED_ENV_ID,
-            num_envs=num_envs,
-            vectorization_mode="vector_entry_point",
-            autoreset_mode=mode,
-            observer_kwargs=observer_kwargs,
-            **env_kwargs,
-        )
-
-    def make() -> gym.Env[Any, Any]:
-        return gym.make(OBSERVED_ENV_ID, observer_kwargs=observer_kwargs, **env_kwargs).unwrapped
-
-    return gym.vector.SyncVectorEnv([make] * num_envs, autoreset_mode=mode)
 
 
 class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
@@ -187,8 +167,12 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 autoreset_mode=mode, **ekw,
             )  # fmt: skip
         elif base == "x_hat":
-            okw = {"nominal_params": nominal, **okw}
-            self.inner = _observed_vector_env(n, mode, okw, env_kwargs)
+            # N plants and N SPR observers stepped together (observers.rotor.observed_vector)
+            self.inner = gym.make_vec(
+                OBSERVED_ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                autoreset_mode=mode, observer_kwargs={"nominal_params": nominal, **okw},
+                **env_kwargs,
+            )  # fmt: skip
         else:
             self.inner = gym.make_vec(
                 BASE_ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
