@@ -107,6 +107,8 @@ def test_user_gains_not_spr_are_refused_unless_opted_out():
     np.testing.assert_array_equal(env.observer.L, zero[0])
     with pytest.raises(ValueError, match="certify"):
         _make(gains=zero, certify="no")
+    with pytest.raises(ValueError, match="decay_rate"):
+        _make(gains=zero, decay_rate=2.0)  # would be silently ignored
     with pytest.raises(ValueError):
         _make(gains=(np.full((3, 1), np.nan), np.zeros((1, 1))))
 

@@ -204,6 +204,8 @@ class ObserverWrapper(
             self.design = rotor_design(nominal_params, decay_rate=decay_rate)
             L, K = self.design.L, self.design.K
         else:
+            if decay_rate is not None:
+                raise ValueError("decay_rate sets the default design: do not pass it with gains")
             try:
                 L, K = gains
             except (TypeError, ValueError):
