@@ -476,7 +476,8 @@ def _custom_objects(
         elif key == "train_freq":
             # a namedtuple: nothing readable is recorded; SB3 converts the raw value
             default = inspect.signature(cls.__init__).parameters["train_freq"].default
-            objects[key] = algo_kwargs.get("train_freq", default)
+            raw = algo_kwargs.get("train_freq", default)
+            objects[key] = tuple(raw) if isinstance(raw, list) else raw  # JSON has no tuple
         else:
             raise _fail(
                 path,

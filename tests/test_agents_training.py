@@ -124,3 +124,46 @@ def test_training_is_reproducible(tmp_path: Path) -> None:
             np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
         )
     assert np.array_equal(params[0], params[1])
+
+
+_KILL_RUN = """
+import sys
+from agents.training import train
+train("ppo", "state", sys.argv[1], n_timesteps=10**6, overrides={overrides!r},
+      resume=True, evaluate_during_training=False, tensorboard=False)
+"""
+
+
+@pytest.mark.slow
+def test_resume_survives_repeated_kill_9(tmp_path: Path) -> None:
+    """``kill -9`` at a random moment (often mid-checkpoint) three times in a row: each
+    resume continues from a complete checkpoint, and the final run loads."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    over = {**TINY["ppo"], "checkpoint_freq": 128}
+    script = _KILL_RUN.format(overrides=over)
+    rng = np.random.default_rng(0)
+    reached = 0
+    for _ in range(3):
+        proc = subprocess.Popen([sys.executable, "-c", script, str(out)], env=os.environ.copy())
+        ptr = out / "checkpoints" / "latest.json"
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            if ptr.is_file() and json.loads(ptr.read_text())["step"] >= reached + 256:
+                break
+            time.sleep(0.05)
+        time.sleep(float(rng.uniform(0.0, 0.5)))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        assert proc.returncode == -signal.SIGKILL
+        reached = json.loads(ptr.read_text())["step"]
+    res = train("ppo", "state", out, n_timesteps=reached + 128, overrides=over, resume=True,
+                evaluate_during_training=False, tensorboard=False)  # fmt: skip
+    assert res.resumed_from is not None and res.resumed_from >= reached
+    assert not [p for p in (out / "checkpoints").iterdir() if p.name.endswith(".tmp")]
+    assert load_agent(out).meta["num_timesteps"] == res.num_timesteps
