@@ -15,6 +15,7 @@ from agents.io import (
     atomic_write_text,
     check_zip,
     read_json,
+    remove_stale_temporaries,
 )
 
 
@@ -84,3 +85,32 @@ def test_written_files_get_the_usual_permissions(tmp_path: Path) -> None:
     finally:
         os.umask(mask)
     assert p.stat().st_mode & 0o777 == 0o644
+
+
+def test_truncated_sb3_zip_is_caught_by_its_members(tmp_path: Path) -> None:
+    """Cut to half, an SB3 model still parses as a zip: the end record found is that of
+    an intact inner ``.pth`` (torch saves zips); the member check catches it."""
+    inner = tmp_path / "inner.zip"
+    with zipfile.ZipFile(inner, "w") as zf:
+        zf.writestr("archive/data.pkl", b"w" * 2000)
+    outer = tmp_path / "model.zip"
+    with zipfile.ZipFile(outer, "w") as zf:  # stored, like SB3's .pth members
+        zf.writestr("data", "{}")
+        zf.writestr("policy.pth", inner.read_bytes())
+        zf.writestr("system_info.txt", "x" * 4000)
+    raw = outer.read_bytes()
+    cut = raw.index(b"system_info.txt")  # just before the last local header's name
+    outer.write_bytes(raw[: cut - 30])
+    assert check_zip(outer) == outer  # looks fine without the member check
+    with pytest.raises(CorruptFileError, match=r"model\.zip.*lacks.*data"):
+        check_zip(outer, members=("data", "policy.pth"))
+
+
+def test_remove_stale_temporaries_only_removes_atomic_leftovers(tmp_path: Path) -> None:
+    stale = [tmp_path / ".model_128.zip.ab12cd.tmp", tmp_path / ".latest.json.x9.tmp"]
+    keep = [tmp_path / "model_128.zip", tmp_path / "notes.tmp", tmp_path / ".hidden"]
+    for p in stale + keep:
+        p.write_text("x")
+    assert sorted(remove_stale_temporaries(tmp_path)) == sorted(stale)
+    assert all(p.exists() for p in keep) and not any(p.exists() for p in stale)
+    assert remove_stale_temporaries(tmp_path / "missing") == []
