@@ -172,3 +172,25 @@ def test_demo_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert ol["max_state_error_vs_reference"] < 1e-6  # README: 7.0e-8
     for name in ("open_loop.png", "summary.md", "summary.json", "baseline_overview.png"):
         assert (out / name).is_file(), name
+
+
+def test_missing_extra_in_an_option_is_an_argument_error(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(sys.modules, "yaml", None)  # as on the core install
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--out", "x", "-p", "gamma:0.9"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument -p/--param: rotor-gym train needs 'yaml'" in err
+    assert "pip install 'rotor-gym[agents]'" in err
+
+
+def test_missing_extra_of_a_subcommand_is_an_error_not_a_traceback(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    assert main(["demo", "--out", str(tmp_path / "d")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rotor-gym demo: error: rotor-gym demo needs 'matplotlib'")
+    assert not (tmp_path / "d").exists()  # checked before anything is written

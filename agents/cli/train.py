@@ -31,10 +31,13 @@ def _override(text: str) -> tuple[str, Any]:
     """argparse type of ``-p KEY:VALUE`` (VALUE parsed as YAML)."""
     if ":" not in text:
         raise argparse.ArgumentTypeError(f"expected KEY:VALUE, got {text!r}")
-    from rotor_gym.extras import requires_extra
+    from rotor_gym.extras import MissingExtraError, requires_extra
 
-    with requires_extra("rotor-gym train"):
-        import yaml
+    try:
+        with requires_extra("rotor-gym train"):
+            import yaml
+    except MissingExtraError as exc:  # argparse reports it as an error of -p
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
     key, value = text.split(":", 1)
     return key.strip(), yaml.safe_load(value)
