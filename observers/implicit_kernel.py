@@ -291,19 +291,24 @@ def _resolvent(
     c: Any, k: int, a: float, sa: float, e1: float, e2: float, age: float
 ) -> tuple[float, float, float, float, float]:
     """``z = (I + b_k rho)^-1 (a)`` and the updated anchor ``(s*, tanh(c1 s*),
-    tanh(c2 s*), age)`` (``s* <= 0``: none). NaN in, NaN out."""
-    b = c[_B + k]
-    r = abs(a) - b * c[_LEVEL]
+    tanh(c2 s*), age)`` (``s* <= 0``: none), with the coefficients of step ``k``."""
+    return _resolvent_f(
+        a, c[_B + k], c[_LEVEL], c[_KB + k], c[_T1], c[_C1], c[_T2], c[_C2], c[_VISC],
+        c[_SLOPE0], sa, e1, e2, age,
+    )  # fmt: skip
+
+
+def _resolvent_f(
+    a: float, b: float, level: float, kb: float, t1: float, c1: float, t2: float,
+    c2: float, visc: float, slope0: float, sa: float, e1: float, e2: float, age: float,
+) -> tuple[float, float, float, float, float]:  # fmt: skip
+    """:func:`_resolvent` on floats only (no array argument: no reference counting in
+    the compiled per-observer loop). NaN in, NaN out."""
+    r = abs(a) - b * level
     if r <= 0.0:
         return 0.0, sa, e1, e2, age  # stick, decided exactly
     if not r < math.inf:
         return math.nan, sa, e1, e2, age
-    t1 = c[_T1]
-    c1 = c[_C1]
-    t2 = c[_T2]
-    c2 = c[_C2]
-    visc = c[_VISC]
-    kb = c[_KB + k]
     if sa > 0.0:
         s = sa
         if age >= _ANCHOR_AGE:
@@ -311,7 +316,7 @@ def _resolvent(
             e2 = math.tanh(c2 * s)
             age = 0.0
     else:
-        s = r / (1.0 + b * c[_SLOPE0])
+        s = r / (1.0 + b * slope0)
         e1 = math.tanh(c1 * s)
         e2 = math.tanh(c2 * s)
         age = 0.0
@@ -335,7 +340,7 @@ def _resolvent(
             e2 = math.tanh(c2 * sn)
             age = 0.0
         s = sn
-    s = _slip_bracketed(r, b, t1, c1, t2, c2, visc, c[_SLOPE0])
+    s = _slip_bracketed(r, b, t1, c1, t2, c2, visc, slope0)
     return (s if a > 0.0 else -s), s, math.tanh(c1 * s), math.tanh(c2 * s), 0.0
 
 
@@ -373,16 +378,20 @@ def _step_all(
         for e in range(N):
             av[e] += cm * xs[e]
     damp = switches and c[_DAMP] != 0.0
-    bl = b * c[_LEVEL]
+    level = c[_LEVEL]
+    bl = b * level
+    kb, t1, c1, t2, c2 = c[_KB + k], c[_T1], c[_C1], c[_T2], c[_C2]
+    visc, slope0 = c[_VISC], c[_SLOPE0]
     anyswitch = False
     for e in range(N):
         a = av[e]
         if abs(a) <= bl:
             z = 0.0  # stick (decided as in _resolvent, without the call)
         else:
-            z, sa, e1, e2, age = _resolvent(
-                c, k, a, work[ANC, e], work[ANC + 1, e], work[ANC + 2, e], work[ANC + 3, e]
-            )
+            z, sa, e1, e2, age = _resolvent_f(
+                a, b, level, kb, t1, c1, t2, c2, visc, slope0,
+                work[ANC, e], work[ANC + 1, e], work[ANC + 2, e], work[ANC + 3, e],
+            )  # fmt: skip
             work[ANC, e] = sa
             work[ANC + 1, e] = e1
             work[ANC + 2, e] = e2
@@ -427,9 +436,10 @@ def _step_one(c: Any, k: int, work: Any, src: int, dst: int, e: int, yv: float) 
     if abs(a) <= b * c[_LEVEL]:
         z = 0.0  # stick (decided as in _resolvent, without the call)
     else:
-        z, sa, e1, e2, age = _resolvent(
-            c, k, a, work[ANC, e], work[ANC + 1, e], work[ANC + 2, e], work[ANC + 3, e]
-        )
+        z, sa, e1, e2, age = _resolvent_f(
+            a, b, c[_LEVEL], c[_KB + k], c[_T1], c[_C1], c[_T2], c[_C2], c[_VISC],
+            c[_SLOPE0], work[ANC, e], work[ANC + 1, e], work[ANC + 2, e], work[ANC + 3, e],
+        )  # fmt: skip
         work[ANC, e] = sa
         work[ANC + 1, e] = e1
         work[ANC + 2, e] = e2
@@ -629,7 +639,10 @@ def kernels() -> Callable[..., int] | None:
         )
         _JIT = False
         return None
-    for helper in (_tanh_shift, _slip_bracketed, _resolvent, _step_all, _step_one, _interpolate):
+    for helper in (
+        _tanh_shift, _slip_bracketed, _resolvent, _resolvent_f, _step_all, _step_one,
+        _interpolate,
+    ):  # fmt: skip
         register_jitable(helper)  # callable from compiled code; still plain Python here
     _KERNEL = numba.njit(cache=True, nogil=True)(_update)
     _JIT = True
