@@ -50,6 +50,7 @@ from agents.policies import OBSERVATIONS, ScenarioContext, as_policy
 from agents.scenarios import Scenario, Suite, load_suite
 from rotor_gym import DEFAULT_PARAMS, RotorParams
 from rotor_gym.extras import requires_extra
+from rotor_gym.validation import real_array
 
 __all__ = [
     "METRIC_COLUMNS",
@@ -213,9 +214,11 @@ class EvaluationResult:
 
 def _finite_action(raw: Any, where: str) -> NDArray[np.float32]:
     try:
-        arr = np.asarray(raw, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: policy returned a non-numeric action {raw!r}") from None
+        arr = real_array("action", raw, finite=False)
+    except ValueError as exc:
+        raise ValueError(
+            f"{where}: policy returned a non-numeric action {raw!r} ({exc})"
+        ) from None
     if arr.shape not in ((1,), ()):
         raise ValueError(
             f"{where}: policy returned an action of shape {arr.shape}; "
@@ -413,7 +416,7 @@ def evaluate(
     s = load_suite(suite)
     if scenarios is not None:
         s = s.select(scenarios)
-    if int(n_jobs) != n_jobs or n_jobs < 1:
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
         raise ValueError(f"n_jobs must be a positive integer, got {n_jobs!r}")
     kind, what = _resolve_observation(policy, variant, observation)
     adapter = as_policy(policy, name)

@@ -69,6 +69,12 @@ def test_nan_and_wrong_shape_policies_name_scenario_and_step() -> None:
         evaluate(lambda o: np.zeros(2), SHORT, observation="y")
     with pytest.raises(ValueError, match="non-numeric"):
         evaluate(lambda o: "up", SHORT, observation="y")
+    with pytest.raises(ValueError, match="non-numeric"):  # no silent string coercion
+        evaluate(lambda o: np.array(["0.5"]), SHORT, observation="y")
+    with pytest.raises(ValueError, match="non-numeric"):
+        evaluate(lambda o: [True], SHORT, observation="y")
+    with pytest.raises(ValueError, match="non-numeric"):
+        evaluate(lambda o: np.array([0.5 + 1j]), SHORT, observation="y")
 
 
 def test_observation_must_be_known() -> None:
@@ -122,3 +128,6 @@ def test_parallel_matches_serial() -> None:
     assert [r.metrics for r in a.results] == [r.metrics for r in b.results]
     with pytest.raises(ValueError, match="n_jobs"):
         evaluate(OpenLoopController(), SHORT, n_jobs=0)
+    for bad in (True, 1.5, "2"):
+        with pytest.raises(ValueError, match="n_jobs must be a positive integer"):
+            evaluate(OpenLoopController(), SHORT, n_jobs=bad)
