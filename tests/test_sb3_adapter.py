@@ -104,7 +104,7 @@ def test_attribute_access_render_and_close() -> None:
     sync.set_attr("tag", "b", indices=[1])
     assert sync.get_attr("tag") == ["a", "b"]
     sync.reset()
-    assert len(sync.env_method("render", indices=0)) == 1
+    assert len(sync.env_method("reset", seed=1, indices=0)) == 1
     assert sync.env_is_wrapped(Monitor) == [False, False]
     with pytest.raises(AttributeError):
         sync.get_attr("no_such_attribute")
