@@ -25,6 +25,8 @@ from rotor_gym.simulation import simulate, simulate_reference
 #: case is stepped in the same rounds (interleaved with Pendulum) and gets its own ratio.
 CASES: dict[str, dict[str, object]] = {
     "RotorFriction-v0": {},
+    # the SPR observer in the loop, 10 sub-steps (issue 9: required >= 0.3, goal >= 1)
+    "RotorFrictionObserved-v0": {},
 }
 
 

@@ -79,6 +79,10 @@ def _make(num_envs: int, mode: str) -> gym.vector.VectorEnv:
 #: ``num_envs -> VectorEnv`` (stepped with ``(N, 1)`` actions in ``[-1, 1]``).
 IMPLEMENTATIONS: dict[str, Any] = {
     "native vector env": lambda n: _make(n, "vector_entry_point"),
+    # N plants + N SPR observers (10 sub-steps, compiled kernel; issue 9: >= 30x at N = 1024)
+    "observed vector env": lambda n: gym.make_vec(
+        "RotorFrictionObserved-v0", num_envs=n, vectorization_mode="vector_entry_point"
+    ),
 }
 
 
