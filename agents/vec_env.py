@@ -50,11 +50,11 @@ def split_info(info: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
     """
     out: list[dict[str, Any]] = [{} for _ in range(num_envs)]
     for key, value in info.items():
-        if key in _FINAL_KEYS or (key.startswith("_") and key[1:] in info):
+        if key in _FINAL_KEYS or (key[:1] == "_" and key[1:] in info):
             continue
         mask = info.get("_" + key)
         rows = split_info(value, num_envs) if isinstance(value, dict) else list(value)
-        if mask is None or bool(np.all(mask)):
+        if mask is None or mask.all():
             for d, v in zip(out, rows, strict=True):
                 d[key] = v
         else:

@@ -139,6 +139,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         probe.close()
         nominal = nominal_params if nominal_params is not None else self.params
         self.scale = ObservationScale(nominal)
+        self._div = np.array((self.scale.twist, self.scale.speed, self.scale.speed))
         self.shaping = float(shaping)
         self.n_frames = int(n_frames)
 
@@ -369,16 +370,11 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             x = np.asarray(info["state"], dtype=np.float64)
         else:
             x = np.asarray(obs, dtype=np.float64)
-        f = np.stack(
-            (
-                x[:, 0] / s.twist,
-                x[:, 1] / s.speed,
-                x[:, 2] / s.speed,
-                w / s.speed,
-                (x[:, 2] - w) / s.speed,
-            ),
-            axis=1,
-        ).astype(np.float32)
+        # the divisions of SetpointFeatures, entry for entry (same rounding)
+        f = np.empty((self.num_envs, 5), dtype=np.float32)
+        f[:, :3] = x / self._div
+        f[:, 3] = w / s.speed
+        f[:, 4] = (x[:, 2] - w) / s.speed
         if self.variant != "observer-integral":
             return f
         if a is not None:  # the step's error: that of the observation the action saw
