@@ -11,9 +11,10 @@ sub-steps, the env :func:`agents.training.make_training_env` builds), beside PPO
 ``Monitor``-ed envs, the usual way to train it). The runs alternate in one process, so
 that both see the same machine load, and the table gives the median of the repeats and
 the ratio ``rotor steps/s / CartPole steps/s``: about 1 means the learner, not the env,
-bounds training. ``--dummy`` adds the rotor env as a ``DummyVecEnv`` of single envs (the
-path before the batched env and the SB3 adapter). Torch runs on one thread, as in
-:func:`agents.train`.
+bounds training. The same ratio by CPU time of the process (``time.process_time``) is
+printed beside it: on shared cores it is less sensitive to the other processes' load.
+``--dummy`` adds the rotor env as a ``DummyVecEnv`` of single envs (the path before the
+batched env and the SB3 adapter). Torch runs on one thread, as in :func:`agents.train`.
 
 Usage::
 
@@ -60,7 +61,10 @@ def _setups(env_id: str, dummy: bool) -> tuple[dict[str, Any], list[tuple[str, A
     return {"n_envs": cfg.n_envs, "policy": cfg.policy, **kw}, runs
 
 
-def _steps_per_s(make_env: Any, ppo_kwargs: dict[str, Any], iterations: int, seed: int) -> float:
+def _steps_per_s(
+    make_env: Any, ppo_kwargs: dict[str, Any], iterations: int, seed: int
+) -> tuple[float, float]:
+    """Training steps per wall second and per CPU second of this process."""
     from stable_baselines3 import PPO
 
     kw = dict(ppo_kwargs)
@@ -70,11 +74,11 @@ def _steps_per_s(make_env: Any, ppo_kwargs: dict[str, Any], iterations: int, see
     model = PPO(policy, env, seed=seed, device="cpu", verbose=0, **kw)
     model.learn(kw["n_steps"] * env.num_envs)  # warm-up: first rollout and update
     steps = iterations * kw["n_steps"] * env.num_envs
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(steps, reset_num_timesteps=False)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     env.close()
-    return steps / wall
+    return steps / wall, steps / cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -113,11 +117,18 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     rates: dict[str, list[float]] = {label: [] for label, _ in runs}
+    cpu_rates: dict[str, list[float]] = {label: [] for label, _ in runs}
     for rep in range(args.repeats):
         for label, make_env in runs:
-            rates[label].append(_steps_per_s(make_env, ppo_kwargs, args.iterations, seed=rep))
-            print(f"  repeat {rep + 1}: {label}: {rates[label][-1]:.0f} steps/s", flush=True)
+            wall, cpu = _steps_per_s(make_env, ppo_kwargs, args.iterations, seed=rep)
+            rates[label].append(wall)
+            cpu_rates[label].append(cpu)
+            print(
+                f"  repeat {rep + 1}: {label}: {wall:.0f} steps/s ({cpu:.0f} per CPU-s)",
+                flush=True,
+            )
     peer = statistics.median(rates[runs[-1][0]])
+    cpu_peer = statistics.median(cpu_rates[runs[-1][0]])
     net = ppo_kwargs["policy_kwargs"].get("net_arch")
     act = getattr(ppo_kwargs["policy_kwargs"].get("activation_fn"), "__name__", "Tanh")
     print(
@@ -126,13 +137,19 @@ def main(argv: list[str] | None = None) -> int:
         f"net_arch={net} ({act}), torch threads 1, {args.iterations} iterations x "
         f"{args.repeats} repeats, {os.cpu_count()} CPUs\n"
     )
-    print("| env | PPO training steps/s (median) | ratio to CartPole-v1 |")
-    print("|---|---|---|")
+    print(
+        "| env | PPO training steps/s (median) | ratio to CartPole-v1 "
+        "| steps per CPU-s (median) | CPU-time ratio |"
+    )
+    print("|---|---|---|---|---|")
     table = {}
     for label, _ in runs:
-        med = statistics.median(rates[label])
-        table[label] = {"steps_per_s": rates[label], "median": med, "ratio": med / peer}
-        print(f"| {label} | {med:.0f} | {med / peer:.2f} |")
+        med, cmed = statistics.median(rates[label]), statistics.median(cpu_rates[label])
+        table[label] = {
+            "steps_per_s": rates[label], "median": med, "ratio": med / peer,
+            "steps_per_cpu_s": cpu_rates[label], "cpu_median": cmed, "cpu_ratio": cmed / cpu_peer,
+        }  # fmt: skip
+        print(f"| {label} | {med:.0f} | {med / peer:.2f} | {cmed:.0f} | {cmed / cpu_peer:.2f} |")
     if args.out is not None:
         args.out.write_text(json.dumps({
             "ppo": {k: v for k, v in ppo_kwargs.items() if k != "policy_kwargs"},
