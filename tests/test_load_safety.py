@@ -157,6 +157,12 @@ def _sac_with_ppo_meta(folder: Path) -> None:
     _sac_zip(folder / "model.zip")
 
 
+def _other_net_arch(folder: Path) -> None:
+    meta = json.loads((folder / "agent.json").read_text())
+    meta["config"]["algo_kwargs"]["policy_kwargs"]["net_arch"] = [32, 32]
+    (folder / "agent.json").write_text(json.dumps(meta))
+
+
 def _data_not_json(folder: Path) -> None:
     _rewrite_zip(folder / "model.zip", lambda d: b"{not json")
 
@@ -167,6 +173,7 @@ DAMAGE: dict[str, tuple[Callable[[Path], None], type[Exception], str]] = {
     "PPO labelled a2c": (lambda f: _set_meta(f, algo="a2c"), CorruptFileError, "n_epochs"),
     "SAC with PPO agent.json": (_sac_with_ppo_meta, CorruptFileError, "SACPolicy"),
     "data not JSON": (_data_not_json, CorruptFileError, r"model\.zip.*not valid JSON"),
+    "agent.json net_arch differs": (_other_net_arch, CorruptFileError, r"\['net_arch'\] differ"),
     "n_frames eight": (
         lambda f: _set_meta(f, n_frames="eight"), ValueError, r"agent\.json.*n_frames"
     ),
