@@ -111,7 +111,11 @@ class RotorStepper:
         # the cheap bound v^4 h^5 wsum <= STEEP_TOL as v^4 h^5 <= _steep_lim (hot path)
         self._steep_lim = STEEP_TOL / self._wsum if self._wsum > 0.0 else math.inf
         self._fast_dt = 0.0  # the step length the fast path's bound below is for
-        self._fast_lim = 0.0  # _steep_lim / dt^5
+        self._fast_lim = 0.0  # sqrt(_steep_lim / dt^5)
+        # RK4 coefficients as tuples (one attribute load on the hot path)
+        self._rk4_coef = (self.a21, self.a22, self.b2, self.a31, self.c1, self.c2, self._gb)
+        self._branch_pos = (self._g0, self._g1, self._g2)
+        self._branch_neg = (-self._g0, -self._g1, -self._g2)
         # Stick subsystem z = (x1, x2): z' = [[0, 1], [a21, a22]] z + [0, b2] u.
         # Eigenvalues of s^2 - a22 s - a21 = 0 (a21 < 0, so never zero).
         disc = cmath.sqrt(self.a22 * self.a22 + 4.0 * self.a21)
@@ -217,13 +221,10 @@ class RotorStepper:
         ``(x1', x2', x3')`` at the end (for Newton and the event correction), the
         increment of the lower-disc angle ``theta_l`` (its derivative is ``x3``) and ``x3'``
         at the start (for the steepness rule)."""
-        a21, a22, bu, a31 = self.a21, self.a22, self.b2 * u, self.a31
+        a21, a22, b2, a31, c1, c2, gb = self._rk4_coef
+        bu = b2 * u
         # Tfl(x)/Jl of (13) on the branch sign(x) = s: g0 + g1 tanh + g2 tanh + gb x
-        c1, c2, gb = self.c1, self.c2, self._gb
-        if s > 0.0:
-            g0, g1, g2 = self._g0, self._g1, self._g2
-        else:
-            g0, g1, g2 = -self._g0, -self._g1, -self._g2
+        g0, g1, g2 = self._branch_pos if s > 0.0 else self._branch_neg
         th = math.tanh
         # (12): x1' = x2 - x3, x2' = a21 x1 + a22 x2 + b2 u, x3' = a31 x1 - Tfl(x3)/Jl
         k1a = x2 - x3
@@ -403,9 +404,9 @@ class RotorStepper:
             n1, n2, n3, _, _, d3, dth, f0 = self._rk4(x1, x2, x3, u, s, dt)
             if s * n3 > 0.0:
                 if dt != self._fast_dt:
-                    self._fast_dt, self._fast_lim = dt, self._steep_lim / dt**5
-                v2 = f0 * f0 + d3 * d3  # not steep (cheap bound of _pieces, conservative)
-                if v2 * v2 <= self._fast_lim:
+                    self._fast_dt, self._fast_lim = dt, math.sqrt(self._steep_lim / dt**5)
+                # not steep: (f0^2 + d3^2)^2 dt^5 <= _steep_lim, the cheap bound of _pieces
+                if f0 * f0 + d3 * d3 <= self._fast_lim:
                     return n1, n2, n3, dth
         n_sub = max(1, math.ceil(dt / self.h_max - 1e-9))
         h_sub = dt / n_sub
