@@ -47,10 +47,12 @@ so (i) ``V`` never increases (every error component stays bounded by
 ``sqrt(V(0)/lambda_min(P))``), (ii) ``int_0^inf |U^T e|^2 dt <= V(0)/lambda_min(Q_U)``:
 the error of the states and of the unmatched disturbances is square-integrable, and for
 bounded plant trajectories (bounded ``e'``) it converges to zero (Barbalat), and (iii)
-the matched-disturbance error is bounded and can only change while ``rho`` is set
-valued for plant or observer (it is constant on the invariant set ``U^T e = 0``, where
-``G (w - w^) = G t e_d``: both stuck, stick torques differing by the error). No
-exponential rate of the whole error is claimed: none exists. ``alpha`` is a bandwidth
+the matched-disturbance error ``e_d`` stays bounded; where ``U^T e`` vanishes the error
+dynamics reduce to ``G (t e_d - (w - w^)) = 0``, so a persisting ``e_d != 0`` needs the
+two friction values to differ by ``t e_d`` at equal arguments, i.e. plant and observer
+both stuck (in slip ``rho`` is single valued there, so ``e_d = 0``). That is an argument
+about the limit, not a rate: no exponential rate of the whole error is claimed, none
+exists. ``alpha`` is a bandwidth
 knob on the complement, not a certified rate of ``|e|``.
 
 The implicit midpoint rule keeps all of it exactly in discrete time
