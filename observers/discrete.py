@@ -276,6 +276,14 @@ class SPRObserver:
     The state may carry a batch shape: ``x0_hat`` of shape ``(..., n)`` gives independent
     observers (one per environment) advanced together; ``u`` and ``y`` then have shapes
     ``(..., m)`` and ``(..., p)`` (the last axis may be dropped when it is 1).
+    :meth:`restart` restarts some observers of a batch (one episode ending while the
+    others go on).
+
+    When ``rho`` has a Stribeck form (:func:`observers.implicit_kernel.stribeck_form`: the
+    rotor's friction, dry friction, linear maps) and ``p = 1``, every update is one call of
+    the compiled kernel :mod:`observers.implicit_kernel` (numba; the same estimates as
+    the numpy path to <= 1e-12, ``tests/test_observer_fast.py``); otherwise, or without
+    numba, the numpy path runs. :attr:`uses_kernel` tells which.
 
     Parameters
     ----------
