@@ -111,7 +111,7 @@ class RotorStepper:
         # the cheap bound v^4 h^5 wsum <= STEEP_TOL as v^4 h^5 <= _steep_lim (hot path)
         self._steep_lim = STEEP_TOL / self._wsum if self._wsum > 0.0 else math.inf
         self._fast_dt = 0.0  # the step length the fast path's bound below is for
-        self._fast_lim = 0.0  # sqrt(_steep_lim / dt^5)
+        self._fast_t = 0.0  # (_steep_lim / dt^5)^(1/4): the bound on |x3'| for that dt
         # RK4 coefficients as tuples (one attribute load on the hot path)
         self._rk4_coef = (self.a21, self.a22, self.b2, self.a31, self.c1, self.c2, self._gb)
         self._branch_pos = (self._g0, self._g1, self._g2)
@@ -404,9 +404,10 @@ class RotorStepper:
             n1, n2, n3, _, _, d3, dth, f0 = self._rk4(x1, x2, x3, u, s, dt)
             if s * n3 > 0.0:
                 if dt != self._fast_dt:
-                    self._fast_dt, self._fast_lim = dt, math.sqrt(self._steep_lim / dt**5)
-                # not steep: (f0^2 + d3^2)^2 dt^5 <= _steep_lim, the cheap bound of _pieces
-                if f0 * f0 + d3 * d3 <= self._fast_lim:
+                    self._fast_dt, self._fast_t = dt, (self._steep_lim / dt**5) ** 0.25
+                t = self._fast_t
+                # not steep: max(|f0|, |d3|)^4 dt^5 < _steep_lim, the cheap bound of _pieces
+                if -t < f0 < t and -t < d3 < t:
                     return n1, n2, n3, dth
         n_sub = max(1, math.ceil(dt / self.h_max - 1e-9))
         h_sub = dt / n_sub
