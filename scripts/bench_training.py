@@ -10,7 +10,8 @@ sub-steps, the env :func:`agents.training.make_training_env` builds), beside PPO
 ``batch_size`` and ``n_epochs`` (SB3's ``make_vec_env``: a ``DummyVecEnv`` of
 ``Monitor``-ed envs, the usual way to train it). The runs alternate in one process, so
 that both see the same machine load, and the table gives the median of the repeats and
-the ratio ``rotor steps/s / CartPole steps/s``: about 1 means the learner, not the env,
+the ratio ``rotor steps/s / CartPole steps/s`` of each repeat (median and range over the
+repeats, each pair measured back to back): about 1 means the learner, not the env,
 bounds training. The same ratio by CPU time of the process (``time.process_time``) is
 printed beside it: on shared cores it is less sensitive to the other processes' load.
 ``--dummy`` adds the rotor env as a ``DummyVecEnv`` of single envs (the path before the
@@ -21,6 +22,7 @@ Usage::
     python scripts/bench_training.py                      # 3 PPO iterations x 3 repeats
     python scripts/bench_training.py --quick --dummy --out bench_training.json
     python scripts/bench_training.py --env RotorFrictionObservedTracking-v0
+    python scripts/bench_training.py -p n_envs:16 -p n_steps:128   # same rollout size
 """
 
 from __future__ import annotations
@@ -38,7 +40,9 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
-def _setups(env_id: str, dummy: bool) -> tuple[dict[str, Any], list[tuple[str, Any]]]:
+def _setups(
+    env_id: str, dummy: bool, overrides: dict[str, Any]
+) -> tuple[dict[str, Any], list[tuple[str, Any]]]:
     """PPO keyword arguments shared by all runs, and (label, env factory) pairs."""
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
@@ -46,7 +50,7 @@ def _setups(env_id: str, dummy: bool) -> tuple[dict[str, Any], list[tuple[str, A
     from agents.safe_load import resolve_policy_kwargs
     from agents.training import make_config, make_training_env
 
-    cfg = make_config("ppo", env_id)
+    cfg = make_config("ppo", env_id, overrides=overrides)
     kw = dict(cfg.algo_kwargs)
     kw["policy_kwargs"] = resolve_policy_kwargs(kw.get("policy_kwargs"))
     runs: list[tuple[str, Any]] = [
@@ -59,6 +63,15 @@ def _setups(env_id: str, dummy: bool) -> tuple[dict[str, Any], list[tuple[str, A
             1, (f"{cfg.env_key} (DummyVecEnv)", lambda: make_training_env(cfg, batched=False))
         )
     return {"n_envs": cfg.n_envs, "policy": cfg.policy, **kw}, runs
+
+
+def _override(text: str) -> tuple[str, Any]:
+    import yaml
+
+    if ":" not in text:
+        raise argparse.ArgumentTypeError(f"expected KEY:VALUE, got {text!r}")
+    key, value = text.split(":", 1)
+    return key.strip(), yaml.safe_load(value)
 
 
 def _steps_per_s(
@@ -100,6 +113,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--dummy", action="store_true", help="also the rotor env as a DummyVecEnv of single envs"
     )
+    parser.add_argument(
+        "-p",
+        "--param",
+        type=_override,
+        action="append",
+        default=[],
+        metavar="KEY:VALUE",
+        help="override a hyperparameter of both runs (YAML value), e.g. n_envs:16",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write the numbers as JSON")
     args = parser.parse_args(argv)  # fmt: skip
     if args.quick:
@@ -113,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     try:
-        ppo_kwargs, runs = _setups(args.env, args.dummy)
+        ppo_kwargs, runs = _setups(args.env, args.dummy, dict(args.param))
     except ValueError as exc:
         parser.error(str(exc))
     rates: dict[str, list[float]] = {label: [] for label, _ in runs}
@@ -127,8 +149,6 @@ def main(argv: list[str] | None = None) -> int:
                 f"  repeat {rep + 1}: {label}: {wall:.0f} steps/s ({cpu:.0f} per CPU-s)",
                 flush=True,
             )
-    peer = statistics.median(rates[runs[-1][0]])
-    cpu_peer = statistics.median(cpu_rates[runs[-1][0]])
     net = ppo_kwargs["policy_kwargs"].get("net_arch")
     act = getattr(ppo_kwargs["policy_kwargs"].get("activation_fn"), "__name__", "Tanh")
     print(
@@ -138,18 +158,26 @@ def main(argv: list[str] | None = None) -> int:
         f"{args.repeats} repeats, {os.cpu_count()} CPUs\n"
     )
     print(
-        "| env | PPO training steps/s (median) | ratio to CartPole-v1 "
-        "| steps per CPU-s (median) | CPU-time ratio |"
+        "| env | PPO training steps/s (median) | ratio to CartPole-v1 (median of the "
+        "repeats' ratios, range) | CPU-time ratio (same) |"
     )
-    print("|---|---|---|---|---|")
+    print("|---|---|---|---|")
     table = {}
+    peer_label = runs[-1][0]
     for label, _ in runs:
-        med, cmed = statistics.median(rates[label]), statistics.median(cpu_rates[label])
+        med = statistics.median(rates[label])
+        ratios = [a / b for a, b in zip(rates[label], rates[peer_label], strict=True)]
+        cpu_ratios = [a / b for a, b in zip(cpu_rates[label], cpu_rates[peer_label], strict=True)]
         table[label] = {
-            "steps_per_s": rates[label], "median": med, "ratio": med / peer,
-            "steps_per_cpu_s": cpu_rates[label], "cpu_median": cmed, "cpu_ratio": cmed / cpu_peer,
+            "steps_per_s": rates[label], "median": med, "ratios": ratios,
+            "ratio": statistics.median(ratios), "steps_per_cpu_s": cpu_rates[label],
+            "cpu_ratios": cpu_ratios, "cpu_ratio": statistics.median(cpu_ratios),
         }  # fmt: skip
-        print(f"| {label} | {med:.0f} | {med / peer:.2f} | {cmed:.0f} | {cmed / cpu_peer:.2f} |")
+        print(
+            f"| {label} | {med:.0f} | {statistics.median(ratios):.2f} "
+            f"({min(ratios):.2f}-{max(ratios):.2f}) | {statistics.median(cpu_ratios):.2f} "
+            f"({min(cpu_ratios):.2f}-{max(cpu_ratios):.2f}) |"
+        )
     if args.out is not None:
         args.out.write_text(json.dumps({
             "ppo": {k: v for k, v in ppo_kwargs.items() if k != "policy_kwargs"},
