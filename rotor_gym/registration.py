@@ -27,6 +27,7 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
     # the encoder observer in the loop (observers.rotor.encoders; issue 12)
     "RotorFrictionObservedEncoders-v0": {
         "entry_point": "observers.rotor.wrapper:encoder_observed_env",
+        "vector_entry_point": "observers.rotor.encoders_vector:EncoderObservedVectorEnv",
     },
     # the envs an RL policy sees (agents.envs.POLICY_ENVS): scaled features, a new
     # set-point at every reset; their factories import neither torch nor SB3

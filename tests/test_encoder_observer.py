@@ -353,3 +353,54 @@ def test_lqi_on_encoder_observer_under_mismatch(name, scale, quantization):
     )
     assert res.metrics["stuck_fraction"] == 0.0
     assert res.metrics["tracking_rms"] <= (1e-3 if quantization else 2e-4)
+
+
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_vector_env_equals_single_envs(mode):
+    """make_vec("RotorFrictionObservedEncoders-v0"): sub-env i is the single env reset with
+    seed s + i (estimates to the plant vector env's round-off), across autoresets."""
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode
+
+    env_id, n = "RotorFrictionObservedEncoders-v0", 3
+    kw = {"horizon": 0.2, "params": dataclasses.replace(TABLE_I, Tsl=1.1 * TABLE_I.Tsl)}
+    okw = {"nominal_params": TABLE_I}
+    venv = gym.make_vec(
+        env_id, num_envs=n, vectorization_mode="vector_entry_point",
+        autoreset_mode=AutoresetMode(mode), observer_kwargs=okw, **kw,
+    )  # fmt: skip
+    singles = [gym.make(env_id, observer_kwargs=okw, **kw) for _ in range(n)]
+    obs, info = venv.reset(seed=5)
+    ref = np.stack([e.reset(seed=5 + i)[0] for i, e in enumerate(singles)])
+    np.testing.assert_allclose(obs, ref, rtol=0, atol=1e-9)
+    assert info["torques_hat"].shape == (n, 2)
+    rng = np.random.default_rng(2)
+    done = np.zeros(n, dtype=bool)
+    resets = 0
+    for _ in range(45):
+        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        obs, rew, term, trunc, info = venv.step(a)
+        for i, e in enumerate(singles):
+            if mode == "NextStep" and done[i]:
+                o = e.reset()[0]
+                resets += 1
+            else:
+                o, r, te, tr, inf = e.step(a[i])
+                if mode == "SameStep" and (te or tr):
+                    np.testing.assert_allclose(info["final_obs"][i], o, rtol=0, atol=1e-9)
+                    o = e.reset()[0]
+                    resets += 1
+                else:
+                    assert rew[i] == pytest.approx(float(r), abs=1e-9)
+                    np.testing.assert_allclose(
+                        info["torques_hat"][i], inf["torques_hat"], atol=1e-9
+                    )
+            np.testing.assert_allclose(obs[i], o, rtol=0, atol=1e-9)
+        done = term | trunc
+    assert resets == 2 * n
+    with pytest.raises(ValueError, match="measurement"):
+        gym.make_vec(
+            env_id, num_envs=2, vectorization_mode="vector_entry_point",
+            observer_kwargs={"measurement": "y"},
+        )  # fmt: skip
+    venv.close()
