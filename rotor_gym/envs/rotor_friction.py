@@ -149,17 +149,19 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         observe_encoders: bool = _D.observe_encoders,
         render_mode: str | None = None,
     ) -> None:
-        self.task = RotorTask(
-            check_params(params),  # None: Table I
-            dt,
-            omega_ref,
-            horizon,
-            noise_std,
-            quantization,
-            reward_width,
-            effort_weight,
-            max_step,
-            observe_encoders,
+        self._use_task(
+            RotorTask(
+                check_params(params),  # None: Table I
+                dt,
+                omega_ref,
+                horizon,
+                noise_std,
+                quantization,
+                reward_width,
+                effort_weight,
+                max_step,
+                observe_encoders,
+            )
         )
         if not isinstance(integrator, str) or integrator not in ("event", "accurate"):
             raise ValueError(f"integrator must be 'event' or 'accurate', got {integrator!r}")
@@ -184,6 +186,25 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self._trace: deque[tuple[float, float, float, float]] = deque(maxlen=400)
 
     # ----------------------------------------------------------------- accessors
+    @property
+    def task(self) -> RotorTask:
+        """The task (validated arguments); a new set-point: ``reset(options={"omega_ref": w})``."""
+        return self._task
+
+    def _use_task(self, task: RotorTask) -> None:
+        """Make ``task`` current (construction, or a new set-point at reset)."""
+        self._task = task
+        # the fields step() reads, in one tuple (hot path)
+        self._hot = (
+            task.params.u_max,
+            task.dt,
+            task.omega_ref,
+            task.reward_width,
+            task.effort_weight,
+            task.max_steps,
+            task.plain_y,
+        )
+
     # the task's arguments, read-only (a new set-point: reset(options={"omega_ref": w}))
     params = property(lambda self: self.task.params, doc="Rotor parameters.")
     dt = property(lambda self: self.task.dt, doc="Control period [s].")
@@ -219,7 +240,7 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
         req = reset_options(self.task, options)  # validated as a whole: raises, changes nothing
         super().reset(seed=seed)
-        self.task = req.task
+        self._use_task(req.task)
         x = req.state if req.state is not None else initial_state(self.np_random)
         self._x1, self._x2, self._x3 = float(x[0]), float(x[1]), float(x[2])
         self._theta_l = 0.0
@@ -237,32 +258,33 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     ) -> tuple[NDArray[np.float64], SupportsFloat, bool, bool, dict[str, Any]]:
         # fast path for the usual float (1,) array; anything else is checked by action_value
         if type(action) is np.ndarray and action.dtype is _F32 and action.shape == (1,):
-            a = float(action[0])
+            a = action.item()
             if not -1.0 <= a <= 1.0:
                 a = action_value(action)  # NaN/inf raise here, before any change
         else:
             a = action_value(action)
-        task = self.task
-        u = task.params.u_max * a
+        u_max, dt, omega_ref, width, effort_weight, max_steps, plain_y = self._hot
+        u = u_max * a
         if self.integrator == "event":
-            x1, x2, x3, dth = self._stepper.step(self._x1, self._x2, self._x3, u, task.dt)
+            x1, x2, x3, dth = self._stepper.step(self._x1, self._x2, self._x3, u, dt)
         else:
-            x, dth = reference_step(self.state, u, task.dt, task.params)
+            x, dth = reference_step(self.state, u, dt, self._task.params)
             x1, x2, x3 = float(x[0]), float(x[1]), float(x[2])
-        if (x1 - x1) + (x2 - x2) + (x3 - x3) != 0.0:  # NaN iff a component is inf/NaN
-            check_finite_state(x1, x2, x3)  # raises before anything changes
+        sx = x1 + x2 + x3  # inf/NaN if a component is; then the exact check raises
+        if sx - sx != 0.0:
+            check_finite_state(x1, x2, x3)  # before anything changes
         self._theta_l += dth
         self._x1, self._x2, self._x3 = x1, x2, x3
         self._u = u
         self._steps += 1
-        t = self._steps * task.dt
-        r = stick_slip_reward(x3, task.omega_ref, a, task.reward_width, task.effort_weight)
-        truncated = self._steps >= task.max_steps
+        t = self._steps * dt
+        r = stick_slip_reward(x3, omega_ref, a, width, effort_weight)
+        truncated = self._steps >= max_steps
         if self.render_mode is not None:
             self._trace.append((t, x2, x3, u))
             if self.render_mode == "human":
                 self.render()
-        if task.plain_y:
+        if plain_y:
             obs = np.array([Y_MAX if x1 > Y_MAX else (-Y_MAX if x1 < -Y_MAX else x1)])
         else:
             obs = self._observe()
