@@ -11,7 +11,8 @@ One concern per module:
   rotor follows, and the measurement kinds;
 * :mod:`observers.rotor.spr_estimator`: the paper's observer behind it (``SPREstimator``);
 * :mod:`observers.rotor.encoders`: the encoder observer (both disc angles measured,
-  unknown torques on both discs; ``EncoderObserver``, ``encoder_design``);
+  unknown torques on both discs; ``EncoderObserver``, ``encoder_design``), imported from
+  there;
 * comparison estimators: :mod:`observers.rotor.luenberger` (frictionless linear),
   :mod:`observers.rotor.numdiff` (differentiated encoders), :mod:`observers.rotor.kalman`
   (EKF on a smoothed friction model), :mod:`observers.rotor.oracle` (the true state);
@@ -25,7 +26,6 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from observers.rotor.encoders import EncoderObserver, encoder_design, rotor_encoder_system
 from observers.rotor.estimator import MEASUREMENTS, Estimator, measurement_width
 from observers.rotor.kalman import SmoothedFrictionEKF
 from observers.rotor.luenberger import LuenbergerObserver
@@ -58,7 +58,6 @@ __all__ = [
     "PAPER_M",
     "PAPER_P",
     "PAPER_Q",
-    "EncoderObserver",
     "Estimator",
     "LuenbergerObserver",
     "NumDiffEstimator",
@@ -69,12 +68,10 @@ __all__ = [
     "RotorFriction",
     "SPREstimator",
     "SmoothedFrictionEKF",
-    "encoder_design",
     "measurement_width",
     "paper_consistency",
     "rotor_certificate",
     "rotor_design",
-    "rotor_encoder_system",
     "rotor_lure_system",
 ]
 
