@@ -123,6 +123,7 @@ class BatchedRotorStepper:
         self.scalar_max = SCALAR_MAX
         self._stick_maps: dict[float, F64] = {}
         self._scaled: dict[float, tuple[F64, F64]] = {}
+        self._steep_bounds: dict[float, F64] = {}  # per step length, see _steep
         self._cap = 0
         self._zbuf = np.empty(0)
         self._kbuf = np.empty(0)
@@ -534,13 +535,25 @@ class BatchedRotorStepper:
         step's set): the rule of ``RotorStepper._pieces``, vectorised. ``K`` as returned by
         :meth:`_rk4` (increments ``(h/2) x3'(0)``, ``h x3'_4`` for a scalar ``h``).
 
-        Hot path: one conservative bound in four numpy calls, ``|(x3'(0), x3'_4)| h``
-        (``hypot`` of the increments, times 2) against ``(h^-1 STEEP_TOL/wsum)^(1/4)``;
-        the few candidates get the exact test."""
+        Hot path: the cheap bound of ``_pieces``, ``max(|x3'(0)|, |x3'_4|) h`` against
+        ``(h^-1 STEEP_TOL/wsum)^(1/4)``, in four numpy calls on the increments; the few
+        candidates get the exact test."""
         sc = self._scalar
         if isinstance(h, float):
-            r = np.hypot(K[0, 2], K[3, 2])  # >= max(|x3'(0)| h/2, |x3'_4| h)
-            cand = r > 0.5 * (sc._steep_lim / h) ** 0.25
+            t = (sc._steep_lim / h) ** 0.25
+            lim = self._steep_bounds.get(h)
+            if lim is None:
+                lim = self._steep_bounds[h] = np.array([[0.5 * t], [t]])
+                if len(self._steep_bounds) > 16:
+                    self._steep_bounds.clear()
+                    self._steep_bounds[h] = lim
+            # increments: K[0, 2] = (h/2) x3'(0), K[3, 2] = h x3'_4
+            k = np.abs(K[::3, 2])
+            top = k.max(axis=1)
+            if top[0] <= 0.5 * t and top[1] <= t:  # no rotor near the bound (common case)
+                return _NO_IDX
+            over = k > lim
+            cand = np.logical_or(over[0], over[1])
         else:
             r = np.hypot(K[0, 2], K[3, 2]) * h
             cand = r * r * r * r * h > sc._steep_lim

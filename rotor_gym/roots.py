@@ -129,16 +129,26 @@ def hermite_root(p0: float, m0: float, p1: float, m1: float) -> float:
 
 
 def hermite_root_batched(p0: F64, m0: F64, p1: F64, m1: F64) -> F64:
-    """Element-wise :func:`hermite_root` (same iteration and stopping rule, each element
-    frozen once converged), so both steppers start the event Newton iteration alike."""
-    lo = np.zeros(p0.shape)
-    hi = np.ones(p0.shape)
+    """Element-wise :func:`hermite_root`, bit for bit.
+
+    Small sets (the usual case: the rotors whose ``x3`` reaches zero within a sub-step)
+    take the scalar code in a loop. Larger ones run the same iteration vectorised, with
+    the scalar operations in the scalar order (IEEE arithmetic, so the same numbers), for
+    up to :data:`_VECTOR_ITERATIONS` iterations; the few elements not converged by then
+    are finished by the scalar code. The batched stepper's event starts are therefore the
+    scalar stepper's."""
+    m = p0.size
+    if m <= _LOOP_MAX:
+        it = zip(p0.tolist(), m0.tolist(), p1.tolist(), m1.tolist(), strict=True)
+        return np.array([hermite_root(a, b, c, d) for a, b, c, d in it], dtype=np.float64)
+    out = np.empty(m)
+    lo = np.zeros(m)
+    hi = np.ones(m)
     s = np.where(p0 > 0.0, 1.0, -1.0)
-    dp = p0 - p1
+    active = np.ones(m, dtype=np.bool_)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(p0 != p1, p0 / dp, 1.0)
-        active = np.ones(p0.shape, dtype=np.bool_)
-        for _ in range(12):
+        t = np.where(p0 != p1, p0 / (p0 - p1), 1.0)
+        for _ in range(_VECTOR_ITERATIONS):
             t2 = t * t
             t3 = t2 * t
             h00 = 2.0 * t3 - 3.0 * t2 + 1.0
@@ -147,7 +157,7 @@ def hermite_root_batched(p0: F64, m0: F64, p1: F64, m1: F64) -> F64:
             h11 = t3 - t2
             g = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
             dg = (
-                (6.0 * t2 - 6.0 * t) * dp
+                (6.0 * t2 - 6.0 * t) * (p0 - p1)
                 + (3.0 * t2 - 4.0 * t + 1.0) * m0
                 + (3.0 * t2 - 2.0 * t) * m1
             )
@@ -157,9 +167,18 @@ def hermite_root_batched(p0: F64, m0: F64, p1: F64, m1: F64) -> F64:
             mid = 0.5 * (lo + hi)
             tn = np.where(dg != 0.0, t - g / dg, mid)
             tn = np.where((lo < tn) & (tn < hi), tn, mid)
-            conv = np.abs(tn - t) < 1e-12
-            t = np.where(active, tn, t)
+            conv = active & (np.abs(tn - t) < 1e-12)
+            out[conv] = tn[conv]
             active &= ~conv
             if not active.any():
-                break
-    return t
+                return out
+            t = tn
+    for i in np.flatnonzero(active).tolist():
+        out[i] = hermite_root(float(p0[i]), float(m0[i]), float(p1[i]), float(m1[i]))
+    return out
+
+
+#: Sets up to this size take the scalar loop in :func:`hermite_root_batched`.
+_LOOP_MAX = 48
+#: Vectorised iterations before the stragglers take the scalar code.
+_VECTOR_ITERATIONS = 4

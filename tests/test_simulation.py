@@ -191,3 +191,19 @@ def test_stiff_parameters_step_rule_finite_and_accurate() -> None:
     X = simulate(np.array([1.0, 0.0, 0.0]), u, 0.01, q)
     R = reference_run(np.array([1.0, 0.0, 0.0]), u, 0.01, dict(TABLE_I, Ju=0.007))
     assert np.all(np.isfinite(X)) and np.abs(X - R).max() <= 1e-5
+
+
+@pytest.mark.parametrize("m", [3, 48, 49, 500])
+def test_batched_hermite_root_is_the_scalar_one_bit_for_bit(m: int) -> None:
+    """One Hermite algorithm: the batched starts of the event Newton iteration are the
+    scalar ones (loop for small sets, vectorised iteration plus scalar stragglers)."""
+    from rotor_gym.roots import hermite_root, hermite_root_batched
+
+    rng = np.random.default_rng(m)
+    p0 = rng.uniform(0.01, 1.0, m) * rng.choice([-1.0, 1.0], m)
+    p1 = -np.sign(p0) * rng.uniform(0.0, 1.0, m)
+    p1[: min(m, 2)] = 0.0  # the root at the end of the step
+    m0, m1 = rng.normal(0.0, 2.0, m), rng.normal(0.0, 2.0, m)
+    scalar = [hermite_root(*v) for v in zip(p0, m0, p1, m1, strict=True)]
+    assert np.array_equal(hermite_root_batched(p0, m0, p1, m1), scalar)
+    assert np.all((0.0 <= np.array(scalar)) & (np.array(scalar) <= 1.0))
