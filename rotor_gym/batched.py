@@ -123,7 +123,8 @@ class BatchedRotorStepper:
         self.scalar_max = SCALAR_MAX
         self._stick_maps: dict[float, F64] = {}
         self._scaled: dict[float, tuple[F64, F64]] = {}
-        self._steep_bounds: dict[float, F64] = {}  # per step length, see _steep
+        # per step length: the bounds of _steep on the two increments, and as a column
+        self._steep_bounds: dict[float, tuple[float, float, F64]] = {}
         self._cap = 0
         self._zbuf = np.empty(0)
         self._kbuf = np.empty(0)
@@ -540,19 +541,18 @@ class BatchedRotorStepper:
         candidates get the exact test."""
         sc = self._scalar
         if isinstance(h, float):
-            t = (sc._steep_lim / h) ** 0.25
-            lim = self._steep_bounds.get(h)
-            if lim is None:
-                lim = self._steep_bounds[h] = np.array([[0.5 * t], [t]])
+            bounds = self._steep_bounds.get(h)
+            if bounds is None:
+                t = (sc._steep_lim / h) ** 0.25
                 if len(self._steep_bounds) > 16:
                     self._steep_bounds.clear()
-                    self._steep_bounds[h] = lim
+                bounds = self._steep_bounds[h] = (0.5 * t, t, np.array([[0.5 * t], [t]]))
             # increments: K[0, 2] = (h/2) x3'(0), K[3, 2] = h x3'_4
             k = np.abs(K[::3, 2])
-            top = k.max(axis=1)
-            if top[0] <= 0.5 * t and top[1] <= t:  # no rotor near the bound (common case)
+            top0, top1 = k.max(axis=1).tolist()
+            if top0 <= bounds[0] and top1 <= bounds[1]:  # no rotor near it (common case)
                 return _NO_IDX
-            over = k > lim
+            over = k > bounds[2]
             cand = np.logical_or(over[0], over[1])
         else:
             r = np.hypot(K[0, 2], K[3, 2]) * h

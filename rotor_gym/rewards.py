@@ -43,7 +43,12 @@ def stick_slip_reward(
     bounded in ``[-effort_weight, 1]``.
 
     Plain floats with ``math.exp`` (the single env's hot path) or float64 arrays of
-    sub-envs with ``exp=np.exp``; the same operations in the same order, so both agree
-    bit for bit."""
-    z = (speed - target) / width
-    return exp(-0.5 * z * z) - effort_weight * action * action
+    sub-envs with ``exp=np.exp`` (or an in-place exp); the same operations in the same
+    order, so both agree bit for bit."""
+    z = speed - target  # arrays: new, then updated in place (same numbers as floats)
+    z /= width
+    e = -0.5 * z
+    e *= z
+    r = exp(e)  # (the batched env passes an in-place exp)
+    r -= effort_weight * action * action
+    return r

@@ -181,7 +181,9 @@ def _clip(v: Any, hi: float) -> Any:
     return np.maximum(np.minimum(v, hi), -hi)
 
 
-def observation(task: RotorTask, x1: Any, theta_l: Any, normal: Any = 0.0) -> F64:
+def observation(
+    task: RotorTask, x1: Any, theta_l: Any, normal: Any = 0.0, out: F64 | None = None
+) -> F64:
     """The measurement of ``RotorFriction-v0``: ``y``, or ``(y, theta_u, theta_l)``.
 
     Parameters
@@ -193,6 +195,8 @@ def observation(task: RotorTask, x1: Any, theta_l: Any, normal: Any = 0.0) -> F6
         Lower-disc angle since the reset [rad] (``theta_u = x1 + theta_l``).
     normal : float or ndarray (N,)
         Standard normal draw(s) for the noise on ``y`` (used when ``noise_std > 0``).
+    out : ndarray (N, obs_dim), optional
+        Write the batched observation here (and return it) instead of a new array.
 
     Returns
     -------
@@ -203,6 +207,11 @@ def observation(task: RotorTask, x1: Any, theta_l: Any, normal: Any = 0.0) -> F6
     """
     scalar = isinstance(x1, float)
     if task.plain_y:
+        if out is not None:  # the vector env's hot path: two in-place passes
+            col = out[:, 0]
+            np.minimum(x1, Y_MAX, out=col)
+            np.maximum(col, -Y_MAX, out=col)
+            return out
         y = _clip(x1, Y_MAX)
         return np.array((y,)) if scalar else y.reshape(-1, 1)
     q = task.quantization
@@ -221,8 +230,15 @@ def observation(task: RotorTask, x1: Any, theta_l: Any, normal: Any = 0.0) -> F6
     y = _clip(y, Y_MAX)
     if enc:
         parts = (y, _clip(th_u, THETA_MAX), _clip(th_l, THETA_MAX))
-        return np.array(parts) if scalar else np.stack(parts, axis=-1)
-    return np.array((y,)) if scalar else y.reshape(-1, 1)
+        if scalar:
+            return np.array(parts)
+        return np.stack(parts, axis=-1, out=out)
+    if scalar:
+        return np.array((y,))
+    if out is not None:
+        out[:, 0] = y
+        return out
+    return y.reshape(-1, 1)
 
 
 # --------------------------------------------------------------------------- reward
@@ -233,10 +249,14 @@ def reward(task: RotorTask, x3: F64, action: F64) -> F64: ...
 def reward(task: RotorTask, x3: Any, action: Any) -> Any:
     """``exp(-0.5 ((x3 - omega_ref)/reward_width)^2) - effort_weight a^2`` at the end of
     the step, in ``[-effort_weight, 1]``; ``action`` is the clipped normalised action."""
-    exp = math.exp if isinstance(x3, float) else np.exp
+    exp = math.exp if isinstance(x3, float) else _exp_in_place
     return stick_slip_reward(
         x3, task.omega_ref, action, task.reward_width, task.effort_weight, exp
     )
+
+
+def _exp_in_place(x: F64) -> F64:
+    return np.exp(x, out=x)
 
 
 # ---------------------------------------------------------------- argument checks

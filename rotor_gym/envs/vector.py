@@ -510,11 +510,10 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         else:
             x1, th_l = self._X[0, idx], self._theta_l[idx]
         normal = self._normals(idx) if task.noise_std > 0.0 else 0.0
-        obs = observation(task, x1, th_l, normal)
         if idx is None:
-            self._obs[...] = obs
+            observation(task, x1, th_l, normal, out=self._obs)
         else:
-            self._obs[idx] = obs
+            self._obs[idx] = observation(task, x1, th_l, normal)
 
     def _info(self, mask: NDArray[np.bool_] | None = None) -> dict[str, Any]:
         X = self._X
