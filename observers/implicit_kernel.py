@@ -32,13 +32,17 @@ from the previous solution of the same observer (an *anchor* ``s*`` with its
 ``tanh(c1 s*)``, ``tanh(c2 s*)``; the equation only moves by one sub-step between calls),
 and ``tanh`` at a new iterate ``s* + d`` comes from the addition theorem
 ``tanh(t + x) = (tanh t + tanh x)/(1 + tanh t tanh x)`` with ``tanh x`` by its odd series
-(``|x| <= 0.03``, truncation below 1e-19). A step ``d`` is accepted when the Newton error
-bound ``K d^2``, ``K = max|g''|/(2 min g') <= 0.385 b (|t1| c1^2 + |t2| c2^2)``, is below
+(``|x| <= 0.2``, to ``x^17``: truncation below 1.3e-17; ``libm`` ``tanh`` beyond). A step
+``d`` is accepted when the Newton error bound ``K d^2``,
+``K = max|g''|/(2 min g') <= 0.385 b (|t1| c1^2 + |t2| c2^2)``, is below
 ``1e-16 max(1, s)``: the result is the root to round-off, as with
-:func:`rotor_gym.friction.friction_resolvent`, at about one series evaluation per call
-instead of three ``tanh`` pairs. The anchor's ``tanh`` values are recomputed exactly every
-``_ANCHOR_AGE`` updates (bounded round-off), and an iterate that leaves ``(0, r]`` or does
-not settle falls back to the safeguarded (bracketed) Newton iteration.
+:func:`rotor_gym.friction.friction_resolvent` (two to four steps per call in slip, mostly
+without a ``tanh`` call). Each update multiplies an error of the anchor's ``tanh`` values
+by ``(1 - tanh(x)^2)/(1 + tanh(t) tanh(x))^2`` (up to 1.5: moving down from saturation
+amplifies it) and adds its rounding; this bound is carried with the anchor, and the values
+are recomputed exactly before their effect on ``g`` could exceed 5e-17. An iterate that
+leaves ``(0, r]`` or does not settle falls back to the safeguarded (bracketed) Newton
+iteration.
 
 Compilation
 -----------
@@ -80,11 +84,11 @@ HIST_MAX = 3
 # header of the coefficient vector (floats; integers stored exactly)
 _N, _M, _NSUB, _DAMP, _STIFF, _DEG = 0, 1, 2, 3, 4, 5
 _LEVEL, _T1, _C1, _T2, _C2, _VISC, _SLOPE0 = 6, 7, 8, 9, 10, 11, 12
-_B, _BETA, _KB = 13, 15, 17  # per step k (0: main step, 1: Euler half-step): [_B + k] ...
-_OFF = 19  # offsets of (m_x, alpha, P, Gamma, delta, eps) per step, then W[q], W_end[q]
+_B, _BETA, _KB, _ETOL = 13, 15, 17, 19  # per step k (0: main, 1: Euler half): [_B + k] ...
+_OFF = 21  # offsets of (m_x, alpha, P, Gamma, delta, eps) per step, then W[q], W_end[q]
 _HEADER = _OFF + 12 + 2 * (HIST_MAX + 1)
-_ANCHOR_AGE = 64.0  # recompute the anchor's tanh exactly after this many series updates
-_SERIES_MAX = 0.03  # |x| up to which tanh(x) is taken from its series
+_ROUND = 4.4e-16  # rounding error bound of one addition-theorem update (measured <= 3.3e-16)
+_SERIES_MAX = 0.2  # |x| up to which tanh(x) is taken from its series
 _SMALL_N = 4  # up to this many observers, steps run per observer (no row loops)
 
 
@@ -148,7 +152,8 @@ def stribeck_form(rho: MonotoneMap) -> StribeckForm | None:
 def state_rows(n: int) -> int:
     """Rows of the state array ``(rows, N)``: ``x`` (n), reported ``x^`` (n), ``z``,
     has-previous-substep flag, number of past samples, ``HIST_MAX`` samples (oldest
-    first), the resolvent anchor ``(s*, tanh(c1 s*), tanh(c2 s*), age)``."""
+    first), the resolvent anchor ``(s*, tanh(c1 s*), tanh(c2 s*), err)`` (``err``: bound
+    of the error of the two tanh values)."""
     return 2 * n + 6 + HIST_MAX + 1
 
 
@@ -220,6 +225,10 @@ def kernel_coefficients(
         head[_B + k] = float(step["b"])
         head[_BETA + k] = float(step["beta"])
         head[_KB + k] = float(step["b"]) * curv
+        # error allowed in the anchor's tanh values: its effect on g stays below 5e-17
+        # (half the Newton acceptance), i.e. on the root below 5e-17 (g' >= 1)
+        weight = float(step["b"]) * (abs(form.t1) + abs(form.t2))
+        head[_ETOL + k] = 5e-17 / weight if weight > 0.0 else 1.0
     blocks: list[NDArray[np.float64]] = []
     pos = _HEADER
     slot = _OFF
@@ -248,13 +257,23 @@ def kernel_coefficients(
 # Loops over the N observers are innermost (vectorised by LLVM), except in the resolvent.
 
 
+def _tanh_series(x: float) -> float:
+    """``tanh(x)`` for ``|x| <= _SERIES_MAX``: the odd series to ``x^17`` (the next term is
+    below 1.3e-17)."""
+    q = x * x
+    p = -929569.0 / 638512875.0 + q * (6404582.0 / 10854718875.0)
+    p = 21844.0 / 6081075.0 + q * p
+    p = -1382.0 / 155925.0 + q * p
+    p = 62.0 / 2835.0 + q * p
+    p = -17.0 / 315.0 + q * p
+    p = 2.0 / 15.0 + q * p
+    p = -1.0 / 3.0 + q * p
+    return x * (1.0 + q * p)
+
+
 def _tanh_shift(e: float, x: float) -> float:
-    """``tanh(t + x)`` from ``e = tanh(t)``, ``|x| <= _SERIES_MAX`` (addition theorem with
-    the odd series of ``tanh x`` to ``x^9``)."""
-    x2 = x * x
-    tx = x * (
-        1.0 + x2 * (-1.0 / 3.0 + x2 * (2.0 / 15.0 + x2 * (-17.0 / 315.0 + x2 * (62.0 / 2835.0))))
-    )
+    """``tanh(t + x)`` from ``e = tanh(t)`` (addition theorem, ``|x| <= _SERIES_MAX``)."""
+    tx = _tanh_series(x)
     return (e + tx) / (1.0 + e * tx)
 
 
@@ -288,38 +307,40 @@ def _slip_bracketed(
 
 
 def _resolvent(
-    c: Any, k: int, a: float, sa: float, e1: float, e2: float, age: float
+    c: Any, k: int, a: float, sa: float, e1: float, e2: float, err: float
 ) -> tuple[float, float, float, float, float]:
     """``z = (I + b_k rho)^-1 (a)`` and the updated anchor ``(s*, tanh(c1 s*),
-    tanh(c2 s*), age)`` (``s* <= 0``: none), with the coefficients of step ``k``."""
+    tanh(c2 s*), err)`` (``s* <= 0``: none), with the coefficients of step ``k``."""
     return _resolvent_f(
-        a, c[_B + k], c[_LEVEL], c[_KB + k], c[_T1], c[_C1], c[_T2], c[_C2], c[_VISC],
-        c[_SLOPE0], sa, e1, e2, age,
+        a, c[_B + k], c[_LEVEL], c[_KB + k], c[_ETOL + k], c[_T1], c[_C1], c[_T2], c[_C2],
+        c[_VISC], c[_SLOPE0], sa, e1, e2, err,
     )  # fmt: skip
 
 
 def _resolvent_f(
-    a: float, b: float, level: float, kb: float, t1: float, c1: float, t2: float,
-    c2: float, visc: float, slope0: float, sa: float, e1: float, e2: float, age: float,
+    a: float, b: float, level: float, kb: float, etol: float, t1: float, c1: float,
+    t2: float, c2: float, visc: float, slope0: float, sa: float, e1: float, e2: float,
+    err: float,
 ) -> tuple[float, float, float, float, float]:  # fmt: skip
     """:func:`_resolvent` on floats only (no array argument: no reference counting in
-    the compiled per-observer loop). NaN in, NaN out."""
+    the compiled per-observer loop). ``err`` bounds the error of the anchor's ``tanh``
+    values; they are recomputed exactly when it reaches ``etol``. NaN in, NaN out."""
     r = abs(a) - b * level
     if r <= 0.0:
-        return 0.0, sa, e1, e2, age  # stick, decided exactly
+        return 0.0, sa, e1, e2, err  # stick, decided exactly
     if not r < math.inf:
-        return math.nan, sa, e1, e2, age
+        return math.nan, sa, e1, e2, err
     if sa > 0.0:
         s = sa
-        if age >= _ANCHOR_AGE:
+        if err >= etol:
             e1 = math.tanh(c1 * s)
             e2 = math.tanh(c2 * s)
-            age = 0.0
+            err = 0.0
     else:
         s = r / (1.0 + b * slope0)
         e1 = math.tanh(c1 * s)
         e2 = math.tanh(c2 * s)
-        age = 0.0
+        err = 0.0
     for _ in range(8):
         g = s + b * (t1 * e1 + t2 * e2 + visc * s) - r
         dg = 1.0 + b * (t1 * c1 * (1.0 - e1 * e1) + t2 * c2 * (1.0 - e2 * e2) + visc)
@@ -328,17 +349,25 @@ def _resolvent_f(
         if not (0.0 < sn <= r):
             break
         if kb * d * d <= 1e-16 * max(1.0, sn):
-            return (sn if a > 0.0 else -sn), s, e1, e2, age
+            return (sn if a > 0.0 else -sn), s, e1, e2, err
         x1 = c1 * d
         x2 = c2 * d
         if abs(x1) <= _SERIES_MAX and abs(x2) <= _SERIES_MAX:
+            # addition theorem; an error of e grows by (1 - tau^2)/(1 + e tau)^2, which is
+            # <= 1 when e tau >= 0 and <= 1/(1 - |tau|)^2 <= 1 + 3|x| otherwise (|x| <= 0.2)
+            g1 = 1.0 + 3.0 * abs(x1) if e1 * x1 < 0.0 else 1.0
+            g2 = 1.0 + 3.0 * abs(x2) if e2 * x2 < 0.0 else 1.0
             e1 = _tanh_shift(e1, x1)
             e2 = _tanh_shift(e2, x2)
-            age += 1.0
+            err = err * max(g1, g2) + _ROUND
+            if err >= etol:
+                e1 = math.tanh(c1 * sn)
+                e2 = math.tanh(c2 * sn)
+                err = 0.0
         else:
             e1 = math.tanh(c1 * sn)
             e2 = math.tanh(c2 * sn)
-            age = 0.0
+            err = 0.0
         s = sn
     s = _slip_bracketed(r, b, t1, c1, t2, c2, visc, slope0)
     return (s if a > 0.0 else -s), s, math.tanh(c1 * s), math.tanh(c2 * s), 0.0
@@ -380,7 +409,7 @@ def _step_all(
     damp = switches and c[_DAMP] != 0.0
     level = c[_LEVEL]
     bl = b * level
-    kb, t1, c1, t2, c2 = c[_KB + k], c[_T1], c[_C1], c[_T2], c[_C2]
+    kb, etol, t1, c1, t2, c2 = c[_KB + k], c[_ETOL + k], c[_T1], c[_C1], c[_T2], c[_C2]
     visc, slope0 = c[_VISC], c[_SLOPE0]
     anyswitch = False
     for e in range(N):
@@ -388,14 +417,14 @@ def _step_all(
         if abs(a) <= bl:
             z = 0.0  # stick (decided as in _resolvent, without the call)
         else:
-            z, sa, e1, e2, age = _resolvent_f(
-                a, b, level, kb, t1, c1, t2, c2, visc, slope0,
+            z, sa, e1, e2, err = _resolvent_f(
+                a, b, level, kb, etol, t1, c1, t2, c2, visc, slope0,
                 work[ANC, e], work[ANC + 1, e], work[ANC + 2, e], work[ANC + 3, e],
             )  # fmt: skip
             work[ANC, e] = sa
             work[ANC + 1, e] = e1
             work[ANC + 2, e] = e2
-            work[ANC + 3, e] = age
+            work[ANC + 3, e] = err
         work[WW, e] = (a - z) / b
         work[ZN, e] = z
         if damp:
@@ -436,14 +465,15 @@ def _step_one(c: Any, k: int, work: Any, src: int, dst: int, e: int, yv: float) 
     if abs(a) <= b * c[_LEVEL]:
         z = 0.0  # stick (decided as in _resolvent, without the call)
     else:
-        z, sa, e1, e2, age = _resolvent_f(
-            a, b, c[_LEVEL], c[_KB + k], c[_T1], c[_C1], c[_T2], c[_C2], c[_VISC],
-            c[_SLOPE0], work[ANC, e], work[ANC + 1, e], work[ANC + 2, e], work[ANC + 3, e],
+        z, sa, e1, e2, err = _resolvent_f(
+            a, b, c[_LEVEL], c[_KB + k], c[_ETOL + k], c[_T1], c[_C1], c[_T2], c[_C2],
+            c[_VISC], c[_SLOPE0], work[ANC, e], work[ANC + 1, e], work[ANC + 2, e],
+            work[ANC + 3, e],
         )  # fmt: skip
         work[ANC, e] = sa
         work[ANC + 1, e] = e1
         work[ANC + 2, e] = e2
-        work[ANC + 3, e] = age
+        work[ANC + 3, e] = err
     w = (a - z) / b
     for i in range(n):
         s = work[GU + i, e] + c[o_de + i] * yv - c[o_ep + i] * w
@@ -640,8 +670,8 @@ def kernels() -> Callable[..., int] | None:
         _JIT = False
         return None
     for helper in (
-        _tanh_shift, _slip_bracketed, _resolvent, _resolvent_f, _step_all, _step_one,
-        _interpolate,
+        _tanh_series, _tanh_shift, _slip_bracketed, _resolvent, _resolvent_f, _step_all,
+        _step_one, _interpolate,
     ):  # fmt: skip
         register_jitable(helper)  # callable from compiled code; still plain Python here
     _KERNEL = numba.njit(cache=True, nogil=True)(_update)

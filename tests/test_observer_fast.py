@@ -317,11 +317,12 @@ def _rotor_coef(system, design):
     a=st.floats(-50.0, 50.0),
     k=st.sampled_from([0, 1]),
     anchor=st.floats(0.0, 60.0),
-    age=st.sampled_from([0.0, 63.0, 64.0]),
+    age=st.sampled_from([0.0, 1e-16, 1.0]),
 )
 def test_anchored_resolvent_is_the_exact_resolvent(system, design, a, k, anchor, age):
-    """From any anchor (none, near, far, stale) the kernel's resolvent returns the root of
-    friction_resolvent's equation to round-off, with stick decided identically."""
+    """From any anchor (none, near, far, with a stale error bound) the kernel's resolvent
+    returns the root of friction_resolvent's equation to round-off, with stick decided
+    identically."""
     c, b0, b1 = _rotor_coef(system, design)
     b = (b0, b1)[k]
     rho = system.rho
@@ -337,12 +338,31 @@ def test_anchored_resolvent_is_the_exact_resolvent(system, design, a, k, anchor,
         assert abs(f2 - math.tanh(c[ik._C2] * sa)) < 1e-14
 
 
+@pytest.mark.parametrize("direction", [-1.0, 1.0])
+def test_resolvent_chain_from_saturation_stays_exact(system, design, direction):
+    """A long slip phase carried on one anchor: the root moves by up to ~0.06 per call,
+    down from (or up to) tanh saturation, where the addition theorem amplifies the
+    anchor's error; the carried error bound triggers exact tanh in time."""
+    c, b0, _ = _rotor_coef(system, design)
+    rho = system.rho
+    sa, e1, e2, err = 0.0, 0.0, 0.0, 0.0
+    worst = 0.0
+    for i in range(400):
+        s_target = 4.0 + direction * (3.9 * math.sin(i / 40.0))  # c1 s from 0.3 to 22
+        a = s_target + b0 * (rho.params.Tsl + 0.1)
+        z, sa, e1, e2, err = ik._resolvent(c, 0, a, sa, e1, e2, err)
+        ref = float(friction_resolvent(a, b0, rho.params, rho.m))
+        worst = max(worst, abs(z - ref) / max(1.0, abs(ref)))
+        assert abs(e1 - math.tanh(c[ik._C1] * sa)) <= 1e-15
+    assert worst <= 1e-15
+
+
 def test_tanh_shift_matches_tanh():
     rng = np.random.default_rng(0)
     t = rng.uniform(-5, 5, 2000)
     x = rng.uniform(-ik._SERIES_MAX, ik._SERIES_MAX, 2000)
     got = np.array([ik._tanh_shift(math.tanh(ti), xi) for ti, xi in zip(t, x, strict=True)])
-    np.testing.assert_allclose(got, np.tanh(t + x), rtol=0, atol=4e-16)
+    np.testing.assert_allclose(got, np.tanh(t + x), rtol=0, atol=1e-15)
 
 
 # ----------------------------------------------------------------- errors, fallback
