@@ -47,7 +47,7 @@ def test_every_entry_is_a_registered_id_with_valid_kwargs(algo: str) -> None:
         kwargs = {k: v for k, v in hp.items() if k not in ZOO_KEYS and k not in TRAINER_KEYS}
         kwargs["policy_kwargs"] = resolve_policy_kwargs(kwargs["policy_kwargs"])
         if algo == "ppo":
-            kwargs["n_steps"] = 64  # the rollout buffer only: construction stays cheap
+            kwargs.update(n_steps=64, batch_size=64)  # small buffers: construction stays cheap
         model = cls(hp["policy"], env, device="cpu", **kwargs)
         assert model.observation_space.shape == env.observation_space.shape
 
