@@ -154,8 +154,10 @@ def test_bench_vector_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert "| native vector env | random | 8 |" in out
     res = json.loads(path.read_text())
     assert res["windows"] == 6
-    rows = {(r["workload"], r["num_envs"]): r for r in res["rows"]}
-    assert set(rows) == {(w, n) for w in ("random", "stick-slip") for n in (1, 8)}
+    rows = {(r["impl"], r["workload"], r["num_envs"]): r for r in res["rows"]}
+    from agents.cli.bench_vector import IMPLEMENTATIONS, WORKLOADS
+
+    assert set(rows) == {(i, w, n) for i in IMPLEMENTATIONS for w in WORKLOADS for n in (1, 8)}
     assert all(r["ratio_vs_pendulum"] > 0 for r in rows.values())
 
 
@@ -194,3 +196,23 @@ def test_missing_extra_of_a_subcommand_is_an_error_not_a_traceback(
     err = capsys.readouterr().err
     assert err.startswith("rotor-gym demo: error: rotor-gym demo needs 'matplotlib'")
     assert not (tmp_path / "d").exists()  # checked before anything is written
+
+
+def test_scripts_are_thin_wrappers() -> None:
+    """Each script of scripts/ runs the matching subcommand (``--help`` of the same parser)."""
+    wrappers = {
+        "main.py": "demo",
+        "reproduce_paper.py": "reproduce-paper",
+        "train.py": "train",
+        "evaluate.py": "evaluate",
+        "ablation.py": "ablation",
+        "bench_env.py": "bench env",
+        "bench_vector.py": "bench vector",
+    }
+    for script, command in wrappers.items():
+        proc = subprocess.run(
+            [sys.executable, str(ROOT / "scripts" / script), "--help"],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert proc.returncode == 0, (script, proc.stderr)
+        assert proc.stdout.startswith(f"usage: rotor-gym {command}"), script

@@ -1,8 +1,10 @@
 """``rotor-gym bench env``: single-env throughput beside Pendulum-v1, and accuracy.
 
-Both envs are made with ``gym.make`` (the same wrapper stack) and stepped in the same
-process, interleaved over several rounds; the ratio of the medians is printed (machines
-are noisy: absolute steps/s are not comparable across runs, the ratio is). Then the
+The envs of ``CASES`` (``RotorFriction-v0``; ``RotorFrictionObserved-v0``, the SPR
+observer in the loop) and ``Pendulum-v1`` are made with ``gym.make`` (the same wrapper
+stack) and stepped in the same process, interleaved over several rounds; the ratio of the
+medians is printed (machines are noisy: absolute steps/s are not comparable across runs,
+the ratio is). Then the
 simulator's largest state error at every control instant of the paper's 20 s stick-slip
 run (u = 2 V, x(0) = 0, dt = 0.01 s) against the DOP853 reference (rtol 1e-12).
 """
@@ -16,6 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from agents.cli._common import describe, positive_int
+
+#: The envs measured beside Pendulum-v1: id -> keyword arguments of ``gym.make``. Every
+#: case is stepped in the same rounds (interleaved with Pendulum) and gets its own ratio.
+CASES: dict[str, dict[str, Any]] = {
+    "RotorFriction-v0": {},
+    # the SPR observer in the loop, 10 sub-steps (issue 9: required >= 0.3, goal >= 1)
+    "RotorFrictionObserved-v0": {},
+}
 
 HELP = "single-env steps/s as a ratio to Pendulum-v1, and accuracy vs the reference"
 DESCRIPTION = describe(__doc__)
@@ -60,11 +70,14 @@ def run(args: argparse.Namespace) -> int:
     from rotor_gym.simulation import simulate, simulate_reference
 
     steps, rounds = (2000, 2) if args.quick else (args.steps, args.rounds)
-    rotor, pend = [], []
+    rates: dict[str, list[float]] = {name: [] for name in CASES}
+    pend = []
     for _ in range(rounds):
-        rotor.append(steps_per_second("RotorFriction-v0", steps))
+        for name, kwargs in CASES.items():
+            rates[name].append(steps_per_second(name, steps, **kwargs))
         pend.append(steps_per_second("Pendulum-v1", steps))
-    r, p = float(np.median(rotor)), float(np.median(pend))
+    med = {name: float(np.median(v)) for name, v in rates.items()}
+    r, p = med["RotorFriction-v0"], float(np.median(pend))
 
     # accuracy at the default settings: the paper's 20 s stick-slip run, every instant
     u = np.full(2000, 2.0)
@@ -76,15 +89,20 @@ def run(args: argparse.Namespace) -> int:
         "rotor_steps_per_s": r,
         "pendulum_steps_per_s": p,
         "ratio": r / p,
+        "cases": {name: {"steps_per_s": v, "ratio": v / p} for name, v in med.items()},
         "max_state_error_paper_run": err,
         "rounds": rounds,
         "steps": steps,
     }
     print("| env (gym.make, 1 env) | steps/s (median) |")
     print("|---|---|")
-    print(f"| RotorFriction-v0 | {r:,.0f} |")
+    for name, v in med.items():
+        print(f"| {name} | {v:,.0f} |")
     print(f"| Pendulum-v1 | {p:,.0f} |")
     print(f"\nratio RotorFriction-v0 / Pendulum-v1 = {r / p:.2f}  (required >= 1, goal >= 3)")
+    for name, v in med.items():
+        if name != "RotorFriction-v0":
+            print(f"ratio {name} / Pendulum-v1 = {v / p:.2f}")
     print(f"max state error vs DOP853 reference, paper run, 2000 instants = {err:.2e}")
     if args.json:
         args.json.write_text(json.dumps(out, indent=2))

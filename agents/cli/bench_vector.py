@@ -1,7 +1,9 @@
 """``rotor-gym bench vector``: the native vector env against ``Pendulum-v1``.
 
-Measures env-steps per second of :class:`rotor_gym.envs.vector.RotorFrictionVectorEnv`
-(``gym.make_vec(..., vectorization_mode="vector_entry_point")``) for several batch sizes N
+Measures env-steps per second of the batched implementations (``IMPLEMENTATIONS``: the
+native vector env :class:`rotor_gym.envs.vector.RotorFrictionVectorEnv` and the observed
+vector env of ``RotorFrictionObserved-v0``, N plants and N SPR observers; both from
+``gym.make_vec(..., vectorization_mode="vector_entry_point")``) for several batch sizes N
 and two action workloads, beside single-env ``Pendulum-v1`` steps per second (``gym.make``,
 default wrappers) measured in the same run, interleaved with the vector-env measurements so
 that both see the same machine load. Prints a markdown table of the ratios
@@ -89,6 +91,17 @@ def _make(num_envs: int, mode: str) -> gym.vector.VectorEnv:
     return gym.make_vec("RotorFriction-v0", num_envs=num_envs, vectorization_mode=mode)
 
 
+#: The batched implementations measured for every workload and N: row label -> factory
+#: ``num_envs -> VectorEnv`` (stepped with ``(N, 1)`` actions in ``[-1, 1]``).
+IMPLEMENTATIONS: dict[str, Any] = {
+    "native vector env": lambda n: _make(n, "vector_entry_point"),
+    # N plants + N SPR observers (10 sub-steps, compiled kernel; issue 9: >= 30x at N = 1024)
+    "observed vector env": lambda n: gym.make_vec(
+        "RotorFrictionObserved-v0", num_envs=n, vectorization_mode="vector_entry_point"
+    ),
+}
+
+
 def _measure(
     env: gym.vector.VectorEnv,
     acts: list[np.ndarray],
@@ -131,36 +144,47 @@ def _measure(
     }
 
 
+def _row(
+    impl: str,
+    env: gym.vector.VectorEnv,
+    workload: str,
+    n_env: int,
+    pend: _Pendulum,
+    window_s: float,
+    windows: int,
+) -> dict[str, Any]:
+    """One table row: ``env`` (``n_env`` sub-envs) under ``workload``, then closed."""
+    env.reset(seed=0)
+    acts = _actions(workload, n_env)
+    for i in range(100):  # warm-up: leave the reset transient
+        env.step(acts[i % len(acts)])
+    m = _measure(env, acts, pend, window_s, windows)
+    states = getattr(env.unwrapped, "states", None)
+    stuck = float(np.mean(states[:, 2] == 0.0)) if states is not None else float("nan")
+    env.close()
+    print(
+        f"  {workload:10s} N={n_env:5d}: {m['env_steps_per_s']:12.4g} env-steps/s "
+        f"({m['ratio_vs_pendulum']:7.1f}x Pendulum {m['pendulum_steps_per_s']:.4g}/s;"
+        f" median {m['ratio_median_of_windows']:.1f}x)  [{impl}]",
+        flush=True,
+    )
+    return {
+        "impl": impl,
+        "workload": workload,
+        "num_envs": n_env,
+        **m,
+        "stuck_fraction_at_end": stuck,
+    }
+
+
 def run_bench(sizes: list[int], window_s: float, windows: int, sync: bool) -> dict[str, Any]:
     """All measurements (see :func:`_measure`)."""
     rows: list[dict[str, Any]] = []
     pend = _Pendulum()
-    for workload in WORKLOADS:
-        for n_env in sizes:
-            env = _make(n_env, "vector_entry_point")
-            env.reset(seed=0)
-            acts = _actions(workload, n_env)
-            for i in range(100):  # warm-up: leave the reset transient
-                env.step(acts[i % len(acts)])
-            m = _measure(env, acts, pend, window_s, windows)
-            states = env.unwrapped.states  # type: ignore[attr-defined]
-            stuck = float(np.mean(states[:, 2] == 0.0))
-            env.close()
-            rows.append(
-                {
-                    "impl": "native vector env",
-                    "workload": workload,
-                    "num_envs": n_env,
-                    **m,
-                    "stuck_fraction_at_end": stuck,
-                }
-            )
-            print(
-                f"  {workload:10s} N={n_env:5d}: {m['env_steps_per_s']:12.4g} env-steps/s "
-                f"({m['ratio_vs_pendulum']:7.1f}x Pendulum {m['pendulum_steps_per_s']:.4g}/s;"
-                f" median {m['ratio_median_of_windows']:.1f}x)",
-                flush=True,
-            )
+    for impl, factory in IMPLEMENTATIONS.items():
+        for workload in WORKLOADS:
+            for n_env in sizes:
+                rows.append(_row(impl, factory(n_env), workload, n_env, pend, window_s, windows))
     if sync:
         n_env = 64
         env = _make(n_env, "sync")
