@@ -46,7 +46,9 @@ iteration.
 
 Compilation
 -----------
-The kernel is compiled with numba (a dependency) on first use, ``cache=True``: a fresh
+The kernel is compiled with numba (a dependency) on first use, ``cache=True`` and
+``error_model="numpy"`` (a float division by zero gives inf/NaN instead of raising, so that
+the branch-free loops vectorise; the divisors are ``b > 0`` and ``g' >= 1``): a fresh
 install compiles once (seconds), later processes load the cache. Without numba, or with
 ``OBSERVERS_JIT=0`` in the environment, :func:`kernels` returns ``None`` and
 :class:`~observers.discrete.SPRObserver` uses its numpy path (same estimates, slower).
@@ -90,6 +92,10 @@ _HEADER = _OFF + 12 + 2 * (HIST_MAX + 1)
 _ROUND = 4.4e-16  # rounding error bound of one addition-theorem update (measured <= 3.3e-16)
 _SERIES_MAX = 0.2  # |x| up to which tanh(x) is taken from its series
 _SMALL_N = 4  # up to this many observers, steps run per observer (no row loops)
+# rows of the slip scratch of _step_all: gathered argument and anchor, then the results
+_G_A, _G_S, _G_E1, _G_E2, _G_ER = 0, 1, 2, 3, 4
+_R_Z, _R_S, _R_E1, _R_E2, _R_ER, _R_OK = 5, 6, 7, 8, 9, 10
+_SCRATCH = 11
 
 
 class StribeckForm(NamedTuple):
@@ -254,7 +260,10 @@ def kernel_coefficients(
 # ---------------------------------------------------------------------- the kernel
 # Plain Python, compiled by numba (see kernels()). Arrays: c (coefficients), and views of
 # one buffer: S (state rows x N), UY (m + 1 rows: u, then y; x N), work (work_rows x N).
-# Loops over the N observers are innermost (vectorised by LLVM), except in the resolvent.
+# Loops over the N observers are innermost (vectorised by LLVM) and run row by row. In each
+# implicit step the slipping observers are gathered into a compact list whose common
+# resolvent case (two Newton steps from the anchor) is one branch-free loop
+# (_slip_two_steps); the rest (about 4 % of the solves in slip) run _resolvent_f.
 
 
 def _tanh_series(x: float) -> float:
@@ -373,13 +382,94 @@ def _resolvent_f(
     return (s if a > 0.0 else -s), s, math.tanh(c1 * s), math.tanh(c2 * s), 0.0
 
 
+def _slip_two_steps(
+    K: int, scr: Any, bl: float, b: float, kb: float, etol: float, t1: float, c1: float,
+    t2: float, c2: float, visc: float,
+) -> None:  # fmt: skip
+    """The common case of :func:`_resolvent_f` for ``K`` gathered slipping observers, in
+    two branch-free loops (vectorised by LLVM): Newton from a valid anchor, accepted at
+    the first or the second iterate, with the series ``tanh`` in between (or, between the
+    loops, the exact ``tanh`` where the anchor's error bound demands it). The same
+    operations as :func:`_resolvent_f` (hence the same bits) where this applies;
+    ``scr[_R_OK, j]`` is 0.0 where it does not (the caller then runs
+    :func:`_resolvent_f`).
+
+    ``scr`` rows: ``_G_A`` (argument ``a``), ``_G_S``, ``_G_E1``, ``_G_E2``, ``_G_ER``
+    (anchor), results ``_R_Z``, ``_R_S``, ``_R_E1``, ``_R_E2``, ``_R_ER``, ``_R_OK``."""
+    ga, gs, ge1, ge2, ger = scr[_G_A], scr[_G_S], scr[_G_E1], scr[_G_E2], scr[_G_ER]
+    rz, rs, re1, re2, rer, rok = (
+        scr[_R_Z], scr[_R_S], scr[_R_E1], scr[_R_E2], scr[_R_ER], scr[_R_OK],
+    )  # fmt: skip
+    for j in range(K):  # first Newton step from the anchor
+        a = ga[j]
+        r = abs(a) - bl
+        s = gs[j]
+        e1 = ge1[j]
+        e2 = ge2[j]
+        err = ger[j]
+        g = s + b * (t1 * e1 + t2 * e2 + visc * s) - r
+        dg = 1.0 + b * (t1 * c1 * (1.0 - e1 * e1) + t2 * c2 * (1.0 - e2 * e2) + visc)
+        d = -g / dg
+        sn = s + d
+        valid = (s > 0.0) & (err < etol) & (r < math.inf) & (0.0 < sn) & (sn <= r)
+        acc0 = kb * d * d <= 1e-16 * max(1.0, sn)
+        x1 = c1 * d
+        x2 = c2 * d
+        series = (abs(x1) <= _SERIES_MAX) & (abs(x2) <= _SERIES_MAX)
+        g1 = 1.0 + 3.0 * abs(x1) if e1 * x1 < 0.0 else 1.0
+        g2 = 1.0 + 3.0 * abs(x2) if e2 * x2 < 0.0 else 1.0
+        f1 = _tanh_shift(e1, x1)
+        f2 = _tanh_shift(e2, x2)
+        errn = err * max(g1, g2) + _ROUND
+        first = valid & acc0
+        rz[j] = sn if a > 0.0 else -sn
+        rs[j] = s if first else sn
+        re1[j] = e1 if first else f1
+        re2[j] = e2 if first else f2
+        rer[j] = err if first else errn
+        # 1: accepted; 2: go on to the second step; 0: not the common case
+        rok[j] = 1.0 if first else (2.0 if valid & (not acc0) & series else 0.0)
+    for j in range(K):
+        if rok[j] == 2.0 and rer[j] >= etol:  # the bound reached: exact tanh (as there)
+            re1[j] = math.tanh(c1 * rs[j])
+            re2[j] = math.tanh(c2 * rs[j])
+            rer[j] = 0.0
+    for j in range(K):  # second step from sn
+        a = ga[j]
+        r = abs(a) - bl
+        sn = rs[j]
+        f1 = re1[j]
+        f2 = re2[j]
+        gg = sn + b * (t1 * f1 + t2 * f2 + visc * sn) - r
+        dgg = 1.0 + b * (t1 * c1 * (1.0 - f1 * f1) + t2 * c2 * (1.0 - f2 * f2) + visc)
+        dd = -gg / dgg
+        snn = sn + dd
+        acc1 = (0.0 < snn) & (snn <= r) & (kb * dd * dd <= 1e-16 * max(1.0, snn))
+        second = (rok[j] == 2.0) & acc1
+        root = snn if a > 0.0 else -snn
+        rz[j] = root if second else rz[j]
+        rok[j] = 1.0 if (rok[j] == 1.0) | second else 0.0
+
+
 def _step_all(
-    c: Any, k: int, work: Any, src: int, dst: int, ysrc: Any, yrow: int, switches: bool
+    c: Any,
+    k: int,
+    work: Any,
+    src: int,
+    dst: int,
+    ysrc: Any,
+    yrow: int,
+    switches: bool,
+    scr: Any,
+    idx: Any,
 ) -> bool:
     """Implicit step ``k`` for every observer: ``work[src:src+n] -> work[dst:dst+n]``
     with the interpolated output ``ysrc[yrow]``; ``z`` into the ZN row. With
     ``switches``, flag the observers whose stick/slip status changed against the ZP row
-    (SW row) and return whether any did."""
+    (SW row) and return whether any did. ``scr`` (``_SCRATCH`` x N floats) and ``idx``
+    (N ints) are scratch: the slipping observers are gathered into them, their common
+    resolvent case solved in one vectorised loop (:func:`_slip_two_steps`), the rest by
+    :func:`_resolvent_f` (same results as calling it for every observer)."""
     n = int(c[_N])
     N = work.shape[1]
     o_mx = int(c[_OFF + 6 * k])
@@ -399,44 +489,77 @@ def _step_all(
     ANC = 5 * n + 8
     yv = ysrc[yrow]
     av = work[A]
-    for e in range(N):
-        av[e] = work[AU, e] + beta * yv[e]
-    for j in range(n):
-        cm = c[o_mx + j]
-        xs = work[src + j]
+    au = work[AU]
+    if n == 3:  # one pass (same order of operations as the loops below)
+        m0, m1, m2 = c[o_mx], c[o_mx + 1], c[o_mx + 2]
+        x0, x1, x2 = work[src], work[src + 1], work[src + 2]
         for e in range(N):
-            av[e] += cm * xs[e]
-    damp = switches and c[_DAMP] != 0.0
+            av[e] = au[e] + beta * yv[e] + m0 * x0[e] + m1 * x1[e] + m2 * x2[e]
+    else:
+        for e in range(N):
+            av[e] = au[e] + beta * yv[e]
+        for j in range(n):
+            cm = c[o_mx + j]
+            xs = work[src + j]
+            for e in range(N):
+                av[e] += cm * xs[e]
     level = c[_LEVEL]
     bl = b * level
     kb, etol, t1, c1, t2, c2 = c[_KB + k], c[_ETOL + k], c[_T1], c[_C1], c[_T2], c[_C2]
     visc, slope0 = c[_VISC], c[_SLOPE0]
-    anyswitch = False
+    # stick (z = 0.0, decided as in _resolvent_f) or slip: gather the slipping observers
+    zv = work[ZN]
+    K = 0
     for e in range(N):
-        a = av[e]
-        if abs(a) <= bl:
-            z = 0.0  # stick (decided as in _resolvent, without the call)
-        else:
-            z, sa, e1, e2, err = _resolvent_f(
-                a, b, level, kb, etol, t1, c1, t2, c2, visc, slope0,
-                work[ANC, e], work[ANC + 1, e], work[ANC + 2, e], work[ANC + 3, e],
-            )  # fmt: skip
-            work[ANC, e] = sa
-            work[ANC + 1, e] = e1
-            work[ANC + 2, e] = e2
-            work[ANC + 3, e] = err
-        work[WW, e] = (a - z) / b
-        work[ZN, e] = z
-        if damp:
-            sw = work[HP, e] != 0.0 and ((z == 0.0) != (work[ZP, e] == 0.0))
-            work[SW, e] = 1.0 if sw else 0.0
-            anyswitch = anyswitch or sw
+        zv[e] = 0.0
+        idx[K] = e
+        K += 0 if abs(av[e]) <= bl else 1
+    if K > 0:
+        anc, ae1, ae2, aer = work[ANC], work[ANC + 1], work[ANC + 2], work[ANC + 3]
+        for j in range(K):
+            e = idx[j]
+            scr[_G_A, j] = av[e]
+            scr[_G_S, j] = anc[e]
+            scr[_G_E1, j] = ae1[e]
+            scr[_G_E2, j] = ae2[e]
+            scr[_G_ER, j] = aer[e]
+        _slip_two_steps(K, scr, bl, b, kb, etol, t1, c1, t2, c2, visc)
+        for j in range(K):
+            e = idx[j]
+            if scr[_R_OK, j] != 0.0:
+                zv[e] = scr[_R_Z, j]
+                anc[e] = scr[_R_S, j]
+                ae1[e] = scr[_R_E1, j]
+                ae2[e] = scr[_R_E2, j]
+                aer[e] = scr[_R_ER, j]
+            else:
+                zv[e], anc[e], ae1[e], ae2[e], aer[e] = _resolvent_f(
+                    av[e], b, level, kb, etol, t1, c1, t2, c2, visc, slope0,
+                    anc[e], ae1[e], ae2[e], aer[e],
+                )  # fmt: skip
     wv = work[WW]
+    for e in range(N):
+        wv[e] = (av[e] - zv[e]) / b
+    anyswitch = False
+    if switches and c[_DAMP] != 0.0:
+        hp, zp, swv = work[HP], work[ZP], work[SW]
+        count = 0
+        for e in range(N):
+            sw = (hp[e] != 0.0) & ((zv[e] == 0.0) != (zp[e] == 0.0))
+            swv[e] = 1.0 if sw else 0.0
+            count += 1 if sw else 0
+        anyswitch = count > 0
     for i in range(n):
         out = work[dst + i]
         gi = work[GU + i]
         de = c[o_de + i]
         ep = c[o_ep + i]
+        if n == 3:  # one pass (same order of operations as the loops below)
+            p0, p1, p2 = c[o_P + 3 * i], c[o_P + 3 * i + 1], c[o_P + 3 * i + 2]
+            x0, x1, x2 = work[src], work[src + 1], work[src + 2]
+            for e in range(N):
+                out[e] = gi[e] + de * yv[e] - ep * wv[e] + p0 * x0[e] + p1 * x1[e] + p2 * x2[e]
+            continue
         for e in range(N):
             out[e] = gi[e] + de * yv[e] - ep * wv[e]
         for j in range(n):
@@ -506,6 +629,12 @@ def _interpolate(c: Any, S: Any, UY: Any, work: Any) -> None:
             for i in range(nsub):
                 out = work[rows + i]
                 wy = c[o_w + i * (q0 + 1) + q0]
+                if q0 == HIST_MAX == 3:  # one pass (same order of operations as below)
+                    w0, w1, w2 = c[o_w + 4 * i], c[o_w + 4 * i + 1], c[o_w + 4 * i + 2]
+                    h0, h1, h2 = S[H0], S[H0 + 1], S[H0 + 2]
+                    for e in range(N):
+                        out[e] = wy * y[e] + w0 * h0[e] + w1 * h1[e] + w2 * h2[e]
+                    continue
                 for e in range(N):
                     out[e] = wy * y[e]
                 for j in range(q0):
@@ -567,13 +696,18 @@ def _update(c: Any, buf: Any) -> int:
     for j in range(n):
         for e in range(N):
             work[CUR + j, e] = S[j, e]
+    # row by row (rows are N apart: a loop over observers touching many rows is slow)
     for e in range(N):
         work[ZP, e] = S[Z, e]
+    for e in range(N):
         work[HP, e] = S[HAS, e]
-        for j in range(4):
+    for j in range(4):
+        for e in range(N):
             work[ANC + j, e] = S[SA + j, e]
     damp = c[_DAMP] != 0.0
     small = N <= _SMALL_N
+    scr = np.empty((_SCRATCH, 1 if small else N))
+    idx = np.empty(1 if small else N, dtype=np.int64)
     for i in range(nsub):
         if small:  # few observers: scalar steps (same arithmetic, no row loops)
             for e in range(N):
@@ -583,7 +717,7 @@ def _update(c: Any, buf: Any) -> int:
                     work[SW, e] = 1.0
                     _step_one(c, 1, work, CUR, HALF, e, work[YI + i, e])
                     work[ZN, e] = _step_one(c, 1, work, HALF, NEW, e, work[YE + i, e])
-        elif _step_all(c, 0, work, CUR, NEW, work, YI + i, True):
+        elif _step_all(c, 0, work, CUR, NEW, work, YI + i, True, scr, idx):
             # stick/slip switch: two implicit Euler half-steps instead (L-stable)
             for e in range(N):
                 if work[SW, e] != 0.0:
@@ -606,29 +740,58 @@ def _update(c: Any, buf: Any) -> int:
             for e in range(N):
                 _step_one(c, 1, work, HALF, NEW, e, UY[m, e])
         else:
-            _step_all(c, 1, work, HALF, NEW, UY, m, False)
+            _step_all(c, 1, work, HALF, NEW, UY, m, False, scr, idx)
     OUT = NEW if stiff else CUR
+    finite = True
     for e in range(N):
-        if not work[ZP, e] == work[ZP, e]:
-            return e
-        for j in range(n):
-            if not (abs(work[CUR + j, e]) < math.inf and abs(work[OUT + j, e]) < math.inf):
+        finite &= work[ZP, e] == work[ZP, e]
+    for j in range(n):
+        for e in range(N):
+            finite &= abs(work[CUR + j, e]) < math.inf
+        for e in range(N):
+            finite &= abs(work[OUT + j, e]) < math.inf
+    if not finite:  # the first observer with a non-finite value
+        for e in range(N):
+            if not work[ZP, e] == work[ZP, e]:
                 return e
+            for j in range(n):
+                if not (abs(work[CUR + j, e]) < math.inf and abs(work[OUT + j, e]) < math.inf):
+                    return e
     y = UY[m]
+    q0 = int(S[Q, 0])
+    uniform = True
     for e in range(N):
-        q = int(S[Q, e])
-        keep = q + 1 if q < deg else deg
-        first = q + 1 - keep
+        uniform &= S[Q, e] == S[Q, 0]
+    if uniform:  # all hold q0 past samples: shift the history row by row
+        keep = q0 + 1 if q0 < deg else deg
+        first = q0 + 1 - keep
         for j in range(keep - 1):
-            S[H0 + j, e] = S[H0 + first + j, e]
-        S[H0 + keep - 1, e] = y[e]
-        S[Q, e] = keep
+            for e in range(N):
+                S[H0 + j, e] = S[H0 + first + j, e]
+        for e in range(N):
+            S[H0 + keep - 1, e] = y[e]
+        for e in range(N):
+            S[Q, e] = keep
+    else:
+        for e in range(N):
+            q = int(S[Q, e])
+            keep = q + 1 if q < deg else deg
+            first = q + 1 - keep
+            for j in range(keep - 1):
+                S[H0 + j, e] = S[H0 + first + j, e]
+            S[H0 + keep - 1, e] = y[e]
+            S[Q, e] = keep
+    for e in range(N):
         S[Z, e] = work[ZP, e]
+    for e in range(N):
         S[HAS, e] = 1.0
-        for j in range(4):
+    for j in range(4):
+        for e in range(N):
             S[SA + j, e] = work[ANC + j, e]
-        for j in range(n):
+    for j in range(n):
+        for e in range(N):
             S[j, e] = work[CUR + j, e]
+        for e in range(N):
             S[n + j, e] = work[OUT + j, e]
     return -1
 
@@ -670,10 +833,10 @@ def kernels() -> Callable[..., int] | None:
         _JIT = False
         return None
     for helper in (
-        _tanh_series, _tanh_shift, _slip_bracketed, _resolvent, _resolvent_f, _step_all,
-        _step_one, _interpolate,
+        _tanh_series, _tanh_shift, _slip_bracketed, _resolvent, _resolvent_f,
+        _slip_two_steps, _step_all, _step_one, _interpolate,
     ):  # fmt: skip
         register_jitable(helper)  # callable from compiled code; still plain Python here
-    _KERNEL = numba.njit(cache=True, nogil=True)(_update)
+    _KERNEL = numba.njit(cache=True, nogil=True, error_model="numpy")(_update)
     _JIT = True
     return _KERNEL
