@@ -708,46 +708,47 @@ def _update(c: Any, buf: Any) -> int:
     small = N <= _SMALL_N
     scr = np.empty((_SCRATCH, 1 if small else N))
     idx = np.empty(1 if small else N, dtype=np.int64)
+    cur, new = CUR, NEW  # the state rows swap roles each sub-step (no copy)
     for i in range(nsub):
         if small:  # few observers: scalar steps (same arithmetic, no row loops)
             for e in range(N):
-                z = _step_one(c, 0, work, CUR, NEW, e, work[YI + i, e])
+                z = _step_one(c, 0, work, cur, new, e, work[YI + i, e])
                 work[ZN, e] = z
                 if damp and work[HP, e] != 0.0 and ((z == 0.0) != (work[ZP, e] == 0.0)):
                     work[SW, e] = 1.0
-                    _step_one(c, 1, work, CUR, HALF, e, work[YI + i, e])
-                    work[ZN, e] = _step_one(c, 1, work, HALF, NEW, e, work[YE + i, e])
-        elif _step_all(c, 0, work, CUR, NEW, work, YI + i, True, scr, idx):
+                    _step_one(c, 1, work, cur, HALF, e, work[YI + i, e])
+                    work[ZN, e] = _step_one(c, 1, work, HALF, new, e, work[YE + i, e])
+        elif _step_all(c, 0, work, cur, new, work, YI + i, True, scr, idx):
             # stick/slip switch: two implicit Euler half-steps instead (L-stable)
             for e in range(N):
                 if work[SW, e] != 0.0:
-                    _step_one(c, 1, work, CUR, HALF, e, work[YI + i, e])
-                    work[ZN, e] = _step_one(c, 1, work, HALF, NEW, e, work[YE + i, e])
+                    _step_one(c, 1, work, cur, HALF, e, work[YI + i, e])
+                    work[ZN, e] = _step_one(c, 1, work, HALF, new, e, work[YE + i, e])
         if stiff and i == nsub - 1:
             # x_bar = (x_k + x_{k+1})/2 of the last step
             for j in range(n):
                 for e in range(N):
-                    work[HALF + j, e] = 0.5 * (work[CUR + j, e] + work[NEW + j, e])
-        for j in range(n):
-            for e in range(N):
-                work[CUR + j, e] = work[NEW + j, e]
+                    work[HALF + j, e] = 0.5 * (work[cur + j, e] + work[new + j, e])
+        cur, new = new, cur
         for e in range(N):
             work[ZP, e] = work[ZN, e]
-            work[HP, e] = 1.0
+        if i == 0:
+            for e in range(N):
+                work[HP, e] = 1.0
     if stiff:
         # reported estimate: implicit Euler half-step from x_bar with the new sample
         if small:
             for e in range(N):
-                _step_one(c, 1, work, HALF, NEW, e, UY[m, e])
+                _step_one(c, 1, work, HALF, new, e, UY[m, e])
         else:
-            _step_all(c, 1, work, HALF, NEW, UY, m, False, scr, idx)
-    OUT = NEW if stiff else CUR
+            _step_all(c, 1, work, HALF, new, UY, m, False, scr, idx)
+    OUT = new if stiff else cur
     finite = True
     for e in range(N):
         finite &= work[ZP, e] == work[ZP, e]
     for j in range(n):
         for e in range(N):
-            finite &= abs(work[CUR + j, e]) < math.inf
+            finite &= abs(work[cur + j, e]) < math.inf
         for e in range(N):
             finite &= abs(work[OUT + j, e]) < math.inf
     if not finite:  # the first observer with a non-finite value
@@ -755,7 +756,7 @@ def _update(c: Any, buf: Any) -> int:
             if not work[ZP, e] == work[ZP, e]:
                 return e
             for j in range(n):
-                if not (abs(work[CUR + j, e]) < math.inf and abs(work[OUT + j, e]) < math.inf):
+                if not (abs(work[cur + j, e]) < math.inf and abs(work[OUT + j, e]) < math.inf):
                     return e
     y = UY[m]
     q0 = int(S[Q, 0])
@@ -790,7 +791,7 @@ def _update(c: Any, buf: Any) -> int:
             S[SA + j, e] = work[ANC + j, e]
     for j in range(n):
         for e in range(N):
-            S[j, e] = work[CUR + j, e]
+            S[j, e] = work[cur + j, e]
         for e in range(N):
             S[n + j, e] = work[OUT + j, e]
     return -1

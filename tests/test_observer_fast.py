@@ -249,6 +249,38 @@ def test_batch_equals_single_observers_bitwise(system, design):
     assert batch.x_hat.shape == (N, 3) and batch.batch_shape == (N,)
 
 
+def test_large_batch_in_stick_slip_equals_single_observers_bitwise(system, design):
+    """Above ``_SMALL_N`` the kernel gathers the slipping observers and solves the common
+    resolvent case in vectorised loops, the rest by the scalar resolvent: each observer
+    still gets exactly what it gets alone (paper input, i.i.d. and drifting inputs: long
+    slip phases, breakaways, stops, anchors refreshed by their error bound)."""
+    kinds = ("paper", "iid", "drift")
+    runs = [(kind, seed) for kind in kinds for seed in range(6)]
+    T = 300
+    U = np.stack([_inputs(kind, T, seed) for kind, seed in runs], axis=1)  # (T, N)
+    Y = np.stack(
+        [
+            _noisy_y(simulate(np.zeros(3), U[:, j], 0.01, TABLE_I), 1e-3, 0.0, seed=j)
+            for j in range(len(runs))
+        ],
+        axis=1,
+    )[1:]
+    N = len(runs)
+    assert N > ik._SMALL_N
+    batch = SPRObserver(system, design.L, design.K, np.full((N, 3), 3.0), 0.01, y0=Y[0])
+    singles = [
+        SPRObserver(system, design.L, design.K, [3.0, 3.0, 3.0], 0.01, y0=[float(Y[0, j])])
+        for j in range(N)
+    ]
+    slipping = 0
+    for k in range(1, T):
+        xb = batch.update(U[k - 1][:, None], Y[k])
+        slipping += int(np.count_nonzero(batch.friction_argument))
+        for j, o in enumerate(singles):
+            np.testing.assert_array_equal(o.update([float(U[k - 1, j])], [float(Y[k, j])]), xb[j])
+    assert slipping > 0.3 * N * (T - 1)  # the slip path was exercised
+
+
 def test_batch_shape_two_axes(system, design):
     x0 = np.arange(12.0).reshape(2, 2, 3) / 4
     batch = SPRObserver(system, design.L, design.K, x0, 0.01)
