@@ -41,7 +41,8 @@ RotorFrictionState-v0:
 # reward_width 0.5 the Gaussian is flat within ~0.05 rad/s of the set-point, so a small
 # offset costs almost nothing (measured on default-v1, same seed, 1M steps: mean RMS
 # 0.0310 with width 0.5, 0.0226 with 0.15, 0.0212 with 0.05). Evaluation always uses the
-# scenario's own reward.
+# scenario's own reward. The shipped agent (agents/pretrained/ppo-observer-integral) is the
+# final model of this entry at seed 0 (1.5M steps, agents.train on the batched env).
 RotorFrictionObservedIntegral-v0:
   <<: *observer
   n_timesteps: 1500000
