@@ -30,7 +30,14 @@ from :class:`RotorParams` (breakaway twist ``Tsl/k_theta`` and top steady speed 
 keyword arguments are those of :func:`policy_env`.
 
 Model-based controllers (:mod:`agents.baselines`) use the unscaled base observation
-(``x_hat``, ``y`` or ``state``) via :func:`make_base_env`. The batched versions of the
+(``x_hat``, ``y`` or ``state``) via :func:`make_base_env`.
+
+Three layers, three names: what an RL policy sees is one of the ids above; what a
+model-based controller consumes is a base signal of :data:`agents.policies.OBSERVATIONS`
+(``x_hat`` = the observation of ``RotorFrictionObserved-v0``, ``y`` = that of
+``RotorFriction-v0``, ``state`` = its ``info["state"]``); what an estimator consumes is a
+measurement of :data:`observers.rotor.estimator.MEASUREMENTS` (``y``, ``encoders``,
+``state``). The batched versions of the
 policy envs (their ``vector_entry_point``) are in :mod:`agents.vector_envs`.
 """
 
