@@ -18,6 +18,7 @@ Environment ids (``RotorFrictionObserved-v0`` included) are registered by
 ``import rotor_gym``, not here.
 """
 
+# ruff: noqa: F401  (the rotor names are exported by __all__ = [..., *_ROTOR_NAMES])
 from __future__ import annotations
 
 import importlib
@@ -37,7 +38,7 @@ from observers.lure import LureSystem
 from observers.monotone import DryFriction, LinearMap, MonotoneMap
 from observers.spr import SPRReport, verify_spr
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # for type checkers; at run time __getattr__ imports them
     from observers.rotor import (
         MEASUREMENTS,
         PAPER_K,
@@ -45,6 +46,7 @@ if TYPE_CHECKING:
         PAPER_M,
         PAPER_P,
         PAPER_Q,
+        EncoderObserver,
         Estimator,
         LuenbergerObserver,
         NumDiffEstimator,
@@ -55,66 +57,54 @@ if TYPE_CHECKING:
         RotorFriction,
         SmoothedFrictionEKF,
         SPREstimator,
+        encoder_design,
         measurement_width,
         paper_consistency,
         rotor_certificate,
         rotor_design,
+        rotor_encoder_system,
         rotor_lure_system,
     )
 
-#: Names of :mod:`observers.rotor` re-exported here (imported on first use).
-_ROTOR_NAMES = frozenset(
-    {
-        "MEASUREMENTS",
-        "PAPER_K",
-        "PAPER_L",
-        "PAPER_M",
-        "PAPER_P",
-        "PAPER_Q",
-        "Estimator",
-        "LuenbergerObserver",
-        "NumDiffEstimator",
-        "ObservedRotorEnv",
-        "ObserverWrapper",
-        "OracleEstimator",
-        "PaperConsistency",
-        "RotorFriction",
-        "SPREstimator",
-        "SmoothedFrictionEKF",
-        "measurement_width",
-        "paper_consistency",
-        "rotor_certificate",
-        "rotor_design",
-        "rotor_lure_system",
-    }
-)
-
-__all__ = [
+#: The names of :mod:`observers.rotor` (its ``__all__`` is this tuple), re-exported here and
+#: imported on first use.
+_ROTOR_NAMES: tuple[str, ...] = (
     "MEASUREMENTS",
     "PAPER_K",
     "PAPER_L",
     "PAPER_M",
     "PAPER_P",
     "PAPER_Q",
-    "DryFriction",
+    "EncoderObserver",
     "Estimator",
-    "ImplicitLureStep",
-    "InfeasibleDesignError",
-    "LinearMap",
     "LuenbergerObserver",
-    "LureSystem",
-    "MonotoneMap",
     "NumDiffEstimator",
     "ObservedRotorEnv",
     "ObserverWrapper",
     "OracleEstimator",
     "PaperConsistency",
     "RotorFriction",
-    "SPRDesign",
     "SPREstimator",
+    "SmoothedFrictionEKF",
+    "encoder_design",
+    "measurement_width",
+    "paper_consistency",
+    "rotor_certificate",
+    "rotor_design",
+    "rotor_encoder_system",
+    "rotor_lure_system",
+)
+
+__all__ = [  # the generic library, then the rotor names
+    "DryFriction",
+    "ImplicitLureStep",
+    "InfeasibleDesignError",
+    "LinearMap",
+    "LureSystem",
+    "MonotoneMap",
+    "SPRDesign",
     "SPRObserver",
     "SPRReport",
-    "SmoothedFrictionEKF",
     "SolverAccuracyError",
     "certified_rates",
     "certify_spr_gains",
@@ -122,13 +112,9 @@ __all__ = [
     "design_spr_observer",
     "error_bound",
     "lagrange_weights",
-    "measurement_width",
-    "paper_consistency",
     "printed_bound_8",
-    "rotor_certificate",
-    "rotor_design",
-    "rotor_lure_system",
     "verify_spr",
+    *_ROTOR_NAMES,
 ]
 
 

@@ -11,8 +11,8 @@ One concern per module:
   rotor follows, and the measurement kinds;
 * :mod:`observers.rotor.spr_estimator`: the paper's observer behind it (``SPREstimator``);
 * :mod:`observers.rotor.encoders`: the encoder observer (both disc angles measured,
-  unknown torques on both discs; ``EncoderObserver``, ``encoder_design``), imported from
-  there;
+  unknown torques on both discs; ``EncoderObserver``, ``encoder_design``,
+  ``rotor_encoder_system``);
 * comparison estimators: :mod:`observers.rotor.luenberger` (frictionless linear),
   :mod:`observers.rotor.numdiff` (differentiated encoders), :mod:`observers.rotor.kalman`
   (EKF on a smoothed friction model), :mod:`observers.rotor.oracle` (the true state);
@@ -21,11 +21,14 @@ One concern per module:
   on first use so that the model and the estimators load without the environment.
 """
 
+# ruff: noqa: F401  (the imports are re-exported: __all__ is observers._ROTOR_NAMES)
 from __future__ import annotations
 
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from observers import _ROTOR_NAMES
+from observers.rotor.encoders import EncoderObserver, encoder_design, rotor_encoder_system
 from observers.rotor.estimator import MEASUREMENTS, Estimator, measurement_width
 from observers.rotor.kalman import SmoothedFrictionEKF
 from observers.rotor.luenberger import LuenbergerObserver
@@ -51,29 +54,7 @@ from observers.rotor.spr_estimator import SPREstimator
 if TYPE_CHECKING:
     from observers.rotor.wrapper import ObservedRotorEnv, ObserverWrapper
 
-__all__ = [
-    "MEASUREMENTS",
-    "PAPER_K",
-    "PAPER_L",
-    "PAPER_M",
-    "PAPER_P",
-    "PAPER_Q",
-    "Estimator",
-    "LuenbergerObserver",
-    "NumDiffEstimator",
-    "ObservedRotorEnv",
-    "ObserverWrapper",
-    "OracleEstimator",
-    "PaperConsistency",
-    "RotorFriction",
-    "SPREstimator",
-    "SmoothedFrictionEKF",
-    "measurement_width",
-    "paper_consistency",
-    "rotor_certificate",
-    "rotor_design",
-    "rotor_lure_system",
-]
+__all__ = list(_ROTOR_NAMES)  # written once, in observers/__init__.py
 
 _LAZY = {
     "ObservedRotorEnv": "observers.rotor.wrapper",

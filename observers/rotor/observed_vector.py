@@ -13,15 +13,13 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from observers.discrete import SPRObserver
 from observers.lmi import SPRDesign
-from observers.rotor.wrapper import ESTIMATE_BOUND, ObserverWrapper
-from rotor_gym.envs.rotor_friction import Y_MAX, RotorFrictionEnv
+from observers.rotor.vector_base import ObservedVectorEnvBase
+from observers.rotor.wrapper import ObserverWrapper
+from rotor_gym.envs.rotor_friction import RotorFrictionEnv
 from rotor_gym.envs.vector import RotorFrictionVectorEnv
 
 __all__ = ["ObservedRotorVectorEnv"]
@@ -29,7 +27,7 @@ __all__ = ["ObservedRotorVectorEnv"]
 F64 = NDArray[np.float64]
 
 
-class ObservedRotorVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
+class ObservedRotorVectorEnv(ObservedVectorEnvBase):
     """
     ## Description
 
@@ -83,7 +81,8 @@ class ObservedRotorVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
       :class:`~observers.rotor.wrapper.ObserverWrapper`: ``gains``, ``certify``,
       ``nominal_params``, ``x0_hat``, ``substeps``, ``method``, ``y_interp``,
       ``decay_rate``), validated there; ``measurement`` must be ``"y"`` (the encoder
-      observer is single-env only).
+      observer has its own vector env, ``RotorFrictionObservedEncoders-v0``:
+      :class:`~observers.rotor.encoders_vector.EncoderObservedVectorEnv`).
     * ``autoreset_mode``, ``max_episode_steps``: of
       :class:`~rotor_gym.envs.vector.RotorFrictionVectorEnv`.
     * ``**env_kwargs``: of ``RotorFriction-v0`` as the plant vector env takes them
@@ -122,12 +121,12 @@ class ObservedRotorVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         okw = dict(observer_kwargs or {})
         if okw.get("measurement", "y") != "y":
             raise ValueError(
-                "observer_kwargs['measurement'] must be 'y' for the vector env (the encoder "
-                f"observer is single-env only), got {okw['measurement']!r}"
+                "observer_kwargs['measurement'] must be 'y' for this vector env (the encoder "
+                "observer's is RotorFrictionObservedEncoders-v0's, "
+                f"observers.rotor.encoders_vector), got {okw['measurement']!r}"
             )
         self.plant = RotorFrictionVectorEnv(num_envs, **env_kwargs)
         n = self.plant.num_envs
-        self.num_envs = n
         # the single env's observer set-up (gains, certificate, defaults, checks), once
         template = ObserverWrapper(
             RotorFrictionEnv(params=self.plant.params, dt=self.plant.dt), **okw
@@ -141,152 +140,7 @@ class ObservedRotorVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         if not batch.uses_kernel:  # no compiled kernel: N single observers in turn
             self._singles = [self._observer(self.x0_hat) for _ in range(n)]
 
-        self.autoreset_mode = self.plant.autoreset_mode
-        self.metadata = {**self.plant.metadata, "autoreset_mode": self.autoreset_mode}
-        self.render_mode = self.plant.render_mode
-        self.single_action_space = self.plant.single_action_space
-        self.action_space = self.plant.action_space
-        self.single_observation_space = spaces.Box(
-            -ESTIMATE_BOUND, ESTIMATE_BOUND, shape=(3,), dtype=np.float64
-        )
-        self.observation_space = batch_space(self.single_observation_space, n)
-        self._x_hat = np.tile(self.x0_hat, (n, 1))
-        self._sat_steps = np.zeros(n, dtype=np.int64)
-        self._done = np.zeros(n, dtype=np.bool_)
-        self._all = np.arange(n)
-
-    # ----------------------------------------------------------------- accessors
-    @property
-    def states(self) -> F64:
-        """True states ``(N, 3)`` of the plants (for evaluation)."""
-        return self.plant.states
-
-    @property
-    def angles(self) -> tuple[F64, F64]:
-        """Disc angles ``(theta_u, theta_l)`` of the plants, each ``(N,)``."""
-        return self.plant.angles
-
-    @property
-    def applied_voltage(self) -> F64:
-        """Voltage applied over the last step, ``(N,)``."""
-        return self.plant.applied_voltage
-
-    @property
-    def time(self) -> F64:
-        """Episode time of each sub-env [s], ``(N,)``."""
-        return self.plant.time
-
-    @property
-    def x_hat(self) -> F64:
-        """Current estimates ``(N, 3)`` (a copy)."""
-        return self._x_hat.copy()
-
-    @property
-    def np_random_seed(self) -> tuple[int | None, ...]:  # type: ignore[override]
-        """Seeds of the sub-envs' generators (the plant vector env's)."""
-        return self.plant.np_random_seed
-
-    # ----------------------------------------------------------------- gym API
-    def reset(
-        self,
-        *,
-        seed: int | list[int | None] | tuple[int | None, ...] | None = None,
-        options: dict[str, Any] | None = None,
-    ) -> tuple[F64, dict[str, Any]]:
-        """Reset all sub-envs (or those of ``options["reset_mask"]``) and their observers.
-
-        Parameters
-        ----------
-        seed : int, list of (int or None), or None
-            ``s`` seeds sub-env ``i`` with ``s + i``; a list gives one seed per sub-env.
-        options : dict, optional
-            ``"x0_hat"``: initial estimates ``(N, 3)`` or ``(3,)``; ``"state"`` and
-            ``"reset_mask"`` as :class:`~rotor_gym.envs.vector.RotorFrictionVectorEnv`.
-
-        Returns
-        -------
-        obs : ndarray, shape (N, 3)
-            The estimates.
-        info : dict of arrays
-
-        Raises
-        ------
-        ValueError
-            On bad seeds or options (nothing is reset then).
-        """
-        n = self.num_envs
-        if options is not None and not isinstance(options, dict):
-            raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
-        opts = dict(options or {})
-        x0 = np.broadcast_to(self.x0_hat, (n, 3))
-        if "x0_hat" in opts:
-            raw = opts.pop("x0_hat")
-            try:
-                x0 = np.array(raw, dtype=np.float64)
-            except (TypeError, ValueError):
-                raise ValueError(f"options['x0_hat'] must be numeric, got {raw!r}") from None
-            if x0.shape == (3,):
-                x0 = np.broadcast_to(x0, (n, 3))
-            if x0.shape != (n, 3) or not np.all(np.isfinite(x0)):
-                raise ValueError(
-                    f"options['x0_hat'] must be a finite array of shape ({n}, 3) or (3,), "
-                    f"got {raw!r}"
-                )
-        obs, info = self.plant.reset(seed=seed, options=opts or None)
-        mask = opts.get("reset_mask")
-        idx = self._all if mask is None else np.flatnonzero(mask)
-        y = obs[:, 0]
-        self._restart(idx, x0[idx], y[idx])
-        self._sat_steps[idx] = 0
-        self._done[idx] = False
-        return self._x_hat.copy(), self._augment(info, y, idx)
-
-    def step(
-        self, actions: NDArray[np.float32]
-    ) -> tuple[F64, F64, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
-        """Step the plants, then advance every observer with its applied ``u`` and new
-        ``y`` (autoreset sub-envs restart their observer instead)."""
-        obs, reward, terminated, truncated, info = self.plant.step(actions)
-        mode = self.autoreset_mode
-        u = info["u"]
-        y = obs[:, 0]
-        resetting: NDArray[np.intp] | None = None
-        if mode is AutoresetMode.NEXT_STEP and self._done.any():
-            resetting = np.flatnonzero(self._done)  # the plant reset them in this step
-        done = terminated | truncated
-        final = mode is AutoresetMode.SAME_STEP and bool(done.any())
-        if final:
-            # the finished sub-envs: observe their last sample, then restart on the reset one
-            fin = np.flatnonzero(done)
-            y_end = y.copy()
-            y_end[fin] = [info["final_obs"][i][0] for i in fin]
-            u_end = np.array(u, dtype=np.float64)  # info["u"] is the reset's 0 there
-            u_end[fin] = np.asarray(info["final_info"]["u"])[fin]
-            self._update(u_end, y_end)
-            final_obs = np.full(self.num_envs, None, dtype=object)
-            for i in fin:
-                final_obs[i] = self._x_hat[i].copy()
-            final_info = self._augment(info["final_info"], y_end, fin)
-            info["final_obs"] = final_obs
-            info["final_info"] = final_info
-            self._restart(fin, np.broadcast_to(self.x0_hat, (fin.size, 3)), y[fin])
-            self._sat_steps[fin] = 0
-        else:
-            self._update(u, y)
-        if resetting is not None:
-            self._restart(
-                resetting, np.broadcast_to(self.x0_hat, (resetting.size, 3)), y[resetting]
-            )
-            self._sat_steps[resetting] = 0
-        self._done = done if mode is not AutoresetMode.SAME_STEP else np.zeros_like(done)
-        return self._x_hat.copy(), reward, terminated, truncated, self._augment(info, y, None)
-
-    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
-        """The plant vector env's frame of sub-env 0 (``render_mode="rgb_array"``)."""
-        return self.plant.render()
-
-    def close_extras(self, **kwargs: Any) -> None:
-        self.plant.close()
+        self._init_shell()
 
     # ----------------------------------------------------------------- helpers
     def _observer(self, x0: F64) -> SPRObserver:
@@ -296,52 +150,28 @@ class ObservedRotorVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             t.system, t.L, t.K, x0, t.dt, substeps=t.substeps, method=t.method, y_interp=t.y_interp
         )
 
-    def _restart(self, idx: NDArray[np.intp], x0: F64, y0: F64) -> None:
-        """Restart the observers ``idx`` at ``x0`` ``(k, 3)`` with the samples ``y0``."""
+    def _measurement(self, obs: NDArray[Any]) -> F64:
+        """The measured ``y``: the first (only) entry of the plant observation."""
+        return np.asarray(obs[..., 0], dtype=np.float64)
+
+    def _restart(self, idx: NDArray[np.intp], x0: F64, meas: F64) -> None:
+        """Restart the observers ``idx`` at ``x0`` ``(k, 3)`` with the samples ``meas``."""
         if idx.size == 0:
             return
         if self.observer is not None:
-            self.observer.restart(idx, x0, y0)
+            self.observer.restart(idx, x0, meas)
         else:
             assert self._singles is not None
             for j, i in enumerate(idx.tolist()):
-                self._singles[i].reset(x0[j], y0[j : j + 1])
+                self._singles[i].reset(x0[j], meas[j : j + 1])
         self._x_hat[idx] = x0
 
-    def _update(self, u: F64, y: F64) -> None:
-        """Advance every observer one period."""
+    def _update(self, u: F64, meas: F64, idx: NDArray[np.intp]) -> None:
+        """Advance the observers one period: the batched observer all of them (those
+        outside ``idx`` are restarted right after), the single ones those of ``idx``."""
         if self.observer is not None:
-            self._x_hat = self.observer.update(u, y)
+            self._x_hat = self.observer.update(u, meas)
         else:
             assert self._singles is not None
-            for i, ob in enumerate(self._singles):
-                self._x_hat[i] = ob.update([float(u[i])], y[i : i + 1])
-
-    def _augment(
-        self, info: dict[str, Any], y: F64, idx: NDArray[np.intp] | None
-    ) -> dict[str, Any]:
-        """The observed env's info keys, for all sub-envs (``idx is None``) or ``idx``."""
-        n = self.num_envs
-        if idx is None:
-            mask = np.ones(n, dtype=np.bool_)
-            sat = np.abs(y) >= Y_MAX
-            self._sat_steps += sat
-        else:
-            mask = np.zeros(n, dtype=np.bool_)
-            mask[idx] = True
-            sat = np.zeros(n, dtype=np.bool_)
-            sat[idx] = np.abs(y[idx]) >= Y_MAX
-            self._sat_steps[idx] += sat[idx]
-        info["x_hat"] = self._x_hat.copy()
-        info["_x_hat"] = mask
-        info["y_saturated"] = sat
-        info["_y_saturated"] = mask
-        info["y_saturated_steps"] = self._sat_steps.copy()
-        info["_y_saturated_steps"] = mask
-        if "state" in info:
-            err = np.asarray(info["state"], dtype=np.float64) - self._x_hat
-            if idx is not None:
-                err[~mask] = 0.0
-            info["estimation_error"] = err
-            info["_estimation_error"] = mask
-        return info
+            for i in idx.tolist():
+                self._x_hat[i] = self._singles[i].update([float(u[i])], meas[i : i + 1])
