@@ -273,3 +273,26 @@ def test_without_the_kernel_single_observers_give_the_same_run() -> None:
     for k in range(15):
         o = env.step(np.full((3, 1), 0.1 * (k % 5), dtype=np.float32))[0]
     _close(o, json.loads(out.stdout.strip().splitlines()[-1]), ATOL_X_HAT, "fallback")
+
+
+def test_encoder_measurement_solves_no_spr_design(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The encoder observer has its own design: the wrapper with ``measurement="encoders"``
+    (as the template of the encoder vector env) neither solves nor certifies the SPR one."""
+    from observers.rotor import wrapper
+
+    def refuse(*args: Any, **kwargs: Any) -> Any:
+        raise AssertionError("the SPR design was solved for the encoder observer")
+
+    monkeypatch.setattr(wrapper, "rotor_design", refuse)
+    monkeypatch.setattr(wrapper, "_certify", refuse)
+    env = gym.make_vec(
+        "RotorFrictionObservedEncoders-v0", num_envs=2, vectorization_mode="vector_entry_point"
+    )
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (2, 3) and env.unwrapped.design is not None
+    single = wrapper.ObserverWrapper(
+        gym.make("RotorFriction-v0", observe_encoders=True), measurement="encoders"
+    )
+    assert single.design is None and single.encoder_observer is not None
+    assert single.observer is single.encoder_observer.observer
+    env.close()

@@ -196,12 +196,37 @@ class ObserverWrapper(
                 nominal_params, float(dt), substeps=substeps, method=method, y_interp=y_interp
             )
         # --- end of the encoder branch ---
-        system = rotor_lure_system(nominal_params)
-        self.design: SPRDesign | None
+        if not isinstance(certify, (bool, np.bool_)):
+            raise ValueError(f"certify must be True or False, got {certify!r}")
+        self.design: SPRDesign | None = None
+        if self.encoder_observer is not None:  # six states (x1, x2, x3, theta_l, d_u, d_l)
+            self.observer = self.encoder_observer.observer  # design: encoder_observer.design
+        else:  # the SPR observer on y: the LMI design, or the user's gains certified
+            self.observer = self._spr_observer(
+                gains, certify, decay_rate, substeps, method, y_interp, float(dt)
+            )
+        self.y_saturated_steps = 0
+        self._u_max = float(getattr(base, "u_max", params.u_max))
+        self.observation_space = spaces.Box(
+            -ESTIMATE_BOUND, ESTIMATE_BOUND, shape=(3,), dtype=np.float64
+        )
+
+    def _spr_observer(
+        self,
+        gains: tuple[ArrayLike, ArrayLike] | None,
+        certify: bool,
+        decay_rate: float | None,
+        substeps: int,
+        method: Method,
+        y_interp: Interpolation,
+        dt: float,
+    ) -> SPRObserver:
+        """The SPR observer on ``y`` for ``nominal_params``; sets :attr:`design`."""
+        system = rotor_lure_system(self.nominal_params)
         L: ArrayLike
         K: ArrayLike
         if gains is None:
-            self.design = rotor_design(nominal_params, decay_rate=decay_rate)
+            self.design = rotor_design(self.nominal_params, decay_rate=decay_rate)
             L, K = self.design.L, self.design.K
         else:
             if decay_rate is not None:
@@ -210,29 +235,12 @@ class ObserverWrapper(
                 L, K = gains
             except (TypeError, ValueError):
                 raise ValueError("gains must be a pair (L, K)") from None
-            self.design = None
-        if not isinstance(certify, (bool, np.bool_)):
-            raise ValueError(f"certify must be True or False, got {certify!r}")
-        self.observer = SPRObserver(
-            system,
-            L,
-            K,
-            self.x0_hat,
-            float(dt),
-            substeps=substeps,
-            method=method,
-            y_interp=y_interp,
-        )  # fmt: skip  (checks the gains' shapes and values first)
+        observer = SPRObserver(
+            system, L, K, self.x0_hat, dt, substeps=substeps, method=method, y_interp=y_interp
+        )  # checks the gains' shapes and values first
         if gains is not None and certify:
-            self.design = _certify(self.observer.L, self.observer.K, nominal_params)
-        if self.encoder_observer is not None:  # six states (x1, x2, x3, theta_l, d_u, d_l)
-            self.observer = self.encoder_observer.observer
-            self.design = None  # the encoder design is self.encoder_observer.design
-        self.y_saturated_steps = 0
-        self._u_max = float(getattr(base, "u_max", params.u_max))
-        self.observation_space = spaces.Box(
-            -ESTIMATE_BOUND, ESTIMATE_BOUND, shape=(3,), dtype=np.float64
-        )
+            self.design = _certify(observer.L, observer.K, self.nominal_params)
+        return observer
 
     @staticmethod
     def _y(obs: Any) -> NDArray[np.float64]:
