@@ -383,8 +383,8 @@ def _resolvent_f(
 
 
 def _slip_two_steps(
-    K: int, scr: Any, bl: float, b: float, kb: float, etol: float, t1: float, c1: float,
-    t2: float, c2: float, visc: float,
+    K: int, ga: Any, gs: Any, ge1: Any, ge2: Any, ger: Any, scr: Any, bl: float, b: float,
+    kb: float, etol: float, t1: float, c1: float, t2: float, c2: float, visc: float,
 ) -> None:  # fmt: skip
     """The common case of :func:`_resolvent_f` for ``K`` gathered slipping observers, in
     two branch-free loops (vectorised by LLVM): Newton from a valid anchor, accepted at
@@ -394,9 +394,9 @@ def _slip_two_steps(
     ``scr[_R_OK, j]`` is 0.0 where it does not (the caller then runs
     :func:`_resolvent_f`).
 
-    ``scr`` rows: ``_G_A`` (argument ``a``), ``_G_S``, ``_G_E1``, ``_G_E2``, ``_G_ER``
-    (anchor), results ``_R_Z``, ``_R_S``, ``_R_E1``, ``_R_E2``, ``_R_ER``, ``_R_OK``."""
-    ga, gs, ge1, ge2, ger = scr[_G_A], scr[_G_S], scr[_G_E1], scr[_G_E2], scr[_G_ER]
+    Inputs (first ``K`` entries): the arguments ``ga`` and the anchors ``gs``, ``ge1``,
+    ``ge2``, ``ger``; results in the ``scr`` rows ``_R_Z``, ``_R_S``, ``_R_E1``, ``_R_E2``,
+    ``_R_ER``, ``_R_OK``."""
     rz, rs, re1, re2, rer, rok = (
         scr[_R_Z], scr[_R_S], scr[_R_E1], scr[_R_E2], scr[_R_ER], scr[_R_OK],
     )  # fmt: skip
@@ -507,15 +507,36 @@ def _step_all(
     bl = b * level
     kb, etol, t1, c1, t2, c2 = c[_KB + k], c[_ETOL + k], c[_T1], c[_C1], c[_T2], c[_C2]
     visc, slope0 = c[_VISC], c[_SLOPE0]
-    # stick (z = 0.0, decided as in _resolvent_f) or slip: gather the slipping observers
+    # stick (z = 0.0, decided as in _resolvent_f) or slip
     zv = work[ZN]
+    anc, ae1, ae2, aer = work[ANC], work[ANC + 1], work[ANC + 2], work[ANC + 3]
     K = 0
     for e in range(N):
-        zv[e] = 0.0
-        idx[K] = e
         K += 0 if abs(av[e]) <= bl else 1
-    if K > 0:
-        anc, ae1, ae2, aer = work[ANC], work[ANC + 1], work[ANC + 2], work[ANC + 3]
+    rz, rs, re1, re2, rer, rok = (
+        scr[_R_Z], scr[_R_S], scr[_R_E1], scr[_R_E2], scr[_R_ER], scr[_R_OK],
+    )  # fmt: skip
+    if 2 * K >= N:  # mostly slip: every observer through the vectorised loops, in place
+        _slip_two_steps(N, av, anc, ae1, ae2, aer, scr, bl, b, kb, etol, t1, c1, t2, c2, visc)
+        for e in range(N):  # stick lanes end with _R_OK = 0 (r <= 0): z = 0, anchor kept
+            ok = rok[e] == 1.0
+            zv[e] = rz[e] if ok else 0.0
+            anc[e] = rs[e] if ok else anc[e]
+            ae1[e] = re1[e] if ok else ae1[e]
+            ae2[e] = re2[e] if ok else ae2[e]
+            aer[e] = rer[e] if ok else aer[e]
+        for e in range(N):
+            if rok[e] != 1.0 and not abs(av[e]) <= bl:  # slip, not the common case
+                zv[e], anc[e], ae1[e], ae2[e], aer[e] = _resolvent_f(
+                    av[e], b, level, kb, etol, t1, c1, t2, c2, visc, slope0,
+                    anc[e], ae1[e], ae2[e], aer[e],
+                )  # fmt: skip
+    else:  # gather the slipping observers
+        K = 0
+        for e in range(N):
+            zv[e] = 0.0
+            idx[K] = e
+            K += 0 if abs(av[e]) <= bl else 1
         for j in range(K):
             e = idx[j]
             scr[_G_A, j] = av[e]
@@ -523,15 +544,18 @@ def _step_all(
             scr[_G_E1, j] = ae1[e]
             scr[_G_E2, j] = ae2[e]
             scr[_G_ER, j] = aer[e]
-        _slip_two_steps(K, scr, bl, b, kb, etol, t1, c1, t2, c2, visc)
+        _slip_two_steps(
+            K, scr[_G_A], scr[_G_S], scr[_G_E1], scr[_G_E2], scr[_G_ER], scr,
+            bl, b, kb, etol, t1, c1, t2, c2, visc,
+        )  # fmt: skip
         for j in range(K):
             e = idx[j]
-            if scr[_R_OK, j] != 0.0:
-                zv[e] = scr[_R_Z, j]
-                anc[e] = scr[_R_S, j]
-                ae1[e] = scr[_R_E1, j]
-                ae2[e] = scr[_R_E2, j]
-                aer[e] = scr[_R_ER, j]
+            if rok[j] != 0.0:
+                zv[e] = rz[j]
+                anc[e] = rs[j]
+                ae1[e] = re1[j]
+                ae2[e] = re2[j]
+                aer[e] = rer[j]
             else:
                 zv[e], anc[e], ae1[e], ae2[e], aer[e] = _resolvent_f(
                     av[e], b, level, kb, etol, t1, c1, t2, c2, visc, slope0,
