@@ -165,7 +165,7 @@ def state_rows(n: int) -> int:
 
 def work_rows(n: int, substeps: int) -> int:
     """Rows of the scratch part of the kernel's buffer."""
-    return 5 * n + 12 + 2 * substeps
+    return 5 * n + 12 + substeps
 
 
 def buffer_rows(n: int, m: int, substeps: int) -> int:
@@ -631,7 +631,8 @@ def _step_one(c: Any, k: int, work: Any, src: int, dst: int, e: int, yv: float) 
 
 
 def _interpolate(c: Any, S: Any, UY: Any, work: Any) -> None:
-    """The interpolated outputs of every sub-step (YI rows) and sub-step end (YE rows)."""
+    """The interpolated outputs at the evaluation points of every sub-step (YI rows); the
+    sub-step ends, needed only where a stick/slip switch occurs, by :func:`_y_end`."""
     n = int(c[_N])
     m = int(c[_M])
     nsub = int(c[_NSUB])
@@ -646,35 +647,45 @@ def _interpolate(c: Any, S: Any, UY: Any, work: Any) -> None:
         if S[Q, e] != S[Q, 0]:
             uniform = False
             break
-    for end in range(2):
-        rows = YI + end * nsub
-        if uniform:
-            o_w = int(c[_OFF + 12 + end * (HIST_MAX + 1) + q0])
-            for i in range(nsub):
-                out = work[rows + i]
-                wy = c[o_w + i * (q0 + 1) + q0]
-                if q0 == HIST_MAX == 3:  # one pass (same order of operations as below)
-                    w0, w1, w2 = c[o_w + 4 * i], c[o_w + 4 * i + 1], c[o_w + 4 * i + 2]
-                    h0, h1, h2 = S[H0], S[H0 + 1], S[H0 + 2]
-                    for e in range(N):
-                        out[e] = wy * y[e] + w0 * h0[e] + w1 * h1[e] + w2 * h2[e]
-                    continue
+    if uniform:
+        o_w = int(c[_OFF + 12 + q0])
+        for i in range(nsub):
+            out = work[YI + i]
+            wy = c[o_w + i * (q0 + 1) + q0]
+            if q0 == HIST_MAX == 3:  # one pass (same order of operations as below)
+                w0, w1, w2 = c[o_w + 4 * i], c[o_w + 4 * i + 1], c[o_w + 4 * i + 2]
+                h0, h1, h2 = S[H0], S[H0 + 1], S[H0 + 2]
                 for e in range(N):
-                    out[e] = wy * y[e]
-                for j in range(q0):
-                    wj = c[o_w + i * (q0 + 1) + j]
-                    hj = S[H0 + j]
-                    for e in range(N):
-                        out[e] += wj * hj[e]
-        else:
+                    out[e] = wy * y[e] + w0 * h0[e] + w1 * h1[e] + w2 * h2[e]
+                continue
             for e in range(N):
-                q = int(S[Q, e])
-                o_w = int(c[_OFF + 12 + end * (HIST_MAX + 1) + q])
-                for i in range(nsub):
-                    v = c[o_w + i * (q + 1) + q] * y[e]
-                    for j in range(q):
-                        v += c[o_w + i * (q + 1) + j] * S[H0 + j, e]
-                    work[rows + i, e] = v
+                out[e] = wy * y[e]
+            for j in range(q0):
+                wj = c[o_w + i * (q0 + 1) + j]
+                hj = S[H0 + j]
+                for e in range(N):
+                    out[e] += wj * hj[e]
+    else:
+        for e in range(N):
+            q = int(S[Q, e])
+            o_w = int(c[_OFF + 12 + q])
+            for i in range(nsub):
+                v = c[o_w + i * (q + 1) + q] * y[e]
+                for j in range(q):
+                    v += c[o_w + i * (q + 1) + j] * S[H0 + j, e]
+                work[YI + i, e] = v
+
+
+def _y_end(c: Any, S: Any, UY: Any, e: int, i: int) -> float:
+    """The interpolated output of observer ``e`` at the end of sub-step ``i`` (the same
+    operations as a row of :func:`_interpolate`)."""
+    n = int(c[_N])
+    q = int(S[2 * n + 2, e])
+    o_w = int(c[_OFF + 12 + (HIST_MAX + 1) + q])
+    v = c[o_w + i * (q + 1) + q] * UY[int(c[_M]), e]
+    for j in range(q):
+        v += c[o_w + i * (q + 1) + j] * S[2 * n + 3 + j, e]
+    return v
 
 
 def _update(c: Any, buf: Any) -> int:
@@ -696,7 +707,6 @@ def _update(c: Any, buf: Any) -> int:
     ZN, ZP, HP, SW = 3 * n + 2, 3 * n + 3, 3 * n + 4, 3 * n + 5
     AU, GU, ANC = 3 * n + 6, 3 * n + 8, 5 * n + 8
     YI = 5 * n + 12
-    YE = YI + nsub
     Z, HAS, Q, H0, SA = 2 * n, 2 * n + 1, 2 * n + 2, 2 * n + 3, 2 * n + 3 + HIST_MAX
     # input terms of both steps: alpha_k . u and Gamma_k u
     for k in range(2):
@@ -741,13 +751,13 @@ def _update(c: Any, buf: Any) -> int:
                 if damp and work[HP, e] != 0.0 and ((z == 0.0) != (work[ZP, e] == 0.0)):
                     work[SW, e] = 1.0
                     _step_one(c, 1, work, cur, HALF, e, work[YI + i, e])
-                    work[ZN, e] = _step_one(c, 1, work, HALF, new, e, work[YE + i, e])
+                    work[ZN, e] = _step_one(c, 1, work, HALF, new, e, _y_end(c, S, UY, e, i))
         elif _step_all(c, 0, work, cur, new, work, YI + i, True, scr, idx):
             # stick/slip switch: two implicit Euler half-steps instead (L-stable)
             for e in range(N):
                 if work[SW, e] != 0.0:
                     _step_one(c, 1, work, cur, HALF, e, work[YI + i, e])
-                    work[ZN, e] = _step_one(c, 1, work, HALF, new, e, work[YE + i, e])
+                    work[ZN, e] = _step_one(c, 1, work, HALF, new, e, _y_end(c, S, UY, e, i))
         if stiff and i == nsub - 1:
             # x_bar = (x_k + x_{k+1})/2 of the last step
             for j in range(n):
@@ -859,7 +869,7 @@ def kernels() -> Callable[..., int] | None:
         return None
     for helper in (
         _tanh_series, _tanh_shift, _slip_bracketed, _resolvent, _resolvent_f,
-        _slip_two_steps, _step_all, _step_one, _interpolate,
+        _slip_two_steps, _step_all, _step_one, _interpolate, _y_end,
     ):  # fmt: skip
         register_jitable(helper)  # callable from compiled code; still plain Python here
     _KERNEL = numba.njit(cache=True, nogil=True, error_model="numpy")(_update)
