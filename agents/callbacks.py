@@ -99,6 +99,9 @@ class EvalCallback(BaseCallback):
         Elapsed time recorded with each evaluation.
     agent_meta : mapping
         ``meta`` of the evaluated :class:`Agent` (algorithm and env key).
+    observer_kwargs : mapping, optional
+        The training env's ``observer_kwargs``: its ``estimator`` (and
+        ``estimator_options``) is put in the loop of the evaluation too.
     """
 
     def __init__(
@@ -112,8 +115,17 @@ class EvalCallback(BaseCallback):
         meta: Callable[[int, float], dict[str, Any]],
         clock: RunClock,
         agent_meta: Mapping[str, Any],
+        *,
+        observer_kwargs: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__(verbose=0)
+        # an ablation estimator in the loop (agents.envs.split_observer_kwargs) is
+        # evaluated with that estimator; the SPR observer's own options stay at the
+        # evaluation defaults
+        okw = dict(observer_kwargs or {})
+        self.observer_kwargs = {
+            k: okw[k] for k in ("estimator", "estimator_options") if okw.get(k) is not None
+        }
         self.out = Path(out_dir)
         self.eval_freq = int(eval_freq)
         self.suite = suite
@@ -140,7 +152,9 @@ class EvalCallback(BaseCallback):
         from agents.evaluation import evaluate
 
         agent = Agent(self.model, self.variant, self.n_frames, dict(self.agent_meta))
-        res = evaluate(agent, self.suite, record=False)
+        res = evaluate(
+            agent, self.suite, observer_kwargs=self.observer_kwargs or None, record=False
+        )
         agg = res.aggregate
         for k in _LOGGED:
             self.logger.record(f"eval/{k}", agg[k])

@@ -132,8 +132,8 @@ def run_one(spec: Mapping[str, Any], run_dir: str | Path) -> dict[str, Any]:
         overrides=spec["overrides"],
         resume=(train_dir / "config.json").is_file(),
         tensorboard=False,
-        # the periodic harness evaluation would run the SPR observer, not the run's
-        # estimator: the run is judged once, at the end, with its own estimator
+        # the run is judged once, at the end, with its own estimator (no periodic
+        # evaluations: they would cost a tenth of the training time)
         evaluate_during_training=False,
     )
     agent = load_agent(train_dir)

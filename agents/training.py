@@ -347,6 +347,7 @@ def make_callbacks(
                 lambda steps, wall: _meta(config, steps, wall),
                 clock,
                 {"algo": config.algo, "env_key": config.env_key},
+                observer_kwargs=config.observer_kwargs,
             )
         )
     return callbacks

@@ -70,3 +70,27 @@ def test_ray_backend_runs_the_same(tmp_path: Path) -> None:
     res = run_rl_ablation(tmp_path, estimators=["state"], seeds=[0], backend="ray", jobs=1, **KW)
     assert (tmp_path / "runs" / "state" / "seed0" / "result.json").is_file()
     assert res.table()[0]["estimator"] == "state"
+
+
+@pytest.mark.slow  # a tiny training with two periodic smoke-v1 evaluations
+def test_periodic_evaluation_runs_the_training_estimator(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import agents.evaluation
+    from agents.training import train
+
+    seen: list[object] = []
+    original = agents.evaluation.evaluate
+
+    def spy(*args: object, **kwargs: object) -> object:
+        seen.append(kwargs.get("observer_kwargs"))
+        return original(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(agents.evaluation, "evaluate", spy)
+    okw = {"estimator": "numdiff", "estimator_options": {"cutoff_hz": 10.0, "order": 2}}
+    over = {**TINY, "eval_freq": 128, "checkpoint_freq": 10**9, "eval_suite": "smoke-v1",
+            "env_kwargs": {"observer_kwargs": okw}}  # fmt: skip
+    train("ppo", "RotorFrictionObservedTracking-v0", tmp_path / "run", n_timesteps=256,
+          overrides=over, tensorboard=False)  # fmt: skip
+    assert seen and all(o == okw for o in seen)
+    assert sorted((tmp_path / "run" / "evals").glob("step_*.json"))
