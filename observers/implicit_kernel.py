@@ -286,6 +286,17 @@ def _tanh_shift(e: float, x: float) -> float:
     return (e + tx) / (1.0 + e * tx)
 
 
+def _newton_step(
+    s: float, e1: float, e2: float, r: float, b: float, t1: float, c1: float, t2: float,
+    c2: float, visc: float,
+) -> float:  # fmt: skip
+    """The Newton step ``-g(s)/g'(s)`` of the slip equation, with ``e1 = tanh(c1 s)``,
+    ``e2 = tanh(c2 s)``."""
+    g = s + b * (t1 * e1 + t2 * e2 + visc * s) - r
+    dg = 1.0 + b * (t1 * c1 * (1.0 - e1 * e1) + t2 * c2 * (1.0 - e2 * e2) + visc)
+    return -g / dg
+
+
 def _slip_bracketed(
     r: float, b: float, t1: float, c1: float, t2: float, c2: float, visc: float, slope0: float
 ) -> float:
@@ -351,9 +362,7 @@ def _resolvent_f(
         e2 = math.tanh(c2 * s)
         err = 0.0
     for _ in range(8):
-        g = s + b * (t1 * e1 + t2 * e2 + visc * s) - r
-        dg = 1.0 + b * (t1 * c1 * (1.0 - e1 * e1) + t2 * c2 * (1.0 - e2 * e2) + visc)
-        d = -g / dg
+        d = _newton_step(s, e1, e2, r, b, t1, c1, t2, c2, visc)
         sn = s + d
         if not (0.0 < sn <= r):
             break
@@ -407,9 +416,7 @@ def _slip_two_steps(
         e1 = ge1[j]
         e2 = ge2[j]
         err = ger[j]
-        g = s + b * (t1 * e1 + t2 * e2 + visc * s) - r
-        dg = 1.0 + b * (t1 * c1 * (1.0 - e1 * e1) + t2 * c2 * (1.0 - e2 * e2) + visc)
-        d = -g / dg
+        d = _newton_step(s, e1, e2, r, b, t1, c1, t2, c2, visc)
         sn = s + d
         valid = (s > 0.0) & (err < etol) & (r < math.inf) & (0.0 < sn) & (sn <= r)
         acc0 = kb * d * d <= 1e-16 * max(1.0, sn)
@@ -440,9 +447,7 @@ def _slip_two_steps(
         sn = rs[j]
         f1 = re1[j]
         f2 = re2[j]
-        gg = sn + b * (t1 * f1 + t2 * f2 + visc * sn) - r
-        dgg = 1.0 + b * (t1 * c1 * (1.0 - f1 * f1) + t2 * c2 * (1.0 - f2 * f2) + visc)
-        dd = -gg / dgg
+        dd = _newton_step(sn, f1, f2, r, b, t1, c1, t2, c2, visc)
         snn = sn + dd
         acc1 = (0.0 < snn) & (snn <= r) & (kb * dd * dd <= 1e-16 * max(1.0, snn))
         second = (rok[j] == 2.0) & acc1
@@ -868,7 +873,7 @@ def kernels() -> Callable[..., int] | None:
         _JIT = False
         return None
     for helper in (
-        _tanh_series, _tanh_shift, _slip_bracketed, _resolvent, _resolvent_f,
+        _tanh_series, _tanh_shift, _newton_step, _slip_bracketed, _resolvent, _resolvent_f,
         _slip_two_steps, _step_all, _step_one, _interpolate, _y_end,
     ):  # fmt: skip
         register_jitable(helper)  # callable from compiled code; still plain Python here
