@@ -18,7 +18,10 @@ One concern per module:
   (EKF on a smoothed friction model), :mod:`observers.rotor.oracle` (the true state);
 * :mod:`observers.rotor.wrapper`: the only module that joins env and observer
   (``ObserverWrapper``, ``ObservedRotorEnv`` = ``RotorFrictionObserved-v0``), imported
-  on first use so that the model and the estimators load without the environment.
+  on first use so that the model and the estimators load without the environment;
+* the vector entry points :mod:`observers.rotor.observed_vector` (SPR observers) and
+  :mod:`observers.rotor.encoders_vector` (encoder observers), on the shared shell
+  :mod:`observers.rotor.vector_base`; imported by the Gymnasium registry, not here.
 """
 
 # ruff: noqa: F401  (the imports are re-exported: __all__ is observers._ROTOR_NAMES)
