@@ -24,6 +24,7 @@ from rotor_gym.task import (
     THETA_MAX,
     Y_MAX,
     RotorTask,
+    TaskAccessors,
     action_value,
     check_finite_state,
     initial_state,
@@ -37,7 +38,7 @@ _D = DEFAULT_TASK
 _F32 = np.dtype(np.float32)  # the action space's dtype: the fast path of step
 
 
-class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
+class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     """
     ## Description
 
@@ -186,10 +187,7 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self._trace: deque[tuple[float, float, float, float]] = deque(maxlen=400)
 
     # ----------------------------------------------------------------- accessors
-    @property
-    def task(self) -> RotorTask:
-        """The task (validated arguments); a new set-point: ``reset(options={"omega_ref": w})``."""
-        return self._task
+    max_steps = property(lambda self: self.task.max_steps, doc="Episode length in steps.")
 
     def _use_task(self, task: RotorTask) -> None:
         """Make ``task`` current (construction, or a new set-point at reset)."""
@@ -204,20 +202,6 @@ class RotorFrictionEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
             task.max_steps,
             task.plain_y,
         )
-
-    # the task's arguments, read-only (a new set-point: reset(options={"omega_ref": w}))
-    params = property(lambda self: self.task.params, doc="Rotor parameters.")
-    dt = property(lambda self: self.task.dt, doc="Control period [s].")
-    omega_ref = property(lambda self: self.task.omega_ref, doc="Set-point [rad/s].")
-    horizon = property(lambda self: self.task.horizon, doc="Episode length [s].")
-    noise_std = property(lambda self: self.task.noise_std, doc="Noise on y [rad].")
-    quantization = property(lambda self: self.task.quantization, doc="Encoder step [rad].")
-    reward_width = property(lambda self: self.task.reward_width, doc="Reward width [rad/s].")
-    effort_weight = property(lambda self: self.task.effort_weight, doc="Effort cost weight.")
-    max_step = property(lambda self: self.task.max_step, doc="Largest sub-step [s].")
-    observe_encoders = property(lambda self: self.task.observe_encoders, doc="Encoders seen.")
-    max_steps = property(lambda self: self.task.max_steps, doc="Episode length in steps.")
-    u_max = property(lambda self: self.task.params.u_max, doc="Amplifier limit [V].")
 
     @property
     def state(self) -> NDArray[np.float64]:

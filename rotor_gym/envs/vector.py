@@ -31,6 +31,7 @@ from rotor_gym.params import RotorParams
 from rotor_gym.task import (
     DEFAULT_TASK,
     RotorTask,
+    TaskAccessors,
     action_values,
     initial_state,
     observation,
@@ -46,7 +47,7 @@ _D = DEFAULT_TASK
 _NOISE_BUDGET = 1 << 22  # doubles in the pre-drawn noise blocks of all sub-envs (32 MiB)
 
 
-class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
+class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
     """N rotors with set-valued Stribeck friction, stepped together (Gymnasium ``VectorEnv``).
 
     Each sub-environment is the task of ``RotorFriction-v0`` (see
@@ -131,7 +132,7 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         n = int(num_envs)
         self.num_envs = n
-        self.task = task = RotorTask(
+        self._task = task = RotorTask(
             check_params(params),  # None: Table I
             dt,
             omega_ref,
@@ -204,18 +205,6 @@ class RotorFrictionVectorEnv(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         self._trace: deque[tuple[float, float, float, float]] = deque(maxlen=400)
 
     # ----------------------------------------------------------------- accessors
-    # the task's arguments, read-only and shared by all sub-envs
-    params = property(lambda self: self.task.params, doc="Rotor parameters.")
-    dt = property(lambda self: self.task.dt, doc="Control period [s].")
-    omega_ref = property(lambda self: self.task.omega_ref, doc="Set-point [rad/s].")
-    horizon = property(lambda self: self.task.horizon, doc="Episode length [s].")
-    noise_std = property(lambda self: self.task.noise_std, doc="Noise on y [rad].")
-    quantization = property(lambda self: self.task.quantization, doc="Encoder step [rad].")
-    reward_width = property(lambda self: self.task.reward_width, doc="Reward width [rad/s].")
-    effort_weight = property(lambda self: self.task.effort_weight, doc="Effort cost weight.")
-    max_step = property(lambda self: self.task.max_step, doc="Largest sub-step [s].")
-    observe_encoders = property(lambda self: self.task.observe_encoders, doc="Encoders seen.")
-    u_max = property(lambda self: self.task.params.u_max, doc="Amplifier limit [V].")
 
     @property
     def states(self) -> F64:
