@@ -39,6 +39,8 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from agents.cli.train import add_override_argument
+
 
 def _setups(
     env_id: str, dummy: bool, overrides: dict[str, Any]
@@ -63,15 +65,6 @@ def _setups(
             1, (f"{cfg.env_key} (DummyVecEnv)", lambda: make_training_env(cfg, batched=False))
         )
     return {"n_envs": cfg.n_envs, "policy": cfg.policy, **kw}, runs
-
-
-def _override(text: str) -> tuple[str, Any]:
-    import yaml
-
-    if ":" not in text:
-        raise argparse.ArgumentTypeError(f"expected KEY:VALUE, got {text!r}")
-    key, value = text.split(":", 1)
-    return key.strip(), yaml.safe_load(value)
 
 
 def _steps_per_s(
@@ -113,14 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--dummy", action="store_true", help="also the rotor env as a DummyVecEnv of single envs"
     )
-    parser.add_argument(
-        "-p",
-        "--param",
-        type=_override,
-        action="append",
-        default=[],
-        metavar="KEY:VALUE",
-        help="override a hyperparameter of both runs (YAML value), e.g. n_envs:16",
+    add_override_argument(
+        parser, "override a hyperparameter of both runs (YAML value), e.g. n_envs:16"
     )
     parser.add_argument("--out", type=Path, default=None, help="write the numbers as JSON")
     args = parser.parse_args(argv)  # fmt: skip

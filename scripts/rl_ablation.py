@@ -28,14 +28,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-
-def _override(text: str) -> tuple[str, Any]:
-    import yaml
-
-    if ":" not in text:
-        raise argparse.ArgumentTypeError(f"expected KEY:VALUE, got {text!r}")
-    key, value = text.split(":", 1)
-    return key.strip(), yaml.safe_load(value)
+from agents.cli.train import add_override_argument
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -72,15 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--suite", default="default-v1", help="evaluation suite (default: %(default)s)"
     )
-    parser.add_argument(
-        "-p",
-        "--param",
-        type=_override,
-        action="append",
-        default=[],
-        metavar="KEY:VALUE",
-        help="PPO/env override for every run (YAML value)",
-    )
+    add_override_argument(parser, "PPO/env override for every run (YAML value)")
     parser.add_argument(
         "--backend",
         choices=("local", "ray"),

@@ -27,7 +27,7 @@ EPILOG = """examples:
 """
 
 
-def _override(text: str) -> tuple[str, Any]:
+def hyperparameter_override(text: str) -> tuple[str, Any]:
     """argparse type of ``-p KEY:VALUE`` (VALUE parsed as YAML)."""
     if ":" not in text:
         raise argparse.ArgumentTypeError(f"expected KEY:VALUE, got {text!r}")
@@ -41,6 +41,19 @@ def _override(text: str) -> tuple[str, Any]:
 
     key, value = text.split(":", 1)
     return key.strip(), yaml.safe_load(value)
+
+
+def add_override_argument(parser: argparse.ArgumentParser, help: str) -> None:
+    """Add the repeatable ``-p/--param KEY:VALUE`` option (a list of ``(key, value)``)."""
+    parser.add_argument(
+        "-p",
+        "--param",
+        type=hyperparameter_override,
+        action="append",
+        default=[],
+        metavar="KEY:VALUE",
+        help=help,
+    )
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -65,15 +78,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--resume", action="store_true", help="continue from the last checkpoint in --out"
     )
-    p.add_argument(
-        "-p",
-        "--param",
-        type=_override,
-        action="append",
-        default=[],
-        metavar="KEY:VALUE",
-        help="override a hyperparameter (VALUE is YAML); repeatable",
-    )
+    add_override_argument(p, "override a hyperparameter (VALUE is YAML); repeatable")
     p.add_argument(
         "--hyperparams", type=Path, default=None, help="another hyperparameter YAML file"
     )
