@@ -55,6 +55,7 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
+from observers.rotor.estimator import check_x0_hat
 from rotor_gym import RotorParams, friction_torque
 
 __all__ = [
@@ -466,7 +467,7 @@ class EstimatorObservation(gym.Wrapper[NDArray[np.float64], Any, Any, Any]):
     ) -> None:
         super().__init__(env)
         self.estimator = estimator
-        self.x0_hat = _check_x0(x0_hat, "x0_hat")
+        self.x0_hat = check_x0_hat(x0_hat, "x0_hat")
         width = env.observation_space.shape
         if estimator.measurement == "encoders" and width != (3,):
             raise ValueError(
@@ -493,7 +494,7 @@ class EstimatorObservation(gym.Wrapper[NDArray[np.float64], Any, Any, Any]):
         opts = None if options is None else dict(options)
         x0 = self.x0_hat
         if opts is not None and "x0_hat" in opts:
-            x0 = _check_x0(opts.pop("x0_hat"), 'options["x0_hat"]')
+            x0 = check_x0_hat(opts.pop("x0_hat"), 'options["x0_hat"]')
         obs, info = self.env.reset(seed=seed, options=opts)
         x_hat = np.asarray(
             self.estimator.reset(x0, self._measurement(obs, info)), dtype=np.float64
@@ -509,16 +510,6 @@ class EstimatorObservation(gym.Wrapper[NDArray[np.float64], Any, Any, Any]):
             self.estimator.update(u, self._measurement(obs, info)), dtype=np.float64
         )
         return x_hat.copy(), reward, terminated, truncated, self._info(info, x_hat)
-
-
-def _check_x0(value: Any, name: str) -> NDArray[np.float64]:
-    try:
-        x = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite [x1, x2, x3], got {value!r}") from None
-    if x.shape != (3,) or not np.all(np.isfinite(x)):
-        raise ValueError(f"{name} must be a finite [x1, x2, x3], got {value!r}")
-    return x
 
 
 def build_estimator(

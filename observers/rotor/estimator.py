@@ -47,6 +47,7 @@ __all__ = [
     "check_dt",
     "check_params",
     "check_state",
+    "check_x0_hat",
     "measurement_width",
 ]
 
@@ -147,6 +148,23 @@ def check_params(params: Any) -> RotorParams:
     if not isinstance(params, RotorParams):
         raise ValueError(f"params must be a RotorParams, got {type(params).__name__}")
     return params
+
+
+def check_x0_hat(value: ArrayLike, name: str = "x0_hat") -> NDArray[np.float64]:
+    """One initial estimate ``[x1, x2, x3]``: a finite float array of shape ``(3,)``.
+
+    Raises
+    ------
+    ValueError
+        On a non-numeric value, a wrong shape or non-finite entries (naming ``name``).
+    """
+    try:
+        x = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite [x1, x2, x3], got {value!r}") from None
+    if x.shape != (3,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} must be a finite [x1, x2, x3], got {value!r}")
+    return x
 
 
 def check_state(x: ArrayLike, name: str = "x0_hat") -> NDArray[np.float64]:

@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from observers.discrete import Interpolation, Method, SPRObserver
 from observers.lmi import InfeasibleDesignError, SolverAccuracyError, SPRDesign
 from observers.rotor.encoders import EncoderObserver
+from observers.rotor.estimator import check_x0_hat
 from observers.rotor.model import rotor_certificate, rotor_design, rotor_lure_system
 from rotor_gym.envs.rotor_friction import Y_MAX, RotorFrictionEnv
 from rotor_gym.params import RotorParams
@@ -37,16 +38,6 @@ OBSERVED_ENV_ID = "RotorFrictionObserved-v0"
 
 #: Bound of the observation space of the estimate (wide: a sane estimate is far inside).
 ESTIMATE_BOUND = 1e6
-
-
-def _x0(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    try:
-        x = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite [x1, x2, x3], got {value!r}") from None
-    if x.shape != (3,) or not np.all(np.isfinite(x)):
-        raise ValueError(f"{name} must be a finite [x1, x2, x3], got {value!r}")
-    return x
 
 
 def _certify(L: ArrayLike, K: ArrayLike, params: RotorParams) -> SPRDesign:
@@ -176,7 +167,7 @@ class ObserverWrapper(
                 f"nominal_params must be RotorParams, got {type(nominal_params).__name__}"
             )
         self.nominal_params = nominal_params
-        self.x0_hat = _x0(x0_hat, "x0_hat")
+        self.x0_hat = check_x0_hat(x0_hat, "x0_hat")
         # --- measurement="encoders": the encoder observer (observers.rotor.encoders) ---
         self.measurement = measurement
         self.encoder_observer: EncoderObserver | None = None
@@ -273,7 +264,7 @@ class ObserverWrapper(
         env_options = None if options is None else dict(options)
         x0 = self.x0_hat
         if env_options is not None and "x0_hat" in env_options:
-            x0 = _x0(env_options.pop("x0_hat"), 'options["x0_hat"]')
+            x0 = check_x0_hat(env_options.pop("x0_hat"), 'options["x0_hat"]')
         obs, info = self.env.reset(seed=seed, options=env_options)
         y = self._y(obs)
         if self.encoder_observer is not None:
