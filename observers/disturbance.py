@@ -78,7 +78,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from observers.lmi import InfeasibleDesignError, SolverAccuracyError
+from observers.lmi import InfeasibleDesignError, SolverAccuracyError, cvxpy_with
 from observers.lure import LureSystem, as_matrix
 from observers.spr import observer_matrices
 from observers.validation import real_number
@@ -411,12 +411,7 @@ class _Problem:
         solver_options: Mapping[str, Any] | None,
         verify_tol: float,
     ) -> None:
-        import cvxpy as cp  # deferred: only needed to design gains
-
-        if solver not in cp.installed_solvers():
-            raise ValueError(
-                f"solver {solver!r} is not installed; available: {cp.installed_solvers()}"
-            )
+        cp = cvxpy_with(solver)
         self.cp, self.aug, self.eps, self.solver = cp, aug, eps, solver
         self.Bw, self.R12, self.Cz = weights
         self.solver_options = dict(solver_options or {})

@@ -184,6 +184,18 @@ def _project_equality(
     return P + 0.5 * (D + D.T)
 
 
+def cvxpy_with(solver: str) -> Any:
+    """The cvxpy module, imported on first use (only designs need it), after checking that
+    ``solver`` is installed (``ValueError`` naming the installed ones otherwise)."""
+    import cvxpy as cp
+
+    if solver not in cp.installed_solvers():
+        raise ValueError(
+            f"solver {solver!r} is not installed; available: {cp.installed_solvers()}"
+        )
+    return cp
+
+
 class _Problem:
     """The LMIs (6) of one system, solved at given ``alpha`` (and ``kappa``)."""
 
@@ -197,13 +209,7 @@ class _Problem:
         solver_options: Mapping[str, Any] | None,
         verify_tol: float,
     ) -> None:
-        import cvxpy as cp  # deferred: cvxpy is only needed to design gains
-
-        if solver not in cp.installed_solvers():
-            raise ValueError(
-                f"solver {solver!r} is not installed; available: {cp.installed_solvers()}"
-            )
-        self.cp = cp
+        self.cp = cvxpy_with(solver)
         self.sys = system
         self.gains = gains
         self.eps = eps
