@@ -55,7 +55,6 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
-from observers.rotor.estimator import check_x0_hat
 from rotor_gym import RotorParams, friction_torque
 
 __all__ = [
@@ -467,7 +466,7 @@ class EstimatorObservation(gym.Wrapper[NDArray[np.float64], Any, Any, Any]):
     ) -> None:
         super().__init__(env)
         self.estimator = estimator
-        self.x0_hat = check_x0_hat(x0_hat, "x0_hat")
+        self.x0_hat = _check_x0_hat(x0_hat, "x0_hat")
         width = env.observation_space.shape
         if estimator.measurement == "encoders" and width != (3,):
             raise ValueError(
@@ -494,7 +493,7 @@ class EstimatorObservation(gym.Wrapper[NDArray[np.float64], Any, Any, Any]):
         opts = None if options is None else dict(options)
         x0 = self.x0_hat
         if opts is not None and "x0_hat" in opts:
-            x0 = check_x0_hat(opts.pop("x0_hat"), 'options["x0_hat"]')
+            x0 = _check_x0_hat(opts.pop("x0_hat"), 'options["x0_hat"]')
         obs, info = self.env.reset(seed=seed, options=opts)
         x_hat = np.asarray(
             self.estimator.reset(x0, self._measurement(obs, info)), dtype=np.float64
@@ -697,3 +696,11 @@ def policy_env(
         n_frames=n_frames,
         shaping=shaping,
     )
+
+
+def _check_x0_hat(value: Any, name: str) -> Any:
+    """:func:`observers.rotor.estimator.check_x0_hat`, imported on first use (so that
+    importing the policy envs stays as light as the plant)."""
+    from observers.rotor.estimator import check_x0_hat
+
+    return check_x0_hat(value, name)

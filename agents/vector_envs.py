@@ -38,6 +38,7 @@ from agents.envs import (
     BASE_ENV_ID,
     TRAINING_RANDOMIZE,
     ObservationScale,
+    _check_x0_hat,
     base_observation,
     build_estimator,
     check_randomize,
@@ -46,7 +47,6 @@ from agents.envs import (
     split_env_key,
     split_observer_kwargs,
 )
-from observers.rotor.estimator import check_x0_hat
 from rotor_gym.rewards import stick_slip_reward
 
 __all__ = ["OBSERVED_ENV_ID", "PolicyVectorEnv"]
@@ -158,7 +158,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 build_estimator(name, est_options, nominal, self.dt) for _ in range(n)
             ]
             self._measurement = self._estimators[0].measurement
-            self._x0 = check_x0_hat(okw.get("x0_hat", (3.0, 3.0, 3.0)), "x0_hat")
+            self._x0 = _check_x0_hat(okw.get("x0_hat", (3.0, 3.0, 3.0)), "x0_hat")
             self._xhat = np.zeros((n, 3))
             ekw = dict(env_kwargs)
             if self._measurement == "encoders":
@@ -230,7 +230,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             x0 = (
                 self._x0
                 if "x0_hat" not in opts
-                else check_x0_hat(opts.pop("x0_hat"), 'options["x0_hat"]')
+                else _check_x0_hat(opts.pop("x0_hat"), 'options["x0_hat"]')
             )
         inner_opts = dict(opts)
         if not mask.all():
