@@ -48,7 +48,9 @@ for ``V = e^T P e``::
 from __future__ import annotations
 
 import math
+import os
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Literal
 
 import numpy as np
@@ -70,6 +72,27 @@ __all__ = ["ImplicitLureStep", "Interpolation", "Method", "SPRObserver", "lagran
 Method = Literal["midpoint", "euler"]
 Interpolation = Literal["linear", "quadratic", "cubic"]
 _DEGREE = {"linear": 1, "quadratic": 2, "cubic": 3}
+#: Fewest observers per column block of a threaded batch (``threads=None``): below this
+#: the hand-off to a worker thread costs more than the block's kernel call saves.
+MIN_BLOCK = 256
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    """The worker threads shared by all threaded observers (created on first use)."""
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=os.cpu_count() or 1, thread_name_prefix="spr")
+    return _POOL
+
+
+def _block_count(threads: int | None, N: int) -> int:
+    """Column blocks for ``N`` observers: ``threads`` of them (at most ``N``), or with
+    ``threads=None`` one per ``MIN_BLOCK`` observers, at most one per CPU."""
+    if threads is None:
+        return max(1, min(os.cpu_count() or 1, N // MIN_BLOCK))
+    return max(1, min(threads, N))
 
 
 def _theta(method: str) -> float:
@@ -310,12 +333,17 @@ class SPRObserver:
         Damp stick/slip transitions of the midpoint rule (see above).
     stiff_output : bool
         Report the implicit-Euler end value of the last midpoint step (see above).
+    threads : int or None
+        Threads that step a batch on the compiled kernel: the ``N`` observers are split
+        into that many column blocks, stepped at once (the kernel releases the GIL; the
+        estimates are bit-identical to one block). ``None``: one block per
+        :data:`MIN_BLOCK` observers, at most one per CPU. Default 1 (the calling thread).
 
     Raises
     ------
     ValueError
-        On bad shapes, non-finite values, ``l != 1``, ``dt <= 0``, ``substeps < 1`` or an
-        unknown method / interpolation.
+        On bad shapes, non-finite values, ``l != 1``, ``dt <= 0``, ``substeps < 1``,
+        ``threads < 1`` or an unknown method / interpolation.
     """
 
     def __init__(
@@ -332,7 +360,13 @@ class SPRObserver:
         y0: ArrayLike | None = None,
         transition_damping: bool = True,
         stiff_output: bool = True,
+        threads: int | None = 1,
     ) -> None:
+        if threads is not None and (
+            isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1
+        ):
+            raise ValueError(f"threads must be an int >= 1 or None, got {threads!r}")
+        self.threads = None if threads is None else int(threads)
         if not isinstance(system, LureSystem):
             raise ValueError(f"system must be a LureSystem, got {type(system).__name__}")
         if system.n_nonlinear != 1:
@@ -461,7 +495,11 @@ class SPRObserver:
             n = self.system.n
             if not self._batch:
                 return self._S[n : 2 * n, 0].copy()
-            return np.ascontiguousarray(self._S[n : 2 * n].T).reshape(*self._batch, n)
+            if len(self._blocks) == 1:
+                x = np.ascontiguousarray(self._S[n : 2 * n].T)
+            else:
+                x = np.concatenate([b[n : 2 * n].T for b in self._blocks])
+            return x.reshape(*self._batch, n)
         return self._out.copy()
 
     @property
@@ -473,7 +511,8 @@ class SPRObserver:
     def friction_argument(self) -> NDArray[np.float64]:
         """``(H - KC) x^ + K y`` at the last substep's evaluation point (0.0 in stick)."""
         if self._coef is not None:
-            return self._S[2 * self.system.n].reshape(self._batch).copy()
+            z = np.concatenate([b[2 * self.system.n] for b in self._blocks])
+            return z.reshape(self._batch)
         return self._z.copy()
 
     # -- operation --------------------------------------------------------------------
@@ -507,14 +546,25 @@ class SPRObserver:
             n, m = self.system.n, self.system.n_inputs
             N = math.prod(batch)
             rows = state_rows(n)
-            buf = np.zeros((buffer_rows(n, m, self.substeps), N))
-            S = buf[:rows]
-            S[:n] = x.reshape(N, n).T
-            S[n : 2 * n] = S[:n]
-            if y_first is not None:
-                S[2 * n + 2] = 1.0
-                S[2 * n + 3] = y_first.reshape(N)
-            self._buf, self._S, self._uy = buf, S, buf[rows : rows + m + 1]
+            X = x.reshape(N, n).T
+            Y0 = None if y_first is None else y_first.reshape(N)
+            k = _block_count(self.threads, N) if batch else 1
+            # column blocks [lo, hi) of about N/k observers, each in its own buffer
+            self._bounds = [N * j // k for j in range(k + 1)]
+            self._bufs: list[NDArray[np.float64]] = []
+            for lo, hi in zip(self._bounds[:-1], self._bounds[1:], strict=True):
+                buf = np.zeros((buffer_rows(n, m, self.substeps), hi - lo))
+                S = buf[:rows]
+                S[:n] = X[:, lo:hi]
+                S[n : 2 * n] = S[:n]
+                if Y0 is not None:
+                    S[2 * n + 2] = 1.0
+                    S[2 * n + 3] = Y0[lo:hi]
+                self._bufs.append(buf)
+            self._blocks = [b[:rows] for b in self._bufs]  # the state rows of each block
+            self._uys = [b[rows : rows + m + 1] for b in self._bufs]
+            buf = self._bufs[0]
+            self._buf, self._S, self._uy = buf, self._blocks[0], self._uys[0]
             self._uy_flat = buf[rows : rows + m + 1, 0]  # (m + 1,) view for one observer
             self._out_view = buf[n : 2 * n, 0]
             return self.x_hat
@@ -556,7 +606,7 @@ class SPRObserver:
                 "and a scalar output); use one observer per episode instead"
             )
         n = self.system.n
-        N = self._S.shape[1]
+        N = self._bounds[-1]
         try:
             idx = np.asarray(index, dtype=np.int64).reshape(-1)
         except (TypeError, ValueError):
@@ -569,13 +619,15 @@ class SPRObserver:
         if x.shape != (idx.size, n):
             raise ValueError(f"x0_hat must have shape ({idx.size}, {n}) or ({n},), got {x.shape}")
         y = None if y0 is None else self._signal(y0, "y0", 1, (idx.size,)).reshape(-1)
-        S = self._S
-        S[:, idx] = 0.0
-        S[:n, idx] = x.T
-        S[n : 2 * n, idx] = x.T
-        if y is not None:
-            S[2 * n + 2, idx] = 1.0
-            S[2 * n + 3, idx] = y
+        for lo, hi, S in zip(self._bounds[:-1], self._bounds[1:], self._blocks, strict=True):
+            sel = (idx >= lo) & (idx < hi) if len(self._blocks) > 1 else slice(None)
+            j = idx[sel] - lo
+            S[:, j] = 0.0
+            S[:n, j] = x[sel].T
+            S[n : 2 * n, j] = x[sel].T
+            if y is not None:
+                S[2 * n + 2, j] = 1.0
+                S[2 * n + 3, j] = y[sel]
 
     def _interp_weights(self, n_past: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         W = self._weights.get(n_past)
@@ -642,9 +694,10 @@ class SPRObserver:
         return out.copy()
 
     def _update_kernel(self, u: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
-        """:meth:`update` by the compiled kernel (all observers in one call)."""
+        """:meth:`update` by the compiled kernel (all observers in one call per block)."""
         m = self.system.n_inputs
-        uy = self._uy
+        kernel, coef = self._kernel, self._coef
+        assert kernel is not None and coef is not None
         if not self._batch:
             flat = self._uy_flat
             if m == 1:
@@ -652,20 +705,29 @@ class SPRObserver:
             else:
                 flat[:m] = self._signal(u, "u", m)
             flat[m] = self._scalar(y, "y")
-            if self._kernel(self._coef, self._buf) >= 0:  # type: ignore[misc]
+            if kernel(coef, self._buf, 0) >= 0:
                 raise ValueError(
                     "the estimate became non-finite (inputs too large?); the state is not changed"
                 )
             self._k += 1
             return self._out_view.copy()
+        U, Y = self._batch_inputs(u, y)
+        bufs = self._bufs
+        if len(bufs) == 1:
+            self._uy[:m] = U
+            self._uy[m] = Y
+            bad = kernel(coef, self._buf, 0)
         else:
-            N = uy.shape[1]
-            U = self._signal(u, "u", m)
-            Y = self._signal(y, "y", 1)
-            uy[:m] = U.reshape(N, m).T
-            uy[m] = Y.reshape(N)
-        assert self._kernel is not None and self._coef is not None
-        bad = self._kernel(self._coef, self._buf)
+            # every block advances (in parallel), then all store: a failure leaves all
+            for lo, hi, uy in zip(self._bounds[:-1], self._bounds[1:], self._uys, strict=True):
+                uy[:m] = U[:, lo:hi]
+                uy[m] = Y[lo:hi]
+            jobs = [_pool().submit(kernel, coef, b, 1) for b in bufs[1:]]
+            bads = [kernel(coef, bufs[0], 1), *(job.result() for job in jobs)]
+            bad = next((lo + b for lo, b in zip(self._bounds, bads, strict=False) if b >= 0), -1)
+            if bad < 0:
+                for b in bufs:
+                    kernel(coef, b, 2)
         if bad >= 0:
             raise ValueError(
                 f"the estimate of observer {bad} became non-finite (inputs too large?); "
@@ -673,3 +735,31 @@ class SPRObserver:
             )
         self._k += 1
         return self.x_hat
+
+    def _batch_inputs(
+        self, u: ArrayLike, y: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Checked inputs of a batch as kernel rows: ``u`` ``(m, N)`` and ``y`` ``(N,)``.
+        Float64 arrays of the batch shape (what a vector env passes) take a fast path;
+        everything else goes through the full checks."""
+        m = self.system.n_inputs
+        batch = self._batch
+        N = self._bounds[-1]
+        if (
+            type(u) is np.ndarray
+            and type(y) is np.ndarray
+            and u.dtype == np.float64
+            and y.dtype == np.float64
+            and (u.shape == (*batch, m) or (m == 1 and u.shape == batch))
+            and (y.shape == (*batch, 1) or y.shape == batch)
+        ):
+            U = u.reshape(N, m).T
+            Y = y.reshape(N)
+            # a sum is finite when every term is (the full test runs only otherwise)
+            if math.isfinite(float(np.add.reduce(U, axis=None))) and math.isfinite(
+                float(np.add.reduce(Y))
+            ):
+                return U, Y
+        U = self._signal(u, "u", m).reshape(N, m).T
+        Y = self._signal(y, "y", 1).reshape(N)
+        return U, Y

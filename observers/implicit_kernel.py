@@ -693,12 +693,10 @@ def _y_end(c: Any, S: Any, UY: Any, e: int, i: int) -> float:
     return v
 
 
-def _update(c: Any, buf: Any) -> int:
-    """One sampling period of all ``N`` observers, in place. ``buf`` (``buffer_rows`` x N)
-    stacks the state ``S`` (``state_rows``), the held inputs ``u`` and the new output
-    samples ``y`` (``m + 1`` rows), and the scratch rows (one array: a cheaper call).
-    Returns ``-1``, or the first observer whose state became non-finite (then ``S`` is
-    left unchanged)."""
+def _advance(c: Any, buf: Any) -> int:
+    """One sampling period of all ``N`` observers into the scratch rows of ``buf`` (the
+    state ``S`` is only read; :func:`_commit` stores the result). Returns ``-1``, or the
+    first observer whose state became non-finite."""
     n = int(c[_N])
     m = int(c[_M])
     nsub = int(c[_NSUB])
@@ -706,13 +704,12 @@ def _update(c: Any, buf: Any) -> int:
     UY = buf[2 * n + 7 + HIST_MAX : 2 * n + 8 + HIST_MAX + m]
     work = buf[2 * n + 8 + HIST_MAX + m :]
     stiff = c[_STIFF] != 0.0
-    deg = int(c[_DEG])
     N = S.shape[1]
     CUR, NEW, HALF = 0, n, 2 * n
     ZN, ZP, HP, SW = 3 * n + 2, 3 * n + 3, 3 * n + 4, 3 * n + 5
     AU, GU, ANC = 3 * n + 6, 3 * n + 8, 5 * n + 8
     YI = 5 * n + 12
-    Z, HAS, Q, H0, SA = 2 * n, 2 * n + 1, 2 * n + 2, 2 * n + 3, 2 * n + 3 + HIST_MAX
+    Z, HAS, SA = 2 * n, 2 * n + 1, 2 * n + 3 + HIST_MAX
     # input terms of both steps: alpha_k . u and Gamma_k u
     for k in range(2):
         o_al = int(c[_OFF + 6 * k + 1])
@@ -797,6 +794,27 @@ def _update(c: Any, buf: Any) -> int:
             for j in range(n):
                 if not (abs(work[cur + j, e]) < math.inf and abs(work[OUT + j, e]) < math.inf):
                     return e
+    return -1
+
+
+def _commit(c: Any, buf: Any) -> None:
+    """Store the result of the last :func:`_advance` of ``buf`` as the new state: the
+    sample history shifted by the new ``y``, the friction argument, the resolvent anchors
+    and the estimates."""
+    n = int(c[_N])
+    m = int(c[_M])
+    nsub = int(c[_NSUB])
+    S = buf[: 2 * n + 7 + HIST_MAX]
+    UY = buf[2 * n + 7 + HIST_MAX : 2 * n + 8 + HIST_MAX + m]
+    work = buf[2 * n + 8 + HIST_MAX + m :]
+    stiff = c[_STIFF] != 0.0
+    deg = int(c[_DEG])
+    N = S.shape[1]
+    ZP, ANC = 3 * n + 3, 5 * n + 8
+    Z, HAS, Q, H0, SA = 2 * n, 2 * n + 1, 2 * n + 2, 2 * n + 3, 2 * n + 3 + HIST_MAX
+    # the state rows swapped roles once per sub-step in _advance
+    cur, new = (0, n) if nsub % 2 == 0 else (n, 0)
+    OUT = new if stiff else cur
     y = UY[m]
     q0 = int(S[Q, 0])
     uniform = True
@@ -833,6 +851,21 @@ def _update(c: Any, buf: Any) -> int:
             S[j, e] = work[cur + j, e]
         for e in range(N):
             S[n + j, e] = work[OUT + j, e]
+
+
+def _update(c: Any, buf: Any, phase: int) -> int:
+    """One sampling period of all ``N`` observers, in place. ``buf`` (``buffer_rows`` x N)
+    stacks the state ``S`` (``state_rows``), the held inputs ``u`` and the new output
+    samples ``y`` (``m + 1`` rows), and the scratch rows (one array: a cheaper call).
+    ``phase`` 0: advance and store; 1: advance only (:func:`_advance`: the state is
+    unchanged, the result waits in the scratch rows); 2: store the result of the last
+    phase-1 call (:func:`_commit`). Returns ``-1``, or the first observer whose state
+    became non-finite (then ``S`` is left unchanged)."""
+    if phase != 2:
+        bad = _advance(c, buf)
+        if bad >= 0 or phase == 1:
+            return bad
+    _commit(c, buf)
     return -1
 
 
@@ -848,7 +881,7 @@ def jit_enabled() -> bool:
 
 
 def kernels() -> Callable[..., int] | None:
-    """The compiled update ``update(c, buf) -> int`` (see :func:`_update`), or
+    """The compiled update ``update(c, buf, phase) -> int`` (see :func:`_update`), or
     ``None`` without numba or with ``OBSERVERS_JIT=0``.
 
     Compilation is lazy (the first update) and cached on disk by numba (``cache=True``).
@@ -874,7 +907,7 @@ def kernels() -> Callable[..., int] | None:
         return None
     for helper in (
         _tanh_series, _tanh_shift, _newton_step, _slip_bracketed, _resolvent, _resolvent_f,
-        _slip_two_steps, _step_all, _step_one, _interpolate, _y_end,
+        _slip_two_steps, _step_all, _step_one, _interpolate, _y_end, _advance, _commit,
     ):  # fmt: skip
         register_jitable(helper)  # callable from compiled code; still plain Python here
     _KERNEL = numba.njit(cache=True, nogil=True, error_model="numpy")(_update)

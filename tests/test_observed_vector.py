@@ -132,6 +132,30 @@ def test_equals_single_observed_envs_observer_kwargs() -> None:
     _compare(3, 40, horizon=0.12, observer_kwargs=okw)
 
 
+@pytest.mark.skipif(not implicit_kernel.jit_enabled(), reason="numba not available")
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_observer_threads_give_the_same_run_bitwise(mode: AutoresetMode) -> None:
+    """observer_threads splits the observers into blocks stepped by worker threads: the
+    run is bit-identical to one thread, across autoresets and masked resets."""
+    kw: dict[str, Any] = {"horizon": 0.5, "noise_std": 1e-3, "autoreset_mode": mode}
+    one, split = _vector(7, observer_threads=1, **kw), _vector(7, observer_threads=3, **kw)
+    assert len(split.unwrapped.observer._bufs) == 3
+    assert len(one.unwrapped.observer._bufs) == 1
+    for env in (one, split):
+        env.reset(seed=4)
+    for k, a in enumerate(_actions(7, 160)):
+        r1, r2 = one.step(a), split.step(a)
+        np.testing.assert_array_equal(r1[0], r2[0])
+        np.testing.assert_array_equal(r1[4]["estimation_error"], r2[4]["estimation_error"])
+        if "final_obs" in r1[4]:
+            for i in np.flatnonzero(r1[4]["_final_obs"]):
+                np.testing.assert_array_equal(r1[4]["final_obs"][i], r2[4]["final_obs"][i])
+        if k == 90:
+            mask = np.array([1, 0, 0, 1, 0, 1, 1], dtype=bool)
+            opts = {"reset_mask": mask, "x0_hat": [0.5, 1.0, 1.5]}
+            np.testing.assert_array_equal(one.reset(options=opts)[0], split.reset(options=opts)[0])
+
+
 def test_disabled_autoreset_and_masked_reset() -> None:
     """DISABLED autoreset with reset_mask (partial resets), x0_hat per sub-env."""
     n = 3
@@ -221,6 +245,9 @@ def test_render_rgb_array() -> None:
         ({"num_envs": 0}, "num_envs"),
         ({"dt": -1.0}, "dt"),
         ({"autoreset_mode": "sometimes"}, "autoreset_mode"),
+        ({"observer_threads": 0}, "observer_threads"),
+        ({"observer_threads": 1.5}, "observer_threads"),
+        ({"observer_threads": True}, "observer_threads"),
     ],
 )
 def test_constructor_validation(kwargs: dict[str, Any], match: str) -> None:

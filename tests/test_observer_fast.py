@@ -281,6 +281,75 @@ def test_large_batch_in_stick_slip_equals_single_observers_bitwise(system, desig
     assert slipping > 0.3 * N * (T - 1)  # the slip path was exercised
 
 
+@pytest.mark.parametrize("threads", [2, 3, None])
+def test_threaded_blocks_equal_one_block_bitwise(system, design, threads, monkeypatch):
+    """A batch split into column blocks stepped by worker threads gives bit for bit what
+    one block gives (stick-slip runs, restarts inside every block, friction argument)."""
+    monkeypatch.setattr("observers.discrete.MIN_BLOCK", 8)  # threads=None: several blocks
+    rng = np.random.default_rng(5)
+    N, T = 37, 150
+    U = rng.uniform(-1.0, 5.0, (T, N))
+    Y = np.cumsum(rng.normal(scale=0.02, size=(T, N)), axis=0)
+    one = SPRObserver(system, design.L, design.K, np.full((N, 3), 3.0), 0.01, y0=Y[0])
+    split = SPRObserver(
+        system, design.L, design.K, np.full((N, 3), 3.0), 0.01, y0=Y[0], threads=threads
+    )
+    assert len(split._bufs) > 1
+    for k in range(1, T):
+        if k % 40 == 0:
+            idx = rng.choice(N, size=9, replace=False)
+            x0 = rng.normal(size=(9, 3))
+            one.restart(idx, x0, Y[k - 1, idx])
+            split.restart(idx, x0, Y[k - 1, idx])
+        np.testing.assert_array_equal(split.update(U[k - 1], Y[k]), one.update(U[k - 1], Y[k]))
+        np.testing.assert_array_equal(split.friction_argument, one.friction_argument)
+
+
+def test_threaded_failure_changes_no_block(system, design):
+    """A non-finite estimate in one block raises with the observer's batch index and
+    leaves every block (also those that advanced) unchanged."""
+    N = 12
+    obs = SPRObserver(system, design.L, design.K, np.zeros((N, 3)), 0.01, threads=3)
+    obs.update(np.ones(N), np.full(N, 0.1))
+    before, z = obs.x_hat, obs.friction_argument
+    y = np.full(N, 0.1)
+    y[9] = 1e308
+    with pytest.raises(ValueError, match="observer 9"):
+        obs.update(np.ones(N), y)
+    np.testing.assert_array_equal(obs.x_hat, before)
+    np.testing.assert_array_equal(obs.friction_argument, z)
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="threads"):
+            SPRObserver(system, design.L, design.K, np.zeros((N, 3)), 0.01, threads=bad)
+
+
+def test_batch_inputs_are_validated(system, design):
+    """The batch's fast input path (float64 arrays) and the general one refuse the same
+    bad inputs, and change nothing."""
+    N = 6
+    obs = SPRObserver(system, design.L, design.K, np.zeros((N, 3)), 0.01, threads=2)
+    obs.update(np.ones(N), np.full(N, 0.1))
+    before = obs.x_hat
+    nan = np.ones(N)
+    nan[4] = np.nan
+    for u, y in (
+        (nan, np.zeros(N)),
+        (np.ones(N), nan),
+        (np.ones(N), np.full(N, np.inf)),
+        (np.ones(N - 1), np.zeros(N)),
+        (np.ones((N, 2)), np.zeros(N)),
+        (nan.tolist(), np.zeros(N)),
+        (np.ones(N, dtype=np.float32) * np.float32(np.nan), np.zeros(N)),
+    ):
+        with pytest.raises(ValueError):
+            obs.update(u, y)
+        np.testing.assert_array_equal(obs.x_hat, before)
+    a = obs.update(np.ones((N, 1)), np.zeros((N, 1)))  # (N, 1) and lists are accepted
+    obs.reset(np.zeros((N, 3)))
+    obs.update(np.ones(N), np.full(N, 0.1))
+    np.testing.assert_array_equal(obs.update([1.0] * N, [0.0] * N), a)
+
+
 def test_batch_shape_two_axes(system, design):
     x0 = np.arange(12.0).reshape(2, 2, 3) / 4
     batch = SPRObserver(system, design.L, design.K, x0, 0.01)

@@ -73,7 +73,8 @@ class ObservedRotorVectorEnv(ObservedVectorEnvBase):
     ```python
     gym.make_vec("RotorFrictionObserved-v0", num_envs=N,
                  vectorization_mode="vector_entry_point",
-                 observer_kwargs=None, autoreset_mode="NextStep", **env_kwargs)
+                 observer_kwargs=None, observer_threads=None, autoreset_mode="NextStep",
+                 **env_kwargs)
     ```
 
     * ``num_envs``: N >= 1.
@@ -83,6 +84,11 @@ class ObservedRotorVectorEnv(ObservedVectorEnvBase):
       ``decay_rate``), validated there; ``measurement`` must be ``"y"`` (the encoder
       observer has its own vector env, ``RotorFrictionObservedEncoders-v0``:
       :class:`~observers.rotor.encoders_vector.EncoderObservedVectorEnv`).
+    * ``observer_threads``: threads that step the observers
+      (:class:`~observers.discrete.SPRObserver` ``threads``): ``None`` (default) splits
+      the batch into blocks of at least ``observers.discrete.MIN_BLOCK`` (256) observers,
+      one per CPU at most, stepped at once; ``1`` keeps everything on the calling thread.
+      The estimates are bit-identical either way.
     * ``autoreset_mode``, ``max_episode_steps``: of
       :class:`~rotor_gym.envs.vector.RotorFrictionVectorEnv`.
     * ``**env_kwargs``: of ``RotorFriction-v0`` as the plant vector env takes them
@@ -116,8 +122,12 @@ class ObservedRotorVectorEnv(ObservedVectorEnvBase):
         self,
         num_envs: int = 1,
         observer_kwargs: dict[str, Any] | None = None,
+        observer_threads: int | None = None,
         **env_kwargs: Any,
     ) -> None:
+        t = observer_threads
+        if t is not None and (type(t) is bool or not isinstance(t, (int, np.integer)) or t < 1):
+            raise ValueError(f"observer_threads must be an int >= 1 or None, got {t!r}")
         okw = dict(observer_kwargs or {})
         if okw.get("measurement", "y") != "y":
             raise ValueError(
@@ -134,7 +144,8 @@ class ObservedRotorVectorEnv(ObservedVectorEnvBase):
         self.design: SPRDesign | None = template.design
         self.x0_hat: F64 = template.x0_hat.copy()
         self._template = template.observer
-        batch = self._observer(np.tile(self.x0_hat, (n, 1)))
+        self._threads = observer_threads
+        batch = self._observer(np.tile(self.x0_hat, (n, 1)), observer_threads)
         self.observer: SPRObserver | None = batch if batch.uses_kernel else None
         self._singles = None
         if not batch.uses_kernel:  # no compiled kernel: N single observers in turn
@@ -143,11 +154,19 @@ class ObservedRotorVectorEnv(ObservedVectorEnvBase):
         self._init_shell()
 
     # ----------------------------------------------------------------- helpers
-    def _observer(self, x0: F64) -> SPRObserver:
+    def _observer(self, x0: F64, threads: int | None = 1) -> SPRObserver:
         """An observer configured as the single env's (``x0``: its batch of estimates)."""
         t = self._template
         return SPRObserver(
-            t.system, t.L, t.K, x0, t.dt, substeps=t.substeps, method=t.method, y_interp=t.y_interp
+            t.system,
+            t.L,
+            t.K,
+            x0,
+            t.dt,
+            substeps=t.substeps,
+            method=t.method,
+            y_interp=t.y_interp,
+            threads=threads,
         )
 
     def _measurement(self, obs: NDArray[Any]) -> F64:
