@@ -76,15 +76,18 @@ _DEGREE = {"linear": 1, "quadratic": 2, "cubic": 3}
 #: the hand-off to a worker thread costs more than the block's kernel call saves.
 MIN_BLOCK = 256
 
-_POOL: ThreadPoolExecutor | None = None
+_POOL: tuple[int, ThreadPoolExecutor] | None = None
 
 
 def _pool() -> ThreadPoolExecutor:
-    """The worker threads shared by all threaded observers (created on first use)."""
+    """The worker threads shared by all threaded observers (created on first use, and
+    again in a forked child process, which inherits no threads)."""
     global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=os.cpu_count() or 1, thread_name_prefix="spr")
-    return _POOL
+    pid = os.getpid()
+    if _POOL is None or _POOL[0] != pid:
+        workers = os.cpu_count() or 1
+        _POOL = (pid, ThreadPoolExecutor(max_workers=workers, thread_name_prefix="spr"))
+    return _POOL[1]
 
 
 def _block_count(threads: int | None, N: int) -> int:

@@ -548,3 +548,23 @@ def test_without_numba_the_numpy_path_gives_the_same_estimates():
     o = SPRObserver(s, d.L, d.K, [3.0, 3.0, 3.0], 0.01, y0=[0.0])
     xs = [o.update([2.0], [0.001 * k]) for k in range(50)]
     np.testing.assert_allclose(xs[-1], json.loads(last), rtol=0, atol=1e-12)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+def test_threaded_observer_works_in_a_forked_child(system, design):
+    """A child forked after the worker threads started gets its own (no deadlock)."""
+    N = 8
+    obs = SPRObserver(system, design.L, design.K, np.zeros((N, 3)), 0.01, threads=2)
+    expect = obs.update(np.ones(N), np.full(N, 0.1))
+    obs.reset(np.zeros((N, 3)))
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: step, report, leave without running pytest's teardown
+        try:
+            ok = np.array_equal(obs.update(np.ones(N), np.full(N, 0.1)), expect)
+            os.write(write, b"1" if ok else b"0")
+        finally:
+            os._exit(0)
+    os.close(write)
+    _, status = os.waitpid(pid, 0)
+    assert os.read(read, 1) == b"1" and status == 0
