@@ -693,17 +693,18 @@ def _y_end(c: Any, S: Any, UY: Any, e: int, i: int) -> float:
     return v
 
 
+def _parts(buf: Any, n: int, m: int) -> tuple[Any, Any, Any]:
+    """The views of the kernel's buffer: state ``S``, inputs ``UY``, scratch ``work``."""
+    s_end = 2 * n + 7 + HIST_MAX
+    return buf[:s_end], buf[s_end : s_end + m + 1], buf[s_end + m + 1 :]
+
+
 def _advance(c: Any, buf: Any) -> int:
     """One sampling period of all ``N`` observers into the scratch rows of ``buf`` (the
     state ``S`` is only read; :func:`_commit` stores the result). Returns ``-1``, or the
     first observer whose state became non-finite."""
-    n = int(c[_N])
-    m = int(c[_M])
-    nsub = int(c[_NSUB])
-    S = buf[: 2 * n + 7 + HIST_MAX]
-    UY = buf[2 * n + 7 + HIST_MAX : 2 * n + 8 + HIST_MAX + m]
-    work = buf[2 * n + 8 + HIST_MAX + m :]
-    stiff = c[_STIFF] != 0.0
+    n, m, nsub, stiff = int(c[_N]), int(c[_M]), int(c[_NSUB]), c[_STIFF] != 0.0
+    S, UY, work = _parts(buf, n, m)
     N = S.shape[1]
     CUR, NEW, HALF = 0, n, 2 * n
     ZN, ZP, HP, SW = 3 * n + 2, 3 * n + 3, 3 * n + 4, 3 * n + 5
@@ -801,13 +802,8 @@ def _commit(c: Any, buf: Any) -> None:
     """Store the result of the last :func:`_advance` of ``buf`` as the new state: the
     sample history shifted by the new ``y``, the friction argument, the resolvent anchors
     and the estimates."""
-    n = int(c[_N])
-    m = int(c[_M])
-    nsub = int(c[_NSUB])
-    S = buf[: 2 * n + 7 + HIST_MAX]
-    UY = buf[2 * n + 7 + HIST_MAX : 2 * n + 8 + HIST_MAX + m]
-    work = buf[2 * n + 8 + HIST_MAX + m :]
-    stiff = c[_STIFF] != 0.0
+    n, m, nsub, stiff = int(c[_N]), int(c[_M]), int(c[_NSUB]), c[_STIFF] != 0.0
+    S, UY, work = _parts(buf, n, m)
     deg = int(c[_DEG])
     N = S.shape[1]
     ZP, ANC = 3 * n + 3, 5 * n + 8
@@ -907,7 +903,7 @@ def kernels() -> Callable[..., int] | None:
         return None
     for helper in (
         _tanh_series, _tanh_shift, _newton_step, _slip_bracketed, _resolvent, _resolvent_f,
-        _slip_two_steps, _step_all, _step_one, _interpolate, _y_end, _advance, _commit,
+        _slip_two_steps, _step_all, _step_one, _interpolate, _y_end, _parts, _advance, _commit,
     ):  # fmt: skip
         register_jitable(helper)  # callable from compiled code; still plain Python here
     _KERNEL = numba.njit(cache=True, nogil=True, error_model="numpy")(_update)

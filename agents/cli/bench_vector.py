@@ -15,6 +15,10 @@ Workloads:
   with frequent breakaways: the event path is exercised every step);
 * ``stick-slip``: the paper's constant ``u = 2 V`` (``a = 0.4``): the lower discs slip
   with periodic stops, so the RK4 slip path dominates.
+
+The observed vector env is measured twice: with its default ``observer_threads`` (the
+observers in blocks of at least 256 stepped by worker threads, one per CPU at most; the
+plant and the Pendulum peer run on one thread) and with ``observer_threads=1``.
 """
 
 from __future__ import annotations
@@ -95,9 +99,16 @@ def _make(num_envs: int, mode: str) -> gym.vector.VectorEnv:
 #: ``num_envs -> VectorEnv`` (stepped with ``(N, 1)`` actions in ``[-1, 1]``).
 IMPLEMENTATIONS: dict[str, Any] = {
     "native vector env": lambda n: _make(n, "vector_entry_point"),
-    # N plants + N SPR observers (10 sub-steps, compiled kernel; issue 9: >= 30x at N = 1024)
+    # N plants + N SPR observers (10 sub-steps, compiled kernel; issue 9: >= 30x at N = 1024),
+    # the observers in blocks of >= 256 on worker threads (the default), then on one thread
     "observed vector env": lambda n: gym.make_vec(
         "RotorFrictionObserved-v0", num_envs=n, vectorization_mode="vector_entry_point"
+    ),
+    "observed vector env, 1 thread": lambda n: gym.make_vec(
+        "RotorFrictionObserved-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        observer_threads=1,
     ),
 }
 
