@@ -72,9 +72,11 @@ __all__ = ["ImplicitLureStep", "Interpolation", "Method", "SPRObserver", "lagran
 Method = Literal["midpoint", "euler"]
 Interpolation = Literal["linear", "quadratic", "cubic"]
 _DEGREE = {"linear": 1, "quadratic": 2, "cubic": 3}
-#: Fewest observers per column block of a threaded batch (``threads=None``): below this
-#: the hand-off to a worker thread costs more than the block's kernel call saves.
-MIN_BLOCK = 256
+#: Fewest observers per column block of a threaded batch (``threads=None``). Handing a
+#: block to a worker thread and back costs about 0.1 ms here (2 shared cores), the
+#: kernel about 0.15-0.2 us per observer: two threads pay off from about 2048 observers
+#: on (measured: 1.2-1.5x at 4096 and 8192, 0.75x at 1024).
+MIN_BLOCK = 2048
 
 _POOL: tuple[int, ThreadPoolExecutor] | None = None
 

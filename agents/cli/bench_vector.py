@@ -17,8 +17,9 @@ Workloads:
   with periodic stops, so the RK4 slip path dominates.
 
 The observed vector env is measured twice: with its default ``observer_threads`` (the
-observers in blocks of at least 256 stepped by worker threads, one per CPU at most; the
-plant and the Pendulum peer run on one thread) and with ``observer_threads=1``.
+observers in blocks of at least 2048 stepped by worker threads, one per CPU at most; the
+plant and the Pendulum peer run on one thread) and with the observers split into one block
+per CPU whatever N (``observer_threads=os.cpu_count()``).
 """
 
 from __future__ import annotations
@@ -100,15 +101,16 @@ def _make(num_envs: int, mode: str) -> gym.vector.VectorEnv:
 IMPLEMENTATIONS: dict[str, Any] = {
     "native vector env": lambda n: _make(n, "vector_entry_point"),
     # N plants + N SPR observers (10 sub-steps, compiled kernel; issue 9: >= 30x at N = 1024),
-    # the observers in blocks of >= 256 on worker threads (the default), then on one thread
+    # with the default observer_threads (blocks of >= 2048 on worker threads), then with
+    # the observers split over every CPU whatever N
     "observed vector env": lambda n: gym.make_vec(
         "RotorFrictionObserved-v0", num_envs=n, vectorization_mode="vector_entry_point"
     ),
-    "observed vector env, 1 thread": lambda n: gym.make_vec(
+    "observed vector env, one block per CPU": lambda n: gym.make_vec(
         "RotorFrictionObserved-v0",
         num_envs=n,
         vectorization_mode="vector_entry_point",
-        observer_threads=1,
+        observer_threads=os.cpu_count() or 1,
     ),
 }
 
