@@ -165,7 +165,9 @@ class RLAblationResult:
     out_dir: Path
 
     def table(self) -> list[dict[str, Any]]:
-        """Per estimator: mean and spread (sample std; None for one seed) over seeds."""
+        """Per estimator: mean and spread (sample std; None for one seed) over seeds, and
+        the median RMS (``rms_median``: the outcomes are often bimodal, a run learns to
+        break away or it does not)."""
         rows = []
         for est in RL_ESTIMATORS:
             runs = [r for r in self.runs if r["spec"]["estimator"] == est]
@@ -176,12 +178,14 @@ class RLAblationResult:
                 "stuck_pct": [100.0 * r["aggregate"]["stuck_fraction"] for r in runs],
                 "rms": [r["aggregate"]["tracking_rms"] for r in runs],
                 "return": [r["aggregate"]["episode_return"] for r in runs],
+                "settled": [r["aggregate"]["n_settled"] for r in runs],
                 "wall_s": [r["train_wall_s"] for r in runs],
                 "steps": [float(r["num_timesteps"]) for r in runs],
             }
             for k, v in values.items():
                 row[k] = statistics.fmean(v)
                 row[k + "_std"] = statistics.stdev(v) if len(v) > 1 else None
+            row["rms_median"] = statistics.median(values["rms"])
             rows.append(row)
         return rows
 
@@ -193,14 +197,16 @@ class RLAblationResult:
             return f"{row[k]:{fmt}}" + ("" if s is None else f" ± {s:{fmt}}")
 
         lines = [
-            "| estimator | seeds | steps | stuck % | RMS [rad/s] | return | wall time [s] |",
-            "|---|---|---|---|---|---|---|",
+            "| estimator | seeds | steps | stuck % | RMS [rad/s] | median RMS | return "
+            "| settled (of suite) | wall time [s] |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for r in self.table():
             lines.append(
                 f"| {r['estimator']} | {r['seeds']} | {r['steps']:.0f} "
-                f"| {pm(r, 'stuck_pct', '.1f')} | {pm(r, 'rms', '.4f')} "
-                f"| {pm(r, 'return', '.1f')} | {pm(r, 'wall_s', '.0f')} |"
+                f"| {pm(r, 'stuck_pct', '.1f')} | {pm(r, 'rms', '.4f')} | {r['rms_median']:.4f} "
+                f"| {pm(r, 'return', '.1f')} | {pm(r, 'settled', '.1f')} "
+                f"| {pm(r, 'wall_s', '.0f')} |"
             )
         return "\n".join(lines)
 

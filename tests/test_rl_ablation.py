@@ -94,3 +94,26 @@ def test_periodic_evaluation_runs_the_training_estimator(
           overrides=over, tensorboard=False)  # fmt: skip
     assert seen and all(o == okw for o in seen)
     assert sorted((tmp_path / "run" / "evals").glob("step_*.json"))
+
+
+def test_table_statistics_per_estimator() -> None:
+    """Mean, sample std and median over seeds, per estimator in RL_ESTIMATORS order."""
+    from agents.rl_ablation import RLAblationResult
+
+    def run(est: str, seed: int, stuck: float, rms: float) -> dict:
+        agg = {"stuck_fraction": stuck, "tracking_rms": rms, "episode_return": 100.0 * seed,
+               "n_settled": 10.0 - seed}  # fmt: skip
+        spec = {"estimator": est, "seed": seed}
+        return {"spec": spec, "num_timesteps": 1000, "train_wall_s": 2.0, "aggregate": agg}
+
+    runs = [run("state", 0, 0.0, 0.03), run("spr", 0, 1.0, 3.7), run("spr", 1, 0.0, 0.1),
+            run("spr", 2, 0.0, 0.2)]  # fmt: skip
+    res = RLAblationResult(runs, Path("."))
+    spr, state = res.table()
+    assert (spr["estimator"], spr["seeds"], state["estimator"]) == ("spr", 3, "state")
+    assert spr["stuck_pct"] == pytest.approx(100.0 / 3)
+    assert spr["rms"] == pytest.approx(4.0 / 3) and spr["rms_median"] == pytest.approx(0.2)
+    assert spr["rms_std"] == pytest.approx(((2.3667**2 + 1.2333**2 + 1.1333**2) / 2) ** 0.5, 1e-4)
+    assert spr["settled"] == pytest.approx(9.0) and state["settled_std"] is None
+    md = res.markdown().splitlines()
+    assert "median RMS" in md[0] and md[2].startswith("| spr | 3 | 1000 | 33.3 ± 57.7 |")
