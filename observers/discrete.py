@@ -81,14 +81,20 @@ MIN_BLOCK = 2048
 _POOL: tuple[int, ThreadPoolExecutor] | None = None
 
 
+def _cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
+
+
 def _pool() -> ThreadPoolExecutor:
     """The worker threads shared by all threaded observers (created on first use, and
     again in a forked child process, which inherits no threads)."""
     global _POOL
     pid = os.getpid()
     if _POOL is None or _POOL[0] != pid:
-        workers = os.cpu_count() or 1
-        _POOL = (pid, ThreadPoolExecutor(max_workers=workers, thread_name_prefix="spr"))
+        _POOL = (pid, ThreadPoolExecutor(max_workers=_cpus(), thread_name_prefix="spr"))
     return _POOL[1]
 
 
@@ -96,7 +102,7 @@ def _block_count(threads: int | None, N: int) -> int:
     """Column blocks for ``N`` observers: ``threads`` of them (at most ``N``), or with
     ``threads=None`` one per ``MIN_BLOCK`` observers, at most one per CPU."""
     if threads is None:
-        return max(1, min(os.cpu_count() or 1, N // MIN_BLOCK))
+        return max(1, min(_cpus(), N // MIN_BLOCK))
     return max(1, min(threads, N))
 
 
