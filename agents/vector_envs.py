@@ -150,15 +150,25 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 f"observer_kwargs['estimator'] needs an observer variant, not {self.variant!r}"
             )
         self._estimators: list[Any] = []
+        self._batched = False
         self.inner: Any
         if name is not None:
-            # the ablation's estimator: one per sub-env (a batch of estimators cannot
-            # restart single rows), fed by the native vector env
-            self._estimators = [
-                build_estimator(name, est_options, nominal, self.dt) for _ in range(n)
-            ]
-            self._measurement = self._estimators[0].measurement
+            # the ablation's estimator, fed by the native vector env: one batch of N for
+            # an estimator that restarts single rows (restart()), else one per sub-env
+            first = build_estimator(name, est_options, nominal, self.dt)
+            self._measurement = first.measurement
             self._x0 = _check_x0_hat(okw.get("x0_hat", (3.0, 3.0, 3.0)), "x0_hat")
+            self._batched = callable(getattr(first, "restart", None))
+            if self._batched:
+                from observers.rotor.estimator import measurement_width
+
+                width = measurement_width(self._measurement)
+                first.reset(np.tile(self._x0, (n, 1)), np.zeros((n, width)))
+                self._estimators = [first]
+            else:
+                self._estimators = [first] + [
+                    build_estimator(name, est_options, nominal, self.dt) for _ in range(n - 1)
+                ]
             self._xhat = np.zeros((n, 3))
             ekw = dict(env_kwargs)
             if self._measurement == "encoders":
@@ -341,6 +351,17 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         kind = self._measurement
         m = np.asarray(info["state"] if kind == "state" else obs, dtype=np.float64)
         m = m[:, :3] if kind != "y" else m[:, :1]
+        if self._batched:  # one estimator for the batch: advance all, restart the new
+            est = self._estimators[0]
+            if u is not None:
+                self._xhat = est.update(u[:, None], m)
+            idx = np.flatnonzero(new)
+            if idx.size:
+                est.restart(idx, np.tile(x0, (idx.size, 1)), m[idx])
+                self._xhat = est.x_hat
+            info["x_hat"] = self._xhat.copy()
+            info["estimation_error"] = np.asarray(info["state"], dtype=np.float64) - self._xhat
+            return self._xhat.copy()
         for i, est in enumerate(self._estimators):
             if new[i]:
                 self._xhat[i] = est.reset(x0, m[i].copy())

@@ -286,3 +286,48 @@ def test_bad_options_raise():
         OracleEstimator(dt=0.0)
     with pytest.raises(ValueError, match="params"):
         LuenbergerObserver(params="Table I")  # type: ignore[arg-type]
+
+
+def test_ekf_batch_restart_equals_single_filters() -> None:
+    """A batch of EKFs whose rows restart at different times (one filter per episode of a
+    vector env) gives each row what a single filter started then gives; bad restarts
+    change nothing."""
+    rng = np.random.default_rng(3)
+    n, steps = 5, 120
+    U = rng.uniform(-5.0, 5.0, (steps, n))
+    Y = np.cumsum(rng.normal(scale=0.02, size=(steps + 1, n)), axis=0)
+    x0 = np.array([3.0, 3.0, 3.0])
+    batch = SmoothedFrictionEKF()
+    batch.reset(np.tile(x0, (n, 1)), Y[0][:, None])
+    singles = [SmoothedFrictionEKF() for _ in range(n)]
+    for i, f in enumerate(singles):
+        f.reset(x0, [Y[0, i]])
+    for k in range(steps):
+        xb = batch.update(U[k][:, None], Y[k + 1][:, None])
+        for i, f in enumerate(singles):
+            np.testing.assert_allclose(
+                f.update([U[k, i]], [Y[k + 1, i]]), xb[i], rtol=0, atol=1e-12
+            )
+        if k % 30 == 7:  # restart some rows at the new sample
+            idx = rng.choice(n, size=2, replace=False)
+            starts = rng.normal(size=(2, 3))
+            batch.restart(idx, starts, Y[k + 1, idx])
+            for j, i in enumerate(idx):
+                singles[i].reset(starts[j], [Y[k + 1, i]])
+            xb = batch.x_hat
+            for i, f in enumerate(singles):
+                np.testing.assert_allclose(f.x_hat, xb[i], rtol=0, atol=1e-12)
+                np.testing.assert_allclose(f.covariance, batch.covariance[i], rtol=0, atol=1e-12)
+    before, P = batch.x_hat, batch.covariance
+    for args, match in (
+        (([5], np.zeros((1, 3)), [0.0]), "index"),
+        ((["a"], np.zeros((1, 3)), [0.0]), "index"),
+        (([0, 1], np.zeros((1, 3)), [0.0, 0.0]), "x0_hat"),
+        (([0], np.zeros((1, 3)), [np.nan]), "first_measurement"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            batch.restart(*args)
+    np.testing.assert_array_equal(batch.x_hat, before)
+    np.testing.assert_array_equal(batch.covariance, P)
+    with pytest.raises(ValueError, match="batch"):
+        SmoothedFrictionEKF().restart([0], np.zeros((1, 3)), [0.0])

@@ -177,6 +177,8 @@ def test_ablation_estimators_in_the_loop_single_and_batched(estimator: str) -> N
     if estimator == "oracle":
         assert np.array_equal(info["x_hat"], info["state"])
     venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    # the EKF restarts single rows: one batched filter; the others one per sub-env
+    assert venv.unwrapped._batched == (estimator == "ekf")
     singles = [gym.make(env_id, **kw) for _ in range(n)]
     obs, _ = venv.reset(seed=4)
     assert np.array_equal(obs, np.stack([e.reset(seed=4 + i)[0] for i, e in enumerate(singles)]))

@@ -183,25 +183,66 @@ class SmoothedFrictionEKF:
         ``y(t_0)`` (a measurement update at ``t_0``)."""
         x = check_state(x0_hat)
         y0 = check_batch_signal(first_measurement, "first_measurement", x.shape[:-1], 1)
-        self._x = x
-        self._P = np.broadcast_to(np.diag(self.P0_std**2), (*x.shape[:-1], 3, 3)).copy()
-        self._correct(y0[..., 0])
+        self._x, self._P = self._start(x, y0[..., 0])
         return self._x.copy()
 
-    def _correct(self, y: NDArray[np.float64]) -> None:
-        P = self._P
-        x = self._x
+    def restart(self, index: ArrayLike, x0_hat: ArrayLike, first_measurement: ArrayLike) -> None:
+        """Restart the filters ``index`` of a batch ``(N, 3)`` as :meth:`reset` would
+        start them, leaving the others unchanged (one filter per episode of a vector env).
+
+        Parameters
+        ----------
+        index : array_like of int, shape (k,)
+            Rows of the batch.
+        x0_hat : array_like, shape (k, 3)
+            Their initial estimates.
+        first_measurement : array_like, shape (k, 1) or (k,)
+            Their measurements ``y(t_0)``.
+
+        Raises
+        ------
+        ValueError
+            On a batch that is not ``(N, 3)``, bad rows, shapes or values (nothing changed).
+        """
+        if self._x.ndim != 2:
+            raise ValueError(f"restart needs a batch of shape (N, 3), have {self._x.shape}")
+        n = self._x.shape[0]
+        try:
+            idx = np.asarray(index, dtype=np.intp).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(f"index must be integers, got {index!r}") from None
+        if idx.size and (idx.min() < 0 or idx.max() >= n):
+            raise ValueError(f"index must lie in [0, {n}), got {idx.tolist()}")
+        x = check_state(x0_hat)
+        if x.shape != (idx.size, 3):
+            raise ValueError(f"x0_hat must have shape ({idx.size}, 3), got {x.shape}")
+        y0 = check_batch_signal(first_measurement, "first_measurement", (idx.size,), 1)
+        x_new, P_new = self._start(x, y0[..., 0])
+        self._x[idx] = x_new
+        self._P[idx] = P_new
+
+    def _start(
+        self, x: NDArray[np.float64], y: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Initial estimate and covariance at ``t_0``: ``diag(P0**2)``, corrected by ``y``."""
+        P = np.broadcast_to(np.diag(self.P0_std**2), (*x.shape[:-1], 3, 3)).copy()
+        return self._corrected(x, P, y)
+
+    def _corrected(
+        self, x: NDArray[np.float64], P: NDArray[np.float64], y: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Measurement update of ``(x, P)`` with ``y``."""
         S = P[..., 0, 0] + self.meas_std**2
         Kg = P[..., :, 0] / S[..., None]  # (..., 3)
         innov = y - x[..., 0]
-        self._x = x + Kg * innov[..., None]
+        x = x + Kg * innov[..., None]
         # Joseph form: (I - K C) P (I - K C)^T + K R K^T, C = e1
         IKC = np.broadcast_to(np.eye(3), P.shape).copy()
         IKC[..., :, 0] -= Kg
         P = IKC @ P @ np.swapaxes(IKC, -1, -2) + (self.meas_std**2) * (
             Kg[..., :, None] * Kg[..., None, :]
         )
-        self._P = 0.5 * (P + np.swapaxes(P, -1, -2))
+        return x, 0.5 * (P + np.swapaxes(P, -1, -2))
 
     def update(self, u: ArrayLike, measurement: ArrayLike) -> NDArray[np.float64]:
         """Predict over ``dt`` (RK4 on the model and ``Phi``), correct with ``y``."""
@@ -225,7 +266,6 @@ class SmoothedFrictionEKF:
             K4 = self._jac_times(x4, Phi + h * K3)
             x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             Phi = Phi + (h / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
-        self._x = x
-        self._P = Phi @ self._P @ np.swapaxes(Phi, -1, -2) + self.Qd
-        self._correct(y_)
+        P = Phi @ self._P @ np.swapaxes(Phi, -1, -2) + self.Qd
+        self._x, self._P = self._corrected(x, P, y_)
         return self._x.copy()
