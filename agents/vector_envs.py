@@ -359,14 +359,12 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             if idx.size:
                 est.restart(idx, np.tile(x0, (idx.size, 1)), m[idx])
                 self._xhat = est.x_hat
-            info["x_hat"] = self._xhat.copy()
-            info["estimation_error"] = np.asarray(info["state"], dtype=np.float64) - self._xhat
-            return self._xhat.copy()
-        for i, est in enumerate(self._estimators):
-            if new[i]:
-                self._xhat[i] = est.reset(x0, m[i].copy())
-            elif u is not None:
-                self._xhat[i] = est.update(u[i : i + 1], m[i].copy())
+        else:
+            for i, est in enumerate(self._estimators):
+                if new[i]:
+                    self._xhat[i] = est.reset(x0, m[i].copy())
+                elif u is not None:
+                    self._xhat[i] = est.update(u[i : i + 1], m[i].copy())
         info["x_hat"] = self._xhat.copy()
         info["estimation_error"] = np.asarray(info["state"], dtype=np.float64) - self._xhat
         return self._xhat.copy()
