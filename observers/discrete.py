@@ -506,10 +506,7 @@ class SPRObserver:
             n = self.system.n
             if not self._batch:
                 return self._S[n : 2 * n, 0].copy()
-            if len(self._blocks) == 1:
-                x = np.ascontiguousarray(self._S[n : 2 * n].T)
-            else:
-                x = np.concatenate([b[n : 2 * n].T for b in self._blocks])
+            x = np.concatenate([b[n : 2 * n].T for b in self._blocks])
             return x.reshape(*self._batch, n)
         return self._out.copy()
 
