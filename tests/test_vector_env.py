@@ -68,9 +68,11 @@ def _compare(
 ) -> dict[str, float]:
     """Step the native and the Sync vector env side by side; assert equality, return the
     largest deviations and coverage counts. ``scalar_max=0`` forces the vectorised code
-    everywhere (by default subsets of <= 12 rotors take the scalar code)."""
+    everywhere (by default subsets of <= 12 rotors take the scalar code); any
+    ``scalar_max`` runs the numpy stepper instead of the default compiled one."""
     ve, se = _vector(num_envs, **kw), _sync(num_envs, **kw)
     if scalar_max is not None:
+        ve._stepper = BatchedRotorStepper(ve.task.params, ve.task.max_step)
         ve._stepper.scalar_max = scalar_max
     o1, i1 = ve.reset(seed=seed)
     o2, i2 = se.reset(seed=seed)
@@ -114,7 +116,8 @@ def _compare(
 
 
 # ------------------------------------------------------------------ equality to single envs
-@pytest.mark.parametrize("scalar_max", [None, 0])
+# scalar_max None: the compiled stepper (default); 0 / 12: the numpy stepper
+@pytest.mark.parametrize("scalar_max", [None, 0, 12])
 def test_equals_single_envs_default(scalar_max: int | None) -> None:
     res = _compare(40, 300, scalar_max=scalar_max)
     # the trajectory exercises stick, slip and reversal (negative lower-disc speeds)
@@ -122,11 +125,12 @@ def test_equals_single_envs_default(scalar_max: int | None) -> None:
     assert res["state"] > 0.0  # (the vectorised RK4 is not bitwise the scalar one)
 
 
-def test_equals_single_envs_noise_quantization_encoders_autoreset() -> None:
+@pytest.mark.parametrize("scalar_max", [None, 0])
+def test_equals_single_envs_noise_quantization_encoders_autoreset(scalar_max: int | None) -> None:
     res = _compare(
         24,
         260,
-        scalar_max=0,
+        scalar_max=scalar_max,
         horizon=0.6,  # 60 steps: several autoresets
         noise_std=0.01,
         quantization=2.0 * math.pi / 2000.0,
@@ -135,12 +139,17 @@ def test_equals_single_envs_noise_quantization_encoders_autoreset() -> None:
     assert res["obs"] <= ATOL and res["autoreset"] >= 96
 
 
-def test_equals_single_envs_same_step_multi_substep_params() -> None:
-    _compare(16, 200, horizon=0.5, dt=0.03, noise_std=0.02, autoreset_mode="SameStep")
-    _compare(16, 150, scalar_max=0, params=COMPLEX)
-    _compare(16, 150, scalar_max=0, params=REPEATED, max_step=0.004)
-    # small batches take the scalar RotorStepper code: bit-for-bit the single env
-    res = _compare(8, 150, noise_std=0.01)
+@pytest.mark.parametrize("scalar_max", [None, 0])
+def test_equals_single_envs_same_step_multi_substep_params(scalar_max: int | None) -> None:
+    kw: dict[str, Any] = {"scalar_max": scalar_max}
+    _compare(16, 200, horizon=0.5, dt=0.03, noise_std=0.02, autoreset_mode="SameStep", **kw)
+    _compare(16, 150, params=COMPLEX, **kw)
+    _compare(16, 150, params=REPEATED, max_step=0.004, **kw)
+
+
+def test_numpy_stepper_small_batches_are_the_scalar_code() -> None:
+    """Small batches take the scalar RotorStepper code: bit-for-bit the single env."""
+    res = _compare(8, 150, scalar_max=12, noise_std=0.01)
     assert res["state"] == 0.0 and res["obs"] == 0.0
 
 
@@ -479,30 +488,43 @@ def test_non_finite_states_raise(monkeypatch: pytest.MonkeyPatch) -> None:
         env.step(np.zeros((2, 1), dtype=np.float32))
 
 
-def test_steep_stribeck_crossings_equal_single_envs() -> None:
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+def test_steep_stribeck_crossings_equal_single_envs(
+    backend: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Large voltages and start speeds cross the steep Stribeck region fast: the vector
-    env splits those sub-steps exactly like the single env (scalar code)."""
+    env splits those sub-steps exactly like the single env (the scalar stepper's split
+    count shows the crossings happen; the numpy stepper's own splitter runs too)."""
     n = 20
     rng = np.random.default_rng(7)
     states = np.column_stack(
         (rng.uniform(-40, 40, n), rng.uniform(-20, 20, n), rng.uniform(-25, 25, n))
     )
     vec = _vector(n)
+    if backend == "numpy":
+        vec._stepper = BatchedRotorStepper()
     vec.reset(options={"state": states})
     singles = [RotorFrictionEnv() for _ in range(n)]
     for e, x in zip(singles, states, strict=True):
         e.reset(options={"state": x})
     a = np.zeros((n, 1), dtype=np.float32)
-    steep = 0
-    find = vec._stepper._steep
+    splits = {"single": 0, "numpy": 0}
+    pieces = RotorStepper._slip_pieces
 
-    def counting(*args: Any) -> Any:
-        nonlocal steep
-        out = find(*args)
-        steep += out.size
-        return out
+    def counting_pieces(self: RotorStepper, *args: Any) -> Any:
+        splits["single"] += 1
+        return pieces(self, *args)
 
-    vec._stepper._steep = counting  # type: ignore[method-assign]
+    monkeypatch.setattr(RotorStepper, "_slip_pieces", counting_pieces)
+    if backend == "numpy":
+        find = vec._stepper._steep
+
+        def counting(*args: Any) -> Any:
+            out = find(*args)
+            splits["numpy"] += out.size
+            return out
+
+        monkeypatch.setattr(vec._stepper, "_steep", counting)
     for k in range(120):
         if k % 10 == 0:
             a = rng.uniform(-1.0, 1.0, (n, 1)).astype(np.float32)
@@ -510,7 +532,8 @@ def test_steep_stribeck_crossings_equal_single_envs() -> None:
         for e, ai in zip(singles, a, strict=True):
             e.step(ai)
     ref = np.array([e.state for e in singles])
-    assert steep > 0  # the vectorised path met steep crossings
+    assert splits["single"] > 0  # the trajectories do cross steeply
+    assert backend == "compiled" or splits["numpy"] > 0  # the vectorised splitter ran
     np.testing.assert_allclose(vec.states, ref, rtol=0, atol=ATOL)
 
 

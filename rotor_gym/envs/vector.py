@@ -2,12 +2,14 @@
 
 ``gym.make_vec("RotorFriction-v0", num_envs=N, vectorization_mode="vector_entry_point")``
 creates :class:`RotorFrictionVectorEnv`: N independent copies of
-:class:`rotor_gym.envs.rotor_friction.RotorFrictionEnv` simulated together by
-:class:`rotor_gym.batched.BatchedRotorStepper`. Sub-env ``i`` behaves like a single env
-(same physics to round-off, same random streams), see ``docs/vector.md``.
+:class:`rotor_gym.envs.rotor_friction.RotorFrictionEnv` simulated together by the compiled
+:class:`rotor_gym.plant_kernel.CompiledRotorStepper` (the numpy
+:class:`rotor_gym.batched.BatchedRotorStepper` without numba or with ``ROTOR_GYM_JIT=0``).
+Sub-env ``i`` behaves like a single env (same physics to round-off, same random streams),
+see ``docs/vector.md``.
 
 A shell over the task core :mod:`rotor_gym.task` (start state, measurement, reward,
-argument checks, shared with the single env) and :mod:`rotor_gym.batched`: this module owns
+argument checks, shared with the single env) and the steppers: this module owns
 the batched spaces, the per-sub-env random streams, autoreset and rendering.
 """
 
@@ -26,8 +28,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from rotor_gym.batched import BatchedRotorStepper
 from rotor_gym.params import RotorParams
+from rotor_gym.plant_kernel import make_batched_stepper
 from rotor_gym.task import (
     DEFAULT_TASK,
     RotorTask,
@@ -179,7 +181,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
 
-        self._stepper = BatchedRotorStepper(task.params, task.max_step)
+        self._stepper = make_batched_stepper(task.params, task.max_step)
         # (4, N): x1, x2, x3 and the period's lower-disc angle increment
         self._X = np.zeros((4, n))
         self._theta_l = np.zeros(n)
