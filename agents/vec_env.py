@@ -49,12 +49,17 @@ def split_info(info: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
     are left out (the adapter turns them into ``terminal_observation``).
     """
     out: list[dict[str, Any]] = [{} for _ in range(num_envs)]
+    full: dict[int, bool] = {}  # mask.all() per mask object (the native envs share one)
     for key, value in info.items():
         if key in _FINAL_KEYS or (key[:1] == "_" and key[1:] in info):
             continue
         mask = info.get("_" + key)
         rows = split_info(value, num_envs) if isinstance(value, dict) else list(value)
-        if mask is None or mask.all():
+        if mask is not None:
+            every = full.get(id(mask))
+            if every is None:
+                every = full[id(mask)] = bool(mask.all())
+        if mask is None or every:
             for d, v in zip(out, rows, strict=True):
                 d[key] = v
         else:
