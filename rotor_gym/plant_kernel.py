@@ -601,10 +601,21 @@ class CompiledRotorStepper:
 
 
 def make_batched_stepper(
-    params: RotorParams = DEFAULT_PARAMS, max_step: float = DEFAULT_MAX_STEP
+    params: RotorParams = DEFAULT_PARAMS, max_step: float = DEFAULT_MAX_STEP, kind: str = "auto"
 ) -> CompiledRotorStepper | BatchedRotorStepper:
-    """The fastest available batched stepper: :class:`CompiledRotorStepper`, or
-    :class:`rotor_gym.batched.BatchedRotorStepper` without the kernel."""
-    if plant_kernel() is not None:
+    """A batched stepper: ``kind="auto"`` the fastest available
+    (:class:`CompiledRotorStepper`, or :class:`rotor_gym.batched.BatchedRotorStepper`
+    without the kernel), ``"compiled"`` or ``"numpy"`` that one.
+
+    Raises
+    ------
+    ValueError
+        For another ``kind`` (or invalid ``params``/``max_step``).
+    RuntimeError
+        For ``kind="compiled"`` without the kernel.
+    """
+    if kind not in ("auto", "compiled", "numpy"):
+        raise ValueError(f"stepper must be 'auto', 'compiled' or 'numpy', got {kind!r}")
+    if kind == "compiled" or (kind == "auto" and plant_kernel() is not None):
         return CompiledRotorStepper(params, max_step)
     return BatchedRotorStepper(params, max_step)

@@ -198,3 +198,22 @@ def test_rotor_gym_jit_0_switches_the_kernel_off() -> None:
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
     )
     assert out.stdout.split() == ["False", "BatchedRotorStepper"]
+
+
+def test_vector_env_stepper_argument(monkeypatch: pytest.MonkeyPatch) -> None:
+    import gymnasium as gym
+
+    def make(**kw: object) -> object:
+        return gym.make_vec(
+            "RotorFriction-v0", num_envs=2, vectorization_mode="vector_entry_point", **kw
+        )
+
+    assert isinstance(make()._stepper, pk.CompiledRotorStepper)  # type: ignore[attr-defined]
+    assert isinstance(make(stepper="numpy")._stepper, BatchedRotorStepper)  # type: ignore[attr-defined]
+    with pytest.raises(ValueError, match="stepper must be"):
+        make(stepper="fortran")
+    monkeypatch.setattr(pk, "_JIT", False)
+    monkeypatch.setattr(pk, "_KERNEL", None)
+    assert isinstance(make()._stepper, BatchedRotorStepper)  # type: ignore[attr-defined]
+    with pytest.raises(RuntimeError, match="not available"):
+        make(stepper="compiled")

@@ -76,6 +76,12 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
     max_episode_steps : int or None, optional
         Optional extra step limit (``make_vec`` passes one when the spec has it); the
         episode is truncated at ``min(round(horizon/dt), max_episode_steps)`` steps.
+    stepper : str, optional
+        ``"auto"`` (default): the compiled :class:`~rotor_gym.plant_kernel.CompiledRotorStepper`
+        when numba is available (and ``ROTOR_GYM_JIT`` is not 0), else the numpy
+        :class:`~rotor_gym.batched.BatchedRotorStepper`; ``"compiled"`` or ``"numpy"`` to
+        choose (same physics to round-off; ``"compiled"`` raises ``RuntimeError`` without
+        the kernel).
 
     Notes
     -----
@@ -127,6 +133,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         render_mode: str | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         max_episode_steps: int | None = None,
+        stepper: str = "auto",
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
@@ -181,7 +188,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
 
-        self._stepper = make_batched_stepper(task.params, task.max_step)
+        self._stepper = make_batched_stepper(task.params, task.max_step, stepper)
         # (4, N): x1, x2, x3 and the period's lower-disc angle increment
         self._X = np.zeros((4, n))
         self._theta_l = np.zeros(n)
