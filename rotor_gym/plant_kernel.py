@@ -277,6 +277,23 @@ def _stick_root(
     return t
 
 
+def _extremum_clear(
+    c: Any, lam1: complex, lam2: complex, x1eq: float, mc1: complex, mc2: complex, h: float
+) -> bool:
+    """Real distinct eigenvalues: whether the extremum of ``x1`` inside ``[0, h]``, at the
+    closed-form ``te = log(-lam2 mc2 / (lam1 mc1)) / (lam1 - lam2)``, stays clearly below
+    the static level (relative margin 1e-9, far above round-off). Then the threshold is
+    not touched and ``_stick`` needs no Newton iteration (the pre-filter of
+    ``BatchedRotorStepper._extremum_may_hit``; same result)."""
+    l1, l2, q1, q2 = lam1.real, lam2.real, mc1.real, mc2.real
+    te = math.log(-(l2 * q2) / (l1 * q1)) / (l1 - l2)
+    if not abs(te) < math.inf:  # (NaN or inf: no closed form)
+        return False
+    te = min(max(te, 0.0), h)
+    xe = _stick_eval(c, lam1, lam2, x1eq, mc1, mc2, te)[0]
+    return abs(c[_K] * xe) < c[_TSL] * (1.0 - 1e-9)
+
+
 def _stick(
     c: Any, lam1: complex, lam2: complex, x1: float, x2: float, u: float, h: float
 ) -> tuple[float, float, float]:
@@ -297,18 +314,9 @@ def _stick(
     if abs(k * e1) > tsl:
         side = 1.0 if e1 > 0.0 else -1.0
     elif x2 * e2 < 0.0:
-        # x1 has an extremum inside. Real distinct eigenvalues: it is at the closed-form
-        # te = log(-lam2 mc2 / (lam1 mc1)) / (lam1 - lam2); clearly below the level (1e-9,
-        # far above round-off), the threshold is not touched and Newton is not needed
-        # (the pre-filter of BatchedRotorStepper._extremum_may_hit; same result)
-        if c[_REAL] != 0.0:
-            l1, l2, q1, q2 = lam1.real, lam2.real, mc1.real, mc2.real
-            te = math.log(-(l2 * q2) / (l1 * q1)) / (l1 - l2)
-            if abs(te) < math.inf:  # (NaN or inf: no closed form)
-                te = min(max(te, 0.0), h)
-                xe = _stick_eval(c, lam1, lam2, x1eq, mc1, mc2, te)[0]
-                if abs(k * xe) < tsl * (1.0 - 1e-9):
-                    return e1, e2, h
+        # x1 has an extremum inside: is the threshold touched (and left again)?
+        if c[_REAL] != 0.0 and _extremum_clear(c, lam1, lam2, x1eq, mc1, mc2, h):
+            return e1, e2, h
         vscale = abs(lam1 * mc1) + abs(lam2 * mc2)
         sg = 1.0 if x2 < 0.0 else -1.0
         te = _stick_root(c, lam1, lam2, x1eq, mc1, mc2, 0, sg, h, 0.5 * h, 8.0 * _EPS * vscale)
@@ -372,21 +380,14 @@ def _step_one(
     return x1, x2, x3, dtheta, True
 
 
-def _fast_pass(
-    c: Any, l1: float, l2: float, E1: float, E2: float, X: Any, u: Any, h: float,
-    fast_t: float, stick: bool, flag: Any,
-) -> int:  # fmt: skip
-    """The two common cases of a one-sub-step period for all rotors, branch-free (the
-    loop vectorises): slip without stop or steepness (``RotorStepper.step``'s fast path)
-    and, with ``stick`` (real distinct eigenvalues ``l1``, ``l2``; ``E = exp(l h)``),
-    stick within the level (``_stick`` without an event; real arithmetic, which is the
-    complex arithmetic of ``_stick_eval`` with zero imaginary parts, bit for bit). Rotors
-    in neither case keep their state and get ``flag = 1``; returns their number."""
-    n = X.shape[1]
-    b2, a21, k, tsl = c[_B2], c[_A21], c[_K], c[_TSL]
-    x1r, x2r, x3r, thr = X[0], X[1], X[2], X[3]
-    dl = l1 - l2
-    for i in range(n):  # slip (two loops: one fused loop runs 4x slower)
+def _slip_rows(
+    c: Any, x1r: Any, x2r: Any, x3r: Any, u: Any, thr: Any, flag: Any, h: float,
+    fast_t: float,
+) -> None:  # fmt: skip
+    """``RotorStepper.step``'s fast path for every element of the rows, in place and
+    branch-free (the loop vectorises): a slip step without a stop and without steepness
+    is taken (``flag = 0``), any other element keeps its state (``flag = 1``, ``thr = 0``)."""
+    for i in range(x1r.size):
         x1 = x1r[i]
         x2 = x2r[i]
         x3 = x3r[i]
@@ -399,21 +400,90 @@ def _fast_pass(
         x3r[i] = n3 if ok else x3
         thr[i] = dth if ok else 0.0
         flag[i] = 0.0 if ok else 1.0  # (float: an int store here stalls the loop)
+
+
+def _stick_end(
+    b2: float, a21: float, l1: float, l2: float, dl: float, E1: float, E2: float,
+    x1: float, x2: float, u: float,
+) -> tuple[float, float, float, float, float]:  # fmt: skip
+    """Modal coefficients ``(x1eq, mc1, mc2)`` and the end ``(x1, x2)`` of a stick step
+    with ``E = exp(l h)`` (real distinct eigenvalues ``l1``, ``l2``, ``dl = l1 - l2``):
+    ``_stick`` and ``_stick_eval`` in real arithmetic, which is their complex arithmetic
+    with zero imaginary parts, bit for bit."""
+    x1eq = -b2 * u / a21
+    d1 = x1 - x1eq
+    mc1 = (x2 - l2 * d1) / dl
+    mc2 = d1 - mc1
+    return x1eq, mc1, mc2, x1eq + (mc1 * E1 + mc2 * E2), l1 * mc1 * E1 + l2 * mc2 * E2
+
+
+def _fast_pass(
+    c: Any, l1: float, l2: float, E1: float, E2: float, X: Any, u: Any, h: float,
+    fast_t: float, stick: bool, flag: Any,
+) -> int:  # fmt: skip
+    """The two common cases of a one-sub-step period for all rotors, in branch-free loops
+    that vectorise (the slipping rotors gathered when they are fewer than half): slip
+    without stop or steepness (``RotorStepper.step``'s fast path)
+    and, with ``stick`` (real distinct eigenvalues ``l1``, ``l2``; ``E = exp(l h)``),
+    stick within the level (``_stick`` without an event; real arithmetic, which is the
+    complex arithmetic of ``_stick_eval`` with zero imaginary parts, bit for bit; a stuck
+    rotor whose ``x1`` has an extremum inside is kept when :func:`_extremum_clear`, in a
+    scalar loop). Rotors in no such case keep their state and get ``flag = 1``; returns
+    their number."""
+    n = X.shape[1]
+    b2, a21, k, tsl = c[_B2], c[_A21], c[_K], c[_TSL]
+    x1r, x2r, x3r, thr = X[0], X[1], X[2], X[3]
+    dl = l1 - l2
+    slipping = 0
+    for i in range(n):
+        slipping += 0 if x3r[i] == 0.0 else 1
+    if 2 * slipping >= n:  # mostly slip: every rotor through the loop, in place
+        _slip_rows(c, x1r, x2r, x3r, u, thr, flag, h, fast_t)
+    else:  # gather the slipping rotors into contiguous rows, then scatter back
+        idx = np.empty(slipping, dtype=np.int64)
+        G = np.empty((6, slipping))
+        j = 0
+        for i in range(n):
+            thr[i] = 0.0
+            flag[i] = 1.0
+            if x3r[i] != 0.0:
+                idx[j] = i
+                j += 1
+        for j in range(slipping):
+            i = idx[j]
+            G[0, j] = x1r[i]
+            G[1, j] = x2r[i]
+            G[2, j] = x3r[i]
+            G[3, j] = u[i]
+        _slip_rows(c, G[0], G[1], G[2], G[3], G[4], G[5], h, fast_t)
+        for j in range(slipping):
+            i = idx[j]
+            x1r[i] = G[0, j]
+            x2r[i] = G[1, j]
+            x3r[i] = G[2, j]
+            thr[i] = G[4, j]
+            flag[i] = G[5, j]
     if stick:
         for i in range(n):  # stick: the modal solution over h (as _stick, _stick_eval)
             x1 = x1r[i]
             x2 = x2r[i]
-            x1eq = -b2 * u[i] / a21
-            d1 = x1 - x1eq
-            mc1 = (x2 - l2 * d1) / dl
-            mc2 = d1 - mc1
-            e1 = x1eq + (mc1 * E1 + mc2 * E2)
-            e2 = l1 * mc1 * E1 + l2 * mc2 * E2
+            _, _, _, e1, e2 = _stick_end(b2, a21, l1, l2, dl, E1, E2, x1, x2, u[i])
             ok = (x3r[i] == 0.0) & (abs(k * x1) <= tsl)
             ok &= (abs(k * e1) <= tsl) & (x2 * e2 >= 0.0)
             x1r[i] = e1 if ok else x1
             x2r[i] = e2 if ok else x2
             flag[i] = 0.0 if ok else flag[i]
+        lam1, lam2 = complex(l1), complex(l2)
+        for i in range(n):  # stuck with an extremum inside: the closed-form test (scalar)
+            x1 = x1r[i]
+            x2 = x2r[i]
+            if flag[i] != 0.0 and x3r[i] == 0.0 and abs(k * x1) <= tsl:
+                x1eq, mc1, mc2, e1, e2 = _stick_end(b2, a21, l1, l2, dl, E1, E2, x1, x2, u[i])
+                if abs(k * e1) <= tsl and x2 * e2 < 0.0:
+                    if _extremum_clear(c, lam1, lam2, x1eq, complex(mc1), complex(mc2), h):
+                        x1r[i] = e1
+                        x2r[i] = e2
+                        flag[i] = 0.0
     m = 0.0
     for i in range(n):
         m += flag[i]
@@ -453,10 +523,13 @@ def _advance(
 
 
 # ---------------------------------------------------------------------- compilation
-_INLINE = ("fast_tanh",)  # inlined where called (the fast pass's loop then vectorises)
+_INLINE = (
+    "fast_tanh",
+    "_stick_end",
+)  # inlined where called (the fast pass's loop then vectorises)
 _HELPERS = (
-    "fast_tanh", "_rk4", "_pieces", "_slip", "_stick_eval", "_stick_root", "_stick",
-    "_mode", "_step_one", "_fast_pass",
+    "fast_tanh", "_rk4", "_pieces", "_slip", "_stick_eval", "_stick_root", "_extremum_clear",
+    "_stick_end", "_stick", "_mode", "_step_one", "_slip_rows", "_fast_pass",
 )  # fmt: skip
 _KERNEL: Callable[..., int] | None = None
 _JIT: bool | None = None
