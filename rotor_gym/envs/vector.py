@@ -1,4 +1,4 @@
-"""``RotorFriction-v0`` as a native Gymnasium vector environment (N rotors in numpy arrays).
+"""``RotorFriction-v0`` as a native Gymnasium vector environment (N rotors stepped together).
 
 ``gym.make_vec("RotorFriction-v0", num_envs=N, vectorization_mode="vector_entry_point")``
 creates :class:`RotorFrictionVectorEnv`: N independent copies of
