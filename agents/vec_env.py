@@ -46,7 +46,9 @@ def split_info(info: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
 
     A key whose mask ``"_key"`` is False for sub-env ``i`` is left out of ``i``'s dict;
     nested dicts are split the same way; the autoreset's ``final_obs``/``final_info``
-    are left out (the adapter turns them into ``terminal_observation``).
+    are left out (the adapter turns them into ``terminal_observation``). Entries of 1-D
+    numeric arrays become Python scalars (what a single env's info holds), rows of
+    higher-dimensional arrays stay arrays.
     """
     out: list[dict[str, Any]] = [{} for _ in range(num_envs)]
     full: dict[int, bool] = {}  # mask.all() per mask object (the native envs share one)
@@ -54,7 +56,12 @@ def split_info(info: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
         if key in _FINAL_KEYS or (key[:1] == "_" and key[1:] in info):
             continue
         mask = info.get("_" + key)
-        rows = split_info(value, num_envs) if isinstance(value, dict) else list(value)
+        if isinstance(value, dict):
+            rows: list[Any] = split_info(value, num_envs)
+        elif type(value) is np.ndarray and value.ndim == 1 and value.dtype.kind in "biuf":
+            rows = value.tolist()  # Python scalars, as a single env's info (and faster)
+        else:
+            rows = list(value)
         if mask is not None:
             every = full.get(id(mask))
             if every is None:
