@@ -217,3 +217,29 @@ def test_vector_env_stepper_argument(monkeypatch: pytest.MonkeyPatch) -> None:
     assert isinstance(make()._stepper, BatchedRotorStepper)  # type: ignore[attr-defined]
     with pytest.raises(RuntimeError, match="not available"):
         make(stepper="compiled")
+
+
+_ONE = pk.CompiledRotorStepper() if pk.jit_enabled() else None
+_SCALAR = RotorStepper()
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    x1=st.floats(-50.0, 50.0),
+    x2=st.floats(-30.0, 30.0),
+    x3=st.one_of(st.just(0.0), st.floats(-30.0, 30.0)),
+    u=st.floats(-5.0, 5.0),
+    dt=st.sampled_from([0.001, 0.01, 0.02, 0.05]),
+)
+def test_one_period_equals_rotor_stepper(
+    x1: float, x2: float, x3: float, u: float, dt: float
+) -> None:
+    """Any state, input and period: the scalar stepper's period to round-off, the same
+    stick decision and, at rest, exactly zero speed."""
+    assert _ONE is not None
+    X = np.array([[x1], [x2], [x3], [0.0]])
+    _ONE.advance(X, np.array([u]), dt)
+    ref = _SCALAR.step(x1, x2, x3, u, dt)
+    assert (X[2, 0] == 0.0) == (ref[2] == 0.0)
+    scale = 1.0 + abs(x1) + abs(x2) + abs(x3) + abs(u)
+    np.testing.assert_allclose(X[:, 0], ref, rtol=0, atol=1e-12 * scale)
