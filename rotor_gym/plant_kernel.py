@@ -5,24 +5,25 @@
 state) and runs the algorithm of the scalar :class:`rotor_gym.simulation.RotorStepper`
 for every rotor in one compiled call (numba, ``cache=True``, ``nogil``):
 
-* **fast pass** (control periods of one sub-step, the default ``dt = max_step``): one
-  branch-free loop over all rotors, vectorised by LLVM, takes the two common cases of
+* **fast pass** (control periods of one sub-step, the default ``dt = max_step``):
+  branch-free loops over the rotors, vectorised by LLVM, take the two common cases of
   ``RotorStepper.step``: a slip step without a stop and without steep Stribeck terms (its
-  RK4 fast path), and a stick step that cannot reach the static level (end value within
-  the level, no extremum of ``x1`` inside). The other rotors are flagged;
+  RK4 fast path; the slipping rotors are gathered first when they are fewer than half),
+  and a stick step that cannot reach the static level (end value within the level, and
+  ``x2`` keeping its sign or the closed-form extremum of ``x1`` clearly below the level).
+  The other rotors are flagged;
 * **event pass**: every flagged rotor (and every rotor when ``dt`` needs several
   sub-steps) runs the complete scalar algorithm (modal stick solution with Newton
   breakaway times, RK4 slip with Hermite-started Newton stop times, the steep-Stribeck
   split, up to 64 switches per period), a line-by-line port of ``RotorStepper``.
 
-The one difference from ``RotorStepper`` is ``tanh``: the Stribeck terms use
-:func:`tanh_table`, ``tanh(t_k + r) = (tanh t_k + tanh r)/(1 + tanh t_k tanh r)`` with
-``t_k = k/8`` from a 161-entry table and ``tanh r`` (``|r| <= 1/16``) from its odd series
-(pure arithmetic, so the fast pass vectorises; ``libm`` ``tanh`` does not). It is within 2
-ulp of ``math.tanh`` (``tests/test_plant_kernel.py``), so the states agree with the scalar
-stepper to round-off (~1e-15 per step); stick decisions are the same exact tests
-(``x3 == 0.0`` stays exactly zero). Both passes use the same functions, so which pass a
-rotor takes never changes its result.
+The one difference from ``RotorStepper`` is ``tanh``: the Stribeck terms (13) use
+:func:`fast_tanh` (pure arithmetic, so the fast pass vectorises; a ``libm`` call in a
+loop keeps LLVM from vectorising it), within 3 ulp of ``math.tanh``. The states agree with
+the scalar stepper to round-off (~1e-15 per period, ``tests/test_plant_kernel.py``);
+stick decisions are the same exact tests (``x3 == 0.0`` stays exactly zero). Both passes
+use the same functions, so which pass a rotor takes never changes its result (tested
+bit for bit).
 
 Without numba, or with ``ROTOR_GYM_JIT=0`` in the environment, :func:`plant_kernel` returns
 ``None`` and :func:`make_batched_stepper` gives the numpy
@@ -58,7 +59,7 @@ F64 = NDArray[np.float64]
 _EPS = 2.220446049250313e-16
 _MAX_EVENTS = 64  # per control period and rotor, as in RotorStepper
 
-# the coefficient vector (see CompiledRotorStepper._coefficients)
+# the coefficient vector (filled in CompiledRotorStepper.__init__)
 _A21, _A22, _B2, _A31, _K, _TSL, _C1, _C2 = 0, 1, 2, 3, 4, 5, 6, 7
 _G0, _G1, _G2, _GB, _STEEP, _W1, _W2, _REP = 8, 9, 10, 11, 12, 13, 14, 15
 _REAL = 16  # 1.0: real distinct stick eigenvalues
@@ -121,6 +122,8 @@ def _rk4(
     g1 = c[_G1] if s > 0.0 else -c[_G1]
     g2 = c[_G2] if s > 0.0 else -c[_G2]
     bu = b2 * u
+    # (12): x1' = x2 - x3, x2' = a21 x1 + a22 x2 + b2 u, x3' = a31 x1 - Tfl(x3)/Jl, with
+    # Tfl/Jl (13) on the branch sign(x3) = s: g0 + g1 tanh(c1 s x3) + g2 tanh(c2 s x3) + gb x3
     k1a = x2 - x3
     k1b = a21 * x1 + a22 * x2 + bu
     v = s * x3
@@ -434,6 +437,7 @@ def _fast_pass(
     b2, a21, k, tsl = c[_B2], c[_A21], c[_K], c[_TSL]
     x1r, x2r, x3r, thr = X[0], X[1], X[2], X[3]
     dl = l1 - l2
+    # slip and stick in separate loops (one fused loop ran 4x slower)
     slipping = 0
     for i in range(n):
         slipping += 0 if x3r[i] == 0.0 else 1
