@@ -527,10 +527,8 @@ def _advance(
 
 
 # ---------------------------------------------------------------------- compilation
-_INLINE = (
-    "fast_tanh",
-    "_stick_end",
-)  # inlined where called (the fast pass's loop then vectorises)
+# inlined where called (a call inside a loop keeps LLVM from vectorising it)
+_INLINE = ("fast_tanh", "_stick_end")
 _HELPERS = (
     "fast_tanh", "_rk4", "_pieces", "_slip", "_stick_eval", "_stick_root", "_extremum_clear",
     "_stick_end", "_stick", "_mode", "_step_one", "_slip_rows", "_fast_pass",
