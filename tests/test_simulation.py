@@ -177,8 +177,8 @@ def test_any_start_and_input_matches_reference_heavy(case: tuple) -> None:
 
 
 def test_stiff_parameters_step_rule_finite_and_accurate() -> None:
-    """Issue 10.2: the fixed 10 ms RK4 step went unstable for bup/Ju > ~278 (Ju = 0.007
-    became non-finite). The step rule h <= 0.1/stiffness keeps it finite and accurate."""
+    """A fixed 10 ms RK4 step is unstable for bup/Ju > ~278 (Ju = 0.007 gives non-finite
+    states); the step rule h <= 0.1/stiffness keeps it finite and accurate."""
     from reference import TABLE_I
 
     from rotor_gym.simulation import STIFFNESS_STEP, RotorStepper
@@ -193,17 +193,26 @@ def test_stiff_parameters_step_rule_finite_and_accurate() -> None:
     assert np.all(np.isfinite(X)) and np.abs(X - R).max() <= 1e-5
 
 
-@pytest.mark.parametrize("m", [3, 48, 49, 500])
-def test_batched_hermite_root_is_the_scalar_one_bit_for_bit(m: int) -> None:
-    """One Hermite algorithm: the batched starts of the event Newton iteration are the
-    scalar ones (loop for small sets, vectorised iteration plus scalar stragglers)."""
-    from rotor_gym.roots import hermite_root, hermite_root_batched
+@settings(max_examples=300, deadline=None)
+@given(
+    p0=st.floats(0.01, 1.0),
+    p1=st.floats(0.01, 1.0),
+    m0=st.floats(-4.0, 4.0),
+    m1=st.floats(-4.0, 4.0),
+    flip=st.booleans(),
+)
+def test_hermite_root_is_a_root_of_the_cubic(
+    p0: float, p1: float, m0: float, m1: float, flip: bool
+) -> None:
+    """The start of the stop-time Newton iteration: a root in [0, 1] of the cubic Hermite
+    interpolant (values of opposite sign at the ends), to round-off of the cubic."""
+    from rotor_gym.stepper import hermite_root
 
-    rng = np.random.default_rng(m)
-    p0 = rng.uniform(0.01, 1.0, m) * rng.choice([-1.0, 1.0], m)
-    p1 = -np.sign(p0) * rng.uniform(0.0, 1.0, m)
-    p1[: min(m, 2)] = 0.0  # the root at the end of the step
-    m0, m1 = rng.normal(0.0, 2.0, m), rng.normal(0.0, 2.0, m)
-    scalar = [hermite_root(*v) for v in zip(p0, m0, p1, m1, strict=True)]
-    assert np.array_equal(hermite_root_batched(p0, m0, p1, m1), scalar)
-    assert np.all((0.0 <= np.array(scalar)) & (np.array(scalar) <= 1.0))
+    if flip:
+        p0, p1, m0, m1 = -p0, -p1, -m0, -m1
+    p1 = -p1 if p0 * p1 > 0.0 else p1
+    t = hermite_root(p0, m0, p1, m1)
+    h00, h10 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t
+    value = h00 * p0 + h10 * m0 + (1 - h00) * p1 + (t**3 - t**2) * m1
+    assert 0.0 <= t <= 1.0
+    assert abs(value) <= 1e-9 * (abs(p0) + abs(p1) + abs(m0) + abs(m1))

@@ -1,11 +1,9 @@
-"""Native vector env ``RotorFrictionVectorEnv`` and the batched stepper behind it.
+"""Native vector env ``RotorFrictionVectorEnv`` against the single env.
 
-The reference is the single env: ``SyncVectorEnv`` of ``RotorFrictionEnv`` (Gymnasium's own
-vectoriser, same autoreset semantics) and N scalar ``RotorStepper`` instances. Equality is
-to round-off: the batched RK4 sums its stages in another order (one small matrix product)
-and numpy's ``exp``/``tanh`` differ from libm by an ulp; the Stribeck hump (negative
-damping while slipping) amplifies that to ~1e-12 over hundreds of steps. Stick decisions,
-truncations, quantized observations and noise are identical.
+The reference is ``SyncVectorEnv`` of ``RotorFrictionEnv`` (Gymnasium's own vectoriser,
+same autoreset semantics). Both run the one stepper (:mod:`rotor_gym.stepper`), so states,
+observations, stick decisions, truncations and noise are identical bit for bit; rewards
+agree to an ulp (numpy's ``exp`` over the batch against ``math.exp``).
 """
 
 from __future__ import annotations
@@ -29,7 +27,7 @@ from rotor_gym.params import RotorParams
 from rotor_gym.simulation import RotorStepper
 
 ENV_ID = "RotorFriction-v0"
-ATOL = 1e-10  # states, observations, rewards vs the single env (measured: ~3e-12)
+ATOL = 1e-15  # rewards vs the single env (states and observations: bit for bit)
 COMPLEX = RotorParams(bup=0.1)  # complex stick eigenvalues
 REPEATED = RotorParams(bup=math.sqrt(4.0 * 0.0727 * 0.4765))  # repeated stick eigenvalue
 
@@ -64,16 +62,11 @@ def _actions(num_envs: int, steps: int, seed: int = 0) -> list[np.ndarray]:
 
 
 def _compare(
-    num_envs: int, steps: int, seed: int = 7, scalar_max: int | None = None, **kw: Any
+    num_envs: int, steps: int, seed: int = 7, stepper: str = "auto", **kw: Any
 ) -> dict[str, float]:
     """Step the native and the Sync vector env side by side; assert equality, return the
-    largest deviations and coverage counts. ``scalar_max=0`` forces the vectorised code
-    everywhere (by default subsets of <= 12 rotors take the scalar code); any
-    ``scalar_max`` runs the numpy stepper instead of the default compiled one."""
-    ve, se = _vector(num_envs, **kw), _sync(num_envs, **kw)
-    if scalar_max is not None:
-        ve._stepper = BatchedRotorStepper(ve.task.params, ve.task.max_step)
-        ve._stepper.scalar_max = scalar_max
+    largest deviations and coverage counts. ``stepper``: the vector env's executor."""
+    ve, se = _vector(num_envs, stepper=stepper, **kw), _sync(num_envs, **kw)
     o1, i1 = ve.reset(seed=seed)
     o2, i2 = se.reset(seed=seed)
     np.testing.assert_array_equal(o1, o2)
@@ -116,79 +109,31 @@ def _compare(
 
 
 # ------------------------------------------------------------------ equality to single envs
-# scalar_max None: the compiled stepper (default); 0 / 12: the numpy stepper
-@pytest.mark.parametrize("scalar_max", [None, 0, 12])
-def test_equals_single_envs_default(scalar_max: int | None) -> None:
-    res = _compare(40, 300, scalar_max=scalar_max)
+@pytest.mark.parametrize("stepper", ["auto", "python"])
+def test_equals_single_envs_default(stepper: str) -> None:
+    res = _compare(40 if stepper == "auto" else 8, 300, stepper=stepper)
     # the trajectory exercises stick, slip and reversal (negative lower-disc speeds)
-    assert res["stuck"] > 1000 and res["slip"] > 1000 and res["negative"] > 300
-    assert res["state"] > 0.0  # (the vectorised RK4 is not bitwise the scalar one)
+    n = 40 if stepper == "auto" else 8
+    assert res["stuck"] > 25 * n and res["slip"] > 25 * n and res["negative"] > 7 * n
+    assert res["state"] == 0.0 and res["obs"] == 0.0  # one stepper: bit for bit
 
 
-@pytest.mark.parametrize("scalar_max", [None, 0])
-def test_equals_single_envs_noise_quantization_encoders_autoreset(scalar_max: int | None) -> None:
+def test_equals_single_envs_noise_quantization_encoders_autoreset() -> None:
     res = _compare(
         24,
         260,
-        scalar_max=scalar_max,
         horizon=0.6,  # 60 steps: several autoresets
         noise_std=0.01,
         quantization=2.0 * math.pi / 2000.0,
         observe_encoders=True,
     )
-    assert res["obs"] <= ATOL and res["autoreset"] >= 96
+    assert res["obs"] == 0.0 and res["autoreset"] >= 96
 
 
-@pytest.mark.parametrize("scalar_max", [None, 0])
-def test_equals_single_envs_same_step_multi_substep_params(scalar_max: int | None) -> None:
-    kw: dict[str, Any] = {"scalar_max": scalar_max}
-    _compare(16, 200, horizon=0.5, dt=0.03, noise_std=0.02, autoreset_mode="SameStep", **kw)
-    _compare(16, 150, params=COMPLEX, **kw)
-    _compare(16, 150, params=REPEATED, max_step=0.004, **kw)
-
-
-def test_numpy_stepper_small_batches_are_the_scalar_code() -> None:
-    """Small batches take the scalar RotorStepper code: bit-for-bit the single env."""
-    res = _compare(8, 150, scalar_max=12, noise_std=0.01)
-    assert res["state"] == 0.0 and res["obs"] == 0.0
-
-
-@pytest.mark.parametrize("scalar_max", [0, 12, 10**9])
-@pytest.mark.parametrize("params", [RotorParams(), COMPLEX, REPEATED], ids=["real", "cx", "rep"])
-def test_batched_stepper_equals_rotor_stepper(params: RotorParams, scalar_max: int) -> None:
-    """All code paths: fully vectorised (0), hybrid (default), fully scalar (bitwise)."""
-    rng = np.random.default_rng(3)
-    n = 60
-    X = np.zeros((4, n))
-    X[0] = rng.uniform(-3.0, 3.0, n)
-    X[1] = rng.uniform(-2.0, 2.0, n)
-    X[2] = np.where(rng.random(n) < 0.5, 0.0, rng.uniform(-3.0, 3.0, n))
-    ref: list[tuple[float, float, float]] = [
-        (float(X[0, i]), float(X[1, i]), float(X[2, i])) for i in range(n)
-    ]
-    th_ref = np.zeros(n)
-    th = np.zeros(n)
-    scalar = RotorStepper(params)
-    batched = BatchedRotorStepper(params)
-    batched.scalar_max = scalar_max
-    u = np.zeros(n)
-    err = 0.0
-    for k in range(120):
-        if k % 10 == 0:
-            u = np.where(np.arange(n) % 3 == 0, 2.0, rng.uniform(-5.0, 5.0, n))
-        dt = 0.01 if k < 80 else 0.025
-        batched.advance(X, u, dt)
-        th += X[3]
-        for i in range(n):
-            a, b, c, d = scalar.step(*ref[i], float(u[i]), dt)
-            ref[i] = (a, b, c)
-            th_ref[i] += d
-        R = np.array(ref).T
-        np.testing.assert_array_equal(R[2] == 0.0, X[2] == 0.0)  # identical stick decisions
-        err = max(err, float(np.max(np.abs(R - X[:3]))), float(np.max(np.abs(th - th_ref))))
-    assert err <= ATOL
-    if scalar_max >= n:
-        assert err == 0.0  # the scalar code path is RotorStepper itself
+def test_equals_single_envs_same_step_multi_substep_params() -> None:
+    _compare(16, 200, horizon=0.5, dt=0.03, noise_std=0.02, autoreset_mode="SameStep")
+    _compare(16, 150, params=COMPLEX)
+    _compare(16, 150, params=REPEATED, max_step=0.004)
 
 
 def test_batched_transition_api() -> None:
@@ -198,8 +143,7 @@ def test_batched_transition_api() -> None:
     for i in range(4):
         x = states[i]
         ref = st.step(float(x[0]), float(x[1]), float(x[2]), [2.0, 0.0, -3.0, 5.0][i], 0.01)
-        np.testing.assert_allclose(new[i], ref[:3], rtol=0, atol=1e-13)
-        assert dth[i] == pytest.approx(ref[3], abs=1e-14)
+        assert tuple(new[i]) == ref[:3] and dth[i] == ref[3]
     assert new[0, 2] == 0.0 and dth[0] == 0.0  # |k x1| <= Tsl: stays stuck, exactly
     new2, _ = batched_transition(states, 1.0, 0.02)  # scalar u for all rotors
     assert new2.shape == (4, 3)
@@ -210,29 +154,12 @@ def test_batched_transition_api() -> None:
         batched_transition(states, [1.0, 2.0], 0.01)
     with pytest.raises(ValueError, match="dt"):
         batched_transition(states, 0.0, -0.01)
+    with pytest.raises(ValueError, match="sub-steps"):
+        batched_transition(states, 0.0, 1e4)
     with pytest.raises(ValueError, match="max_step"):
         BatchedRotorStepper(max_step=0.0)
     with pytest.raises(ValueError, match="RotorParams"):
         BatchedRotorStepper(params={"Ju": 1.0})  # type: ignore[arg-type]
-
-
-def test_extremum_bound_is_rigorous() -> None:
-    """The Taylor bound that lets stuck rotors skip the extremum search really bounds
-    ``max |x1(t)|`` over the step (closed-form stick solution on a fine grid)."""
-    st = BatchedRotorStepper()
-    rng = np.random.default_rng(5)
-    n = 4000
-    x1 = rng.uniform(-2.3, 2.3, n)
-    x2 = rng.uniform(-6.0, 6.0, n)
-    u = rng.uniform(-5.0, 5.0, n)
-    for h in (0.01, 0.004, 0.05):
-        ca, cb, cu, _ = st._extremum_bound(h)
-        bound = ca * np.abs(x1) + cb * np.abs(x2) + cu * np.abs(u)
-        x1eq, c1, c2 = st._modal(x1, x2, u)
-        worst = np.zeros(n)
-        for t in np.linspace(0.0, h, 201):
-            worst = np.maximum(worst, np.abs(st._stick_eval(x1eq, c1, c2, np.full(n, t))[0]))
-        assert np.all(worst <= bound + 1e-12)
 
 
 def test_stick_is_exact() -> None:
@@ -488,53 +415,47 @@ def test_non_finite_states_raise(monkeypatch: pytest.MonkeyPatch) -> None:
         env.step(np.zeros((2, 1), dtype=np.float32))
 
 
-@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+@pytest.mark.parametrize("stepper", ["compiled", "python"])
 def test_steep_stribeck_crossings_equal_single_envs(
-    backend: str, monkeypatch: pytest.MonkeyPatch
+    stepper: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Large voltages and start speeds cross the steep Stribeck region fast: the vector
-    env splits those sub-steps exactly like the single env (the scalar stepper's split
-    count shows the crossings happen; the numpy stepper's own splitter runs too)."""
+    env splits those sub-steps exactly like the single env (the plain-Python executor's
+    split count shows the crossings happen)."""
+    from rotor_gym import stepper as algorithm
+
     n = 20
     rng = np.random.default_rng(7)
     states = np.column_stack(
         (rng.uniform(-40, 40, n), rng.uniform(-20, 20, n), rng.uniform(-25, 25, n))
     )
-    vec = _vector(n)
-    if backend == "numpy":
-        vec._stepper = BatchedRotorStepper()
+    vec = _vector(n, stepper=stepper)
     vec.reset(options={"state": states})
     singles = [RotorFrictionEnv() for _ in range(n)]
     for e, x in zip(singles, states, strict=True):
         e.reset(options={"state": x})
     a = np.zeros((n, 1), dtype=np.float32)
-    splits = {"single": 0, "numpy": 0}
-    pieces = RotorStepper._slip_pieces
+    splits = [0]
+    pieces = algorithm._pieces
 
-    def counting_pieces(self: RotorStepper, *args: Any) -> Any:
-        splits["single"] += 1
-        return pieces(self, *args)
+    def counting_pieces(*args: Any) -> int:
+        q = pieces(*args)
+        splits[0] += q > 1
+        return q
 
-    monkeypatch.setattr(RotorStepper, "_slip_pieces", counting_pieces)
-    if backend == "numpy":
-        find = vec._stepper._steep
-
-        def counting(*args: Any) -> Any:
-            out = find(*args)
-            splits["numpy"] += out.size
-            return out
-
-        monkeypatch.setattr(vec._stepper, "_steep", counting)
+    monkeypatch.setattr(algorithm, "_pieces", counting_pieces)  # the Python executor's
+    probe = RotorStepper(jit=False)
     for k in range(120):
         if k % 10 == 0:
             a = rng.uniform(-1.0, 1.0, (n, 1)).astype(np.float32)
         vec.step(a)
         for e, ai in zip(singles, a, strict=True):
+            x = e.unwrapped.state
+            probe.step(*x, 5.0 * float(ai[0]), 0.01)
             e.step(ai)
     ref = np.array([e.state for e in singles])
-    assert splits["single"] > 0  # the trajectories do cross steeply
-    assert backend == "compiled" or splits["numpy"] > 0  # the vectorised splitter ran
-    np.testing.assert_allclose(vec.states, ref, rtol=0, atol=ATOL)
+    assert splits[0] > 0  # the trajectories do cross steeply
+    np.testing.assert_array_equal(vec.states, ref)
 
 
 def test_gymnasium_vector_wrappers_and_pickle() -> None:

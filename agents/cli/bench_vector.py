@@ -1,8 +1,8 @@
 """``rotor-gym bench vector``: the native vector env against ``Pendulum-v1``.
 
 Measures env-steps per second of the batched implementations (``IMPLEMENTATIONS``: the
-native vector env :class:`rotor_gym.envs.vector.RotorFrictionVectorEnv` (on the compiled
-plant kernel, and on the numpy stepper as its peer) and the observed
+native vector env :class:`rotor_gym.envs.vector.RotorFrictionVectorEnv` (the compiled
+stepper) and the observed
 vector env of ``RotorFrictionObserved-v0``, N plants and N SPR observers; both from
 ``gym.make_vec(..., vectorization_mode="vector_entry_point")``) for several batch sizes N
 and two action workloads, beside single-env ``Pendulum-v1`` steps per second (``gym.make``,
@@ -101,10 +101,6 @@ def _make(num_envs: int, mode: str) -> gym.vector.VectorEnv:
 #: ``num_envs -> VectorEnv`` (stepped with ``(N, 1)`` actions in ``[-1, 1]``).
 IMPLEMENTATIONS: dict[str, Any] = {
     "native vector env": lambda n: _make(n, "vector_entry_point"),
-    # the same env on the numpy stepper (the compiled plant kernel's peer, same run)
-    "native vector env, numpy stepper": lambda n: gym.make_vec(
-        "RotorFriction-v0", num_envs=n, vectorization_mode="vector_entry_point", stepper="numpy"
-    ),
     # N plants + N SPR observers (10 sub-steps, compiled kernel; issue 9: >= 30x at N = 1024),
     # with the default observer_threads (blocks of >= 2048 on worker threads), then with
     # the observers split over every CPU whatever N

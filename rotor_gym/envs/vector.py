@@ -2,11 +2,10 @@
 
 ``gym.make_vec("RotorFriction-v0", num_envs=N, vectorization_mode="vector_entry_point")``
 creates :class:`RotorFrictionVectorEnv`: N independent copies of
-:class:`rotor_gym.envs.rotor_friction.RotorFrictionEnv` simulated together by the compiled
-:class:`rotor_gym.plant_kernel.CompiledRotorStepper` (the numpy
-:class:`rotor_gym.batched.BatchedRotorStepper` without numba or with ``ROTOR_GYM_JIT=0``).
-Sub-env ``i`` behaves like a single env (same physics to round-off, same random streams),
-see ``docs/vector.md``.
+:class:`rotor_gym.envs.rotor_friction.RotorFrictionEnv` simulated together by
+:class:`rotor_gym.batched.BatchedRotorStepper`, the single env's stepper for N rotors in
+one compiled call. Sub-env ``i`` behaves like a single env (the same numbers, the same
+random streams), see ``docs/vector.md``.
 
 A shell over the task core :mod:`rotor_gym.task` (start state, measurement, reward,
 argument checks, shared with the single env) and the steppers: this module owns
@@ -28,8 +27,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from rotor_gym.batched import BatchedRotorStepper
 from rotor_gym.params import RotorParams
-from rotor_gym.plant_kernel import make_batched_stepper
 from rotor_gym.task import (
     DEFAULT_TASK,
     RotorTask,
@@ -46,6 +45,7 @@ __all__ = ["RotorFrictionVectorEnv"]
 
 F64 = NDArray[np.float64]
 _D = DEFAULT_TASK
+_EXECUTORS = {"auto": None, "compiled": True, "python": False}  # stepper= -> jit
 _NOISE_BUDGET = 1 << 22  # doubles in the pre-drawn noise blocks of all sub-envs (32 MiB)
 
 
@@ -77,11 +77,10 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         Optional extra step limit (``make_vec`` passes one when the spec has it); the
         episode is truncated at ``min(round(horizon/dt), max_episode_steps)`` steps.
     stepper : str, optional
-        ``"auto"`` (default): the compiled :class:`~rotor_gym.plant_kernel.CompiledRotorStepper`
-        when numba is available (and ``ROTOR_GYM_JIT`` is not 0), else the numpy
-        :class:`~rotor_gym.batched.BatchedRotorStepper`; ``"compiled"`` or ``"numpy"`` to
-        choose (same physics to round-off; ``"compiled"`` raises ``RuntimeError`` without
-        the kernel).
+        Executor of the stepper (:mod:`rotor_gym.plant_kernel`): ``"auto"`` (default) the
+        compiled one when numba is available (and ``ROTOR_GYM_JIT`` is not 0), else plain
+        Python; ``"compiled"`` or ``"python"`` to choose (the same numbers; ``"compiled"``
+        raises ``RuntimeError`` without numba).
 
     Notes
     -----
@@ -188,7 +187,9 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
 
-        self._stepper = make_batched_stepper(task.params, task.max_step, stepper)
+        if stepper not in _EXECUTORS:
+            raise ValueError(f"stepper must be one of {list(_EXECUTORS)}, got {stepper!r}")
+        self._stepper = BatchedRotorStepper(task.params, task.max_step, _EXECUTORS[stepper])
         # (4, N): x1, x2, x3 and the period's lower-disc angle increment
         self._X = np.zeros((4, n))
         self._theta_l = np.zeros(n)
