@@ -7,7 +7,9 @@ strictly positive real (3)::
 
 :func:`verify_spr` checks given ``(L, K, P)`` numerically, independent of how they were
 found (LMI solver, paper, hand): it forms ``Q``, its eigenvalues and those of ``P``, and
-the residual of the equality.
+the residual of the equality. :func:`lyapunov_matrices` and :func:`equality_residual`
+are the two computations it shares with the semi-definite certificate of
+:mod:`observers.disturbance.certificate`.
 """
 
 from __future__ import annotations
@@ -21,7 +23,13 @@ from numpy.typing import ArrayLike, NDArray
 from observers.bound import certified_rates
 from observers.lure import as_matrix
 
-__all__ = ["SPRReport", "observer_matrices", "verify_spr"]
+__all__ = [
+    "SPRReport",
+    "equality_residual",
+    "lyapunov_matrices",
+    "observer_matrices",
+    "verify_spr",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,6 +122,25 @@ def observer_matrices(
     return L_, K_, A_ - L_ @ C_, H_ - K_ @ C_
 
 
+def lyapunov_matrices(
+    F: NDArray[np.float64], P: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The symmetric part of ``P`` and ``Q = -(F^T P + P F)`` (symmetrised), ``F = A - LC``:
+    the matrices of the Lyapunov equation in (3)/(6)."""
+    P_ = 0.5 * (P + P.T)
+    Q = -(F.T @ P_ + P_ @ F)
+    return P_, 0.5 * (Q + Q.T)
+
+
+def equality_residual(
+    G: NDArray[np.float64], P: NDArray[np.float64], M: NDArray[np.float64]
+) -> tuple[float, float]:
+    """Residual of the equality ``G^T P = M`` (``M = H - KC``) of (3)/(6b): the absolute
+    ``||G^T P - M||_F`` and the relative ``||G^T P - M||_F / max(||M||_F, tiny)``."""
+    res = float(np.linalg.norm(G.T @ P - M))
+    return res, res / max(float(np.linalg.norm(M)), np.finfo(float).tiny)
+
+
 def verify_spr(
     A: ArrayLike,
     L: ArrayLike,
@@ -171,13 +198,10 @@ def verify_spr(
     asym = float(np.linalg.norm(P_ - P_.T))
     if asym > 1e-9 * max(1.0, float(np.linalg.norm(P_))):
         raise ValueError(f"P must be symmetric (||P - P^T|| = {asym:.3g})")
-    P_ = 0.5 * (P_ + P_.T)
-    Q = -(F.T @ P_ + P_ @ F)
-    Q = 0.5 * (Q + Q.T)
+    P_, Q = lyapunov_matrices(F, P_)
     eig_P = np.asarray(np.linalg.eigvalsh(P_), dtype=np.float64)
     eig_Q = np.asarray(np.linalg.eigvalsh(Q), dtype=np.float64)
-    res = float(np.linalg.norm(G_.T @ P_ - M))
-    rel = res / max(float(np.linalg.norm(M)), np.finfo(float).tiny)
+    res, rel = equality_residual(G_, P_, M)
     is_spr = bool(eig_P[0] > 0.0 and eig_Q[0] > 0.0 and rel <= tol)
     if eig_P[0] > 0.0 and eig_Q[0] > 0.0:
         sigma_e, sigma_g = certified_rates(P_, Q)

@@ -346,7 +346,7 @@ def test_printed_bound_8_is_not_implied():
 
 _GENERIC = (
     "lure", "monotone", "spr", "lmi", "bound", "discrete", "implicit_kernel", "disturbance",
-    "validation",
+    "disturbance.system", "disturbance.certificate", "disturbance.design", "validation",
 )  # fmt: skip
 
 

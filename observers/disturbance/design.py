@@ -1,62 +1,17 @@
-"""Lur'e observers with several outputs and augmented constant-disturbance states.
+"""LMI design of the disturbance-augmented observer (semi-definite SPR) with cvxpy.
 
-The plant (4) with ``q`` unknown constant inputs ``d`` entering through ``E`` (n x q)::
-
-    x' in A x + B u + E d - G rho(H x),   d' = 0,   y = C x,
-
-is again a Lur'e system (4) in the augmented state ``z = (x, d)``::
-
-    A_a = [[A, E], [0, 0]],  B_a = [B; 0],  G_a = [G; 0],  H_a = [H, 0],  C_a = [C, 0],
-
-so the observer (5) and its implicit discretisation (10)
-(:class:`observers.discrete.SPRObserver`, which is generic in the dimensions) apply
-unchanged with a multi-output gain pair ``L`` (n+q x p), ``K`` (1 x p).
-
-Why the strict SPR condition (6) cannot hold
---------------------------------------------
-Let a disturbance column be *matched* with the nonlinearity, ``E_j = G t`` (an unknown
-torque on the disc the friction acts on), and let ``v = e_{n+j}`` be its direction in the
-augmented error. ``C_a v = 0`` and ``H_a v = 0``, so ``(A_a - L C_a) v = A_a v = G t`` and,
-for any ``P`` with ``G^T P = H_a - K C_a``,
-
-    v^T Q v = -2 v^T P (A_a - L C_a) v = -2 t (G^T P v) = -2 t (H_a - K C_a) v = 0.
-
-``Q`` is never positive definite: no gains make ``(A_a - L C_a, G_a, H_a - K C_a)``
-strictly positive real. This is not a weakness of the LMI: while the disc sticks, a
-constant torque on it is absorbed by the set-valued stick friction and is unobservable
-from any output, so no observer can make the error of ``d_j`` decay at a certified rate.
-
-The certificate shipped instead (semi-definite SPR)
----------------------------------------------------
-With ``N`` the matched directions (orthonormal, ``n_a x r``) and ``U`` an orthonormal
-basis of their complement, the LMI in ``(P, Lbar = P L, K)``::
+With ``Lbar = P L`` the certificate of :mod:`observers.disturbance.certificate` is linear
+in ``(P, Lbar, K)``::
 
     P >= eps I,                                   G_a^T P = H_a - K C_a,          (6b)
     A_a^T P + P A_a - C_a^T Lbar^T - Lbar C_a + C_z^T C_z + 2 alpha U U^T P U U^T
         + eps U U^T <= 0,                                                        (6a')
     Q N = 0  (linear: A_a^T P N - C_a^T Lbar^T N + P A_a N = 0, since C_a N = 0),
 
-gives ``Q = -((A_a - L C_a)^T P + P (A_a - L C_a)) >= 0`` with null space exactly ``N``
-and ``U^T Q U >= eps I > 0`` (``C_z`` and ``alpha`` only add to it; ``C_z N = 0`` is
-required, so weigh plant-state errors only). Along the error dynamics (7), with the
-monotonicity of ``rho`` as in Theorem III.4::
-
-    V = e^T P e,   V' = -e^T Q e - 2 ((H_a - K C_a) e)(w - w^) <= -(U^T e)^T Q_U (U^T e),
-
-so (i) ``V`` never increases (every error component stays bounded by
-``sqrt(V(0)/lambda_min(P))``), (ii) ``int_0^inf |U^T e|^2 dt <= V(0)/lambda_min(Q_U)``:
-the error of the states and of the unmatched disturbances is square-integrable, and for
-bounded plant trajectories (bounded ``e'``) it converges to zero (Barbalat), and (iii)
-the matched-disturbance error ``e_d`` stays bounded; where ``U^T e`` vanishes the error
-dynamics reduce to ``G (t e_d - (w - w^)) = 0``, so a persisting ``e_d != 0`` needs the
-two friction values to differ by ``t e_d`` at equal arguments, i.e. plant and observer
-both stuck (in slip ``rho`` is single valued there, so ``e_d = 0``). That is an argument
-about the limit, not a rate: no exponential rate of the whole error is claimed, none
-exists. ``alpha`` is a bandwidth
-knob on the complement, not a certified rate of ``|e|``.
-
-The implicit midpoint rule keeps all of it exactly in discrete time
-(:mod:`observers.discrete`): ``V_{k+1} - V_k <= -h e_m^T Q e_m`` per step.
+which gives ``Q = -((A_a - L C_a)^T P + P (A_a - L C_a)) >= 0`` with null space exactly
+``N`` and ``U^T Q U >= eps I > 0`` (``C_z`` and ``alpha`` only add to it; ``C_z N = 0`` is
+required, so weigh plant-state errors only). ``alpha`` is a bandwidth knob on the
+complement, not a certified rate of ``|e|``.
 
 Among the certified gains, :func:`design_disturbance_observer` picks the least
 H2-type cost of the linear part (a Kalman-like trade-off between disturbance drift and
@@ -78,238 +33,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from observers.disturbance.certificate import (
+    DisturbanceCertificate,
+    verify_disturbance_certificate,
+)
+from observers.disturbance.system import AugmentedLureSystem, orthonormal_complement
 from observers.lmi import InfeasibleDesignError, SolverAccuracyError, cvxpy_with
-from observers.lure import LureSystem, as_matrix
-from observers.spr import observer_matrices
+from observers.lure import as_matrix
 from observers.validation import real_number
 
-__all__ = [
-    "AugmentedLureSystem",
-    "DisturbanceCertificate",
-    "DisturbanceObserverDesign",
-    "augment_disturbances",
-    "design_disturbance_observer",
-    "verify_disturbance_certificate",
-]
-
-
-@dataclass(frozen=True, eq=False)
-class AugmentedLureSystem:
-    """A Lur'e system (4) augmented by constant disturbance states (see module docstring).
-
-    Attributes
-    ----------
-    system : LureSystem
-        The augmented system in ``z = (x, d)`` (``n + q`` states).
-    base : LureSystem
-        The plant model without disturbances (its ``C`` may differ from the augmented one).
-    E : ndarray, shape (n, q)
-        Disturbance input matrix.
-    matched : tuple of int
-        Indices ``j`` of the disturbances with ``E_j`` in the range of ``G`` (matched with
-        the nonlinearity: their error cannot be made to decay, see the module docstring).
-    """
-
-    system: LureSystem
-    base: LureSystem
-    E: NDArray[np.float64]
-    matched: tuple[int, ...]
-
-    @property
-    def n_state(self) -> int:
-        """Dimension ``n`` of the plant state."""
-        return self.base.n
-
-    @property
-    def n_disturbance(self) -> int:
-        """Number ``q`` of disturbance states."""
-        return int(self.E.shape[1])
-
-    @property
-    def null_directions(self) -> NDArray[np.float64]:
-        """Orthonormal ``N`` (``n + q`` x ``r``): the matched-disturbance directions."""
-        N = np.zeros((self.system.n, len(self.matched)))
-        for col, j in enumerate(self.matched):
-            N[self.n_state + j, col] = 1.0
-        return N
-
-    def split(self, z: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Split an augmented state ``(..., n + q)`` into ``x (..., n)`` and ``d (..., q)``."""
-        zz = np.asarray(z, dtype=np.float64)
-        if zz.ndim < 1 or zz.shape[-1] != self.system.n:
-            raise ValueError(f"z must have shape (..., {self.system.n}), got {zz.shape}")
-        return zz[..., : self.n_state].copy(), zz[..., self.n_state :].copy()
-
-    def join(self, x: ArrayLike, d: ArrayLike | None = None) -> NDArray[np.float64]:
-        """The augmented state ``(x, d)`` (``d`` defaults to zero), batch shapes broadcast."""
-        xx = np.asarray(x, dtype=np.float64)
-        if xx.ndim < 1 or xx.shape[-1] != self.n_state:
-            raise ValueError(f"x must have shape (..., {self.n_state}), got {xx.shape}")
-        q = self.n_disturbance
-        dd = np.zeros((*xx.shape[:-1], q)) if d is None else np.asarray(d, dtype=np.float64)
-        if dd.shape[-1:] != (q,):
-            raise ValueError(f"d must have shape (..., {q}), got {dd.shape}")
-        xx, dd = np.broadcast_arrays(xx[..., :, None], dd[..., None, :])
-        return np.concatenate((xx[..., :, 0], dd[..., 0, :]), axis=-1)
-
-
-def augment_disturbances(
-    base: LureSystem, E: ArrayLike, *, C: ArrayLike | None = None, tol: float = 1e-12
-) -> AugmentedLureSystem:
-    """Augment ``base`` by ``q`` constant disturbances ``d`` entering through ``E``.
-
-    Parameters
-    ----------
-    base : LureSystem
-        Plant model (``A``, ``B``, ``C``, ``G``, ``H``, ``rho``), ``n`` states.
-    E : array_like, shape (n, q)
-        Disturbance input matrix (a 1-D array is one column).
-    C : array_like, shape (p, n), optional
-        Measured outputs of the plant state (default ``base.C``); the disturbances are
-        never measured (``C_a = [C, 0]``).
-    tol : float
-        Relative tolerance for deciding that a column of ``E`` lies in the range of ``G``.
-
-    Returns
-    -------
-    AugmentedLureSystem
-
-    Raises
-    ------
-    ValueError
-        If ``base`` is not a :class:`LureSystem`, ``E`` or ``C`` has a wrong shape or
-        non-finite entries, or ``E`` is rank deficient.
-    """
-    if not isinstance(base, LureSystem):
-        raise ValueError(f"base must be a LureSystem, got {type(base).__name__}")
-    n = base.n
-    E_ = as_matrix(E, "E", (n, None))
-    q = E_.shape[1]
-    if np.linalg.matrix_rank(E_) < q:
-        raise ValueError("E must have full column rank (one column per disturbance)")
-    C_ = base.C if C is None else as_matrix(C, "C", (None, n))
-    real_number("tol", tol, positive=True)
-    G = base.G
-    Gp = np.linalg.pinv(G)
-    matched = tuple(
-        j
-        for j in range(q)
-        if np.linalg.norm(E_[:, j] - G @ (Gp @ E_[:, j])) <= tol * np.linalg.norm(E_[:, j])
-    )
-    l = base.n_nonlinear
-    A_a = np.block([[base.A, E_], [np.zeros((q, n + q))]])
-    B_a = np.vstack((base.B, np.zeros((q, base.n_inputs))))
-    C_a = np.hstack((C_, np.zeros((C_.shape[0], q))))
-    G_a = np.vstack((G, np.zeros((q, l))))
-    H_a = np.hstack((base.H, np.zeros((l, q))))
-    system = LureSystem(A_a, B_a, C_a, G_a, H_a, base.rho)
-    E_.setflags(write=False)
-    return AugmentedLureSystem(system=system, base=base, E=E_, matched=matched)
-
-
-@dataclass(frozen=True, eq=False)
-class DisturbanceCertificate:
-    """Independent check of the semi-definite SPR certificate (module docstring).
-
-    Attributes
-    ----------
-    P, Q : ndarray
-        ``P`` (symmetrised) and ``Q = -((A-LC)^T P + P (A-LC))``.
-    margin_P : float
-        ``lambda_min(P)``.
-    margin_Q : float
-        ``lambda_min(U^T Q U)``: strictness on the complement of the matched directions.
-    min_eig_Q : float
-        ``lambda_min(Q)`` (``>= -`` round-off; exactly 0 in exact arithmetic when
-        disturbances are matched).
-    equality_residual : float
-        ``||G^T P - (H - KC)||_F / max(||H - KC||_F, tiny)``.
-    null_residual : float
-        ``||Q N||_F / max(||Q||_F, tiny)``.
-    tol : float
-        Relative tolerance used for both residuals.
-    holds : bool
-        ``margin_P > 0``, ``margin_Q > 0``, ``min_eig_Q >= -tol ||Q||`` and both residuals
-        ``<= tol``.
-    l2_constant : float
-        ``1/lambda_min(U^T Q U)``: ``int |U^T e|^2 dt <= l2_constant * V(0)``.
-    """
-
-    P: NDArray[np.float64]
-    Q: NDArray[np.float64]
-    margin_P: float
-    margin_Q: float
-    min_eig_Q: float
-    equality_residual: float
-    null_residual: float
-    tol: float
-    holds: bool
-    l2_constant: float
-
-
-def _complement(N: NDArray[np.float64]) -> NDArray[np.float64]:
-    n, r = N.shape
-    if r == 0:
-        return np.eye(n)
-    u, _, _ = np.linalg.svd(N, full_matrices=True)
-    return np.ascontiguousarray(u[:, r:])
-
-
-def verify_disturbance_certificate(
-    aug: AugmentedLureSystem, L: ArrayLike, K: ArrayLike, P: ArrayLike, *, tol: float = 1e-8
-) -> DisturbanceCertificate:
-    """Check the semi-definite SPR certificate of gains ``L, K`` with ``P``.
-
-    Parameters
-    ----------
-    aug : AugmentedLureSystem
-        The augmented system.
-    L : array_like, shape (n + q, p)
-    K : array_like, shape (1, p)
-    P : array_like, shape (n + q, n + q)
-    tol : float
-        Relative tolerance of the equalities ``G^T P = H - KC``, ``Q N = 0`` and of
-        ``lambda_min(Q) >= 0``.
-
-    Returns
-    -------
-    DisturbanceCertificate
-
-    Raises
-    ------
-    ValueError
-        On bad shapes or non-finite entries.
-    """
-    if not isinstance(aug, AugmentedLureSystem):
-        raise ValueError(f"aug must be an AugmentedLureSystem, got {type(aug).__name__}")
-    tol = real_number("tol", tol, nonneg=True)
-    s = aug.system
-    _, _, F, M = observer_matrices(s.A, L, s.C, s.H, K)
-    P_ = as_matrix(P, "P", (s.n, s.n))
-    P_ = 0.5 * (P_ + P_.T)
-    Q = -(F.T @ P_ + P_ @ F)
-    Q = 0.5 * (Q + Q.T)
-    N = aug.null_directions
-    U = _complement(N)
-    tiny = np.finfo(float).tiny
-    eq = float(np.linalg.norm(s.G.T @ P_ - M) / max(np.linalg.norm(M), tiny))
-    nq = float(np.linalg.norm(Q @ N) / max(np.linalg.norm(Q), tiny)) if N.size else 0.0
-    mP = float(np.linalg.eigvalsh(P_)[0])
-    mQ = float(np.linalg.eigvalsh(U.T @ Q @ U)[0])
-    eQ = float(np.linalg.eigvalsh(Q)[0])
-    holds = mP > 0.0 and mQ > 0.0 and eQ >= -tol * np.linalg.norm(Q) and eq <= tol and nq <= tol
-    return DisturbanceCertificate(
-        P=P_,
-        Q=Q,
-        margin_P=mP,
-        margin_Q=mQ,
-        min_eig_Q=eQ,
-        equality_residual=eq,
-        null_residual=nq,
-        tol=tol,
-        holds=bool(holds),
-        l2_constant=1.0 / mQ if mQ > 0.0 else math.inf,
-    )
+__all__ = ["DisturbanceObserverDesign", "design_disturbance_observer"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -421,7 +154,7 @@ class _Problem:
         cp, s = self.cp, self.aug.system
         n, p, l = s.n, s.n_outputs, s.n_nonlinear
         N = self.aug.null_directions
-        U = _complement(N)
+        U = orthonormal_complement(N)
         Pi = U @ U.T
         P = cp.Variable((n, n), symmetric=True)
         Lb = cp.Variable((n, p))
@@ -492,7 +225,7 @@ def design_disturbance_observer(
 ) -> DisturbanceObserverDesign:
     """Design ``L, K`` of the disturbance-augmented observer by the semi-definite SPR LMI.
 
-    Among all gains with the certificate of the module docstring, the LMI picks the one
+    Among all gains with the certificate (module docstring), the LMI picks the one
     of least H2-type cost of the *linear* error dynamics, as a Kalman filter would:
     ``min trace(W^T P W) + trace(Z)`` subject to ``[[Z, R^(1/2) Lbar^T],
     [Lbar R^(1/2), P]] >= 0`` and ``Q >= C_z^T C_z`` on top of the certificate
