@@ -48,9 +48,7 @@ for ``V = e^T P e``::
 from __future__ import annotations
 
 import math
-import os
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Literal
 
 import numpy as np
@@ -66,44 +64,14 @@ from observers.implicit_kernel import (
 from observers.lure import LureSystem, as_matrix
 from observers.monotone import MonotoneMap
 from observers.spr import observer_matrices
+from observers.threads import MIN_BLOCK as MIN_BLOCK  # also importable from here
+from observers.threads import block_bounds, check_threads, step_blocks
 
 __all__ = ["ImplicitLureStep", "Interpolation", "Method", "SPRObserver", "lagrange_weights"]
 
 Method = Literal["midpoint", "euler"]
 Interpolation = Literal["linear", "quadratic", "cubic"]
 _DEGREE = {"linear": 1, "quadratic": 2, "cubic": 3}
-#: Fewest observers per column block of a threaded batch (``threads=None``). Handing a
-#: block to a worker thread and back costs about 0.1 ms here (2 shared cores), the
-#: kernel about 0.15-0.2 us per observer: two threads pay off from about 2048 observers
-#: on (measured: 1.2-1.5x at 4096 and 8192, 0.75x at 1024).
-MIN_BLOCK = 2048
-
-_POOL: tuple[int, ThreadPoolExecutor] | None = None
-
-
-def _cpus() -> int:
-    """CPUs this process may run on (its affinity mask where the OS has one)."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return os.cpu_count() or 1
-
-
-def _pool() -> ThreadPoolExecutor:
-    """The worker threads shared by all threaded observers (created on first use, and
-    again in a forked child process, which inherits no threads)."""
-    global _POOL
-    pid = os.getpid()
-    if _POOL is None or _POOL[0] != pid:
-        _POOL = (pid, ThreadPoolExecutor(max_workers=_cpus(), thread_name_prefix="spr"))
-    return _POOL[1]
-
-
-def _block_count(threads: int | None, N: int) -> int:
-    """Column blocks for ``N`` observers: ``threads`` of them (at most ``N``), or with
-    ``threads=None`` one per ``MIN_BLOCK`` observers, at most one per CPU."""
-    if threads is None:
-        return max(1, min(_cpus(), N // MIN_BLOCK))
-    return max(1, min(threads, N))
 
 
 def _theta(method: str) -> float:
@@ -347,8 +315,9 @@ class SPRObserver:
     threads : int or None
         Threads that step a batch on the compiled kernel: the ``N`` observers are split
         into that many column blocks, stepped at once (the kernel releases the GIL; the
-        estimates are bit-identical to one block). ``None``: one block per
-        :data:`MIN_BLOCK` observers, at most one per CPU. Default 1 (the calling thread).
+        estimates are bit-identical to one block, :mod:`observers.threads`). ``None``: one
+        block per :data:`observers.threads.MIN_BLOCK` observers, at most one per CPU.
+        Default 1 (the calling thread).
 
     Raises
     ------
@@ -373,11 +342,7 @@ class SPRObserver:
         stiff_output: bool = True,
         threads: int | None = 1,
     ) -> None:
-        if threads is not None and (
-            isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1
-        ):
-            raise ValueError(f"threads must be an int >= 1 or None, got {threads!r}")
-        self.threads = None if threads is None else int(threads)
+        self.threads = check_threads(threads)
         if not isinstance(system, LureSystem):
             raise ValueError(f"system must be a LureSystem, got {type(system).__name__}")
         if system.n_nonlinear != 1:
@@ -556,9 +521,8 @@ class SPRObserver:
             rows = state_rows(n)
             X = x.reshape(N, n).T
             Y0 = None if y_first is None else y_first.reshape(N)
-            k = _block_count(self.threads, N) if batch else 1
-            # column blocks [lo, hi) of about N/k observers, each in its own buffer
-            self._bounds = [N * j // k for j in range(k + 1)]
+            # column blocks [lo, hi) (observers.threads), each in its own buffer
+            self._bounds = block_bounds(self.threads if batch else 1, N)
             self._bufs: list[NDArray[np.float64]] = []
             for lo, hi in zip(self._bounds[:-1], self._bounds[1:], strict=True):
                 buf = np.zeros((buffer_rows(n, m, self.substeps), hi - lo))
@@ -720,22 +684,14 @@ class SPRObserver:
             self._k += 1
             return self._out_view.copy()
         U, Y = self._batch_inputs(u, y)
-        bufs = self._bufs
-        if len(bufs) == 1:
+        if len(self._bufs) == 1:
             self._uy[:m] = U
             self._uy[m] = Y
-            bad = kernel(coef, self._buf, 0)
         else:
-            # every block advances (in parallel), then all store: a failure leaves all
             for lo, hi, uy in zip(self._bounds[:-1], self._bounds[1:], self._uys, strict=True):
                 uy[:m] = U[:, lo:hi]
                 uy[m] = Y[lo:hi]
-            jobs = [_pool().submit(kernel, coef, b, 1) for b in bufs[1:]]
-            bads = [kernel(coef, bufs[0], 1), *(job.result() for job in jobs)]
-            bad = next((lo + b for lo, b in zip(self._bounds, bads, strict=False) if b >= 0), -1)
-            if bad < 0:
-                for b in bufs:
-                    kernel(coef, b, 2)
+        bad = step_blocks(kernel, coef, self._bufs, self._bounds)  # a failure changes no block
         if bad >= 0:
             raise ValueError(
                 f"the estimate of observer {bad} became non-finite (inputs too large?); "

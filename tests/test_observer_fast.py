@@ -285,7 +285,7 @@ def test_large_batch_in_stick_slip_equals_single_observers_bitwise(system, desig
 def test_threaded_blocks_equal_one_block_bitwise(system, design, threads, monkeypatch):
     """A batch split into column blocks stepped by worker threads gives bit for bit what
     one block gives (stick-slip runs, restarts inside every block, friction argument)."""
-    monkeypatch.setattr("observers.discrete.MIN_BLOCK", 8)  # threads=None: several blocks
+    monkeypatch.setattr("observers.threads.MIN_BLOCK", 8)  # threads=None: several blocks
     rng = np.random.default_rng(5)
     N, T = 37, 150
     U = rng.uniform(-1.0, 5.0, (T, N))

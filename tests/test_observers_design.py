@@ -346,7 +346,8 @@ def test_printed_bound_8_is_not_implied():
 
 _GENERIC = (
     "lure", "monotone", "spr", "lmi", "bound", "discrete", "implicit_kernel", "disturbance",
-    "disturbance.system", "disturbance.certificate", "disturbance.design", "validation",
+    "disturbance.system", "disturbance.certificate", "disturbance.design", "threads",
+    "validation",
 )  # fmt: skip
 
 

@@ -294,3 +294,19 @@ def test_midpoint_ringing_at_stick_entry(damped):
         assert np.all(tail == 0.0)
     else:
         assert np.all(np.abs(tail) > 1e-3) and np.all(tail[1:] * tail[:-1] < 0)
+
+
+def test_block_bounds_follow_the_threads_policy(monkeypatch):
+    """Column blocks of a threaded batch: ``threads`` of them (at most N), or one per
+    MIN_BLOCK observers, at most one per CPU; bounds cover [0, N) in order."""
+    from observers import discrete, threads
+
+    assert discrete.MIN_BLOCK is threads.MIN_BLOCK
+    assert threads.block_bounds(3, 10) == [0, 3, 6, 10]
+    assert threads.block_bounds(20, 5) == [0, 1, 2, 3, 4, 5]
+    assert threads.block_bounds(1, 0) == [0, 0]
+    monkeypatch.setattr(threads, "cpus", lambda: 4)
+    monkeypatch.setattr(threads, "MIN_BLOCK", 8)
+    assert threads.block_bounds(None, 7) == [0, 7]
+    assert threads.block_bounds(None, 20) == [0, 10, 20]
+    assert threads.block_bounds(None, 100) == [0, 25, 50, 75, 100]

@@ -86,7 +86,7 @@ class ObservedRotorVectorEnv(ObservedVectorEnvBase):
       :class:`~observers.rotor.encoders_vector.EncoderObservedVectorEnv`).
     * ``observer_threads``: threads that step the observers
       (:class:`~observers.discrete.SPRObserver` ``threads``): ``None`` (default) splits
-      the batch into blocks of at least ``observers.discrete.MIN_BLOCK`` (2048) observers,
+      the batch into blocks of at least ``observers.threads.MIN_BLOCK`` (2048) observers,
       one per CPU at most, stepped at once; ``1`` keeps everything on the calling thread.
       The estimates are bit-identical either way.
     * ``autoreset_mode``, ``max_episode_steps``: of
