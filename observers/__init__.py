@@ -7,8 +7,9 @@ System with Discontinuous Friction*, in two layers:
   :mod:`rotor_gym` nor cvxpy): the Lur'e class (4) (:mod:`observers.lure`), monotone maps
   and resolvents (:mod:`observers.monotone`), the SPR conditions (3)/(6)
   (:mod:`observers.spr`), their LMI design (:mod:`observers.lmi`), the error bound of
-  Theorem III.4 / (8) (:mod:`observers.bound`) and the chattering-free implicit
-  discretisation (10) (:mod:`observers.discrete`);
+  Theorem III.4 / (8) (:mod:`observers.bound`), the chattering-free implicit
+  discretisation (10) (:mod:`observers.discrete`) and the observer with several outputs
+  and constant-disturbance states (:mod:`observers.disturbance`);
 * the rotor of the paper, :mod:`observers.rotor`: the rotor instance and the paper's
   gains, the :class:`Estimator` protocol with the SPR and comparison estimators, and the
   Gymnasium wrapper. Its names are re-exported here and imported on first use, e.g.

@@ -37,7 +37,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
-from observers.lure import as_matrix
+from observers.validation import as_matrix
 
 __all__ = ["certified_rates", "error_bound", "printed_bound_8"]
 

@@ -61,11 +61,12 @@ from observers.implicit_kernel import (
     state_rows,
     stribeck_form,
 )
-from observers.lure import LureSystem, as_matrix
+from observers.lure import LureSystem
 from observers.monotone import MonotoneMap
 from observers.spr import observer_matrices
 from observers.threads import MIN_BLOCK as MIN_BLOCK  # also importable from here
 from observers.threads import block_bounds, check_threads, step_blocks
+from observers.validation import as_matrix
 
 __all__ = ["ImplicitLureStep", "Interpolation", "Method", "SPRObserver", "lagrange_weights"]
 

@@ -13,62 +13,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from observers.monotone import MonotoneMap
+from observers.validation import as_matrix
 
-__all__ = ["LureSystem", "as_matrix"]
-
-
-def as_matrix(
-    value: ArrayLike, name: str, shape: tuple[int | None, int | None]
-) -> NDArray[np.float64]:
-    """Convert ``value`` to a finite 2-D float array of the given shape.
-
-    A 1-D input is taken as a column when the row count is fixed (and not 1) and the column
-    count is free or 1 (``B``, ``G``, ``L``), otherwise as a row (``C``, ``H``).
-    ``None`` in ``shape`` accepts any size along that axis.
-
-    Parameters
-    ----------
-    value : array_like
-        The matrix.
-    name : str
-        Name used in error messages.
-    shape : tuple of (int or None)
-        Required ``(rows, cols)``.
-
-    Returns
-    -------
-    ndarray
-        A read-only ``float64`` copy of shape ``shape``.
-
-    Raises
-    ------
-    ValueError
-        If ``value`` is not numeric, not finite, or has the wrong shape.
-    """
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real matrix, got {value!r}") from None
-    if arr.ndim == 0:
-        arr = arr.reshape(1, 1)
-    elif arr.ndim == 1:
-        column = shape[0] not in (None, 1) and shape[1] in (None, 1)
-        arr = arr.reshape(-1, 1) if column else arr.reshape(1, -1)
-    if arr.ndim != 2:
-        raise ValueError(f"{name} must be 2-D, got shape {arr.shape}")
-    for axis, want in enumerate(shape):
-        if want is not None and arr.shape[axis] != want:
-            raise ValueError(
-                f"{name} must have shape {tuple('*' if s is None else s for s in shape)}, "
-                f"got {arr.shape}"
-            )
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
-    arr.setflags(write=False)
-    return arr
+__all__ = ["LureSystem", "as_matrix"]  # as_matrix lives in observers.validation
 
 
 @dataclass(frozen=True, eq=False)

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from observers.bound import certified_rates
-from observers.lure import as_matrix
+from observers.validation import as_matrix
 
 __all__ = [
     "SPRReport",

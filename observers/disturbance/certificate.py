@@ -53,9 +53,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from observers.disturbance.system import AugmentedLureSystem, orthonormal_complement
-from observers.lure import as_matrix
 from observers.spr import equality_residual, lyapunov_matrices, observer_matrices
-from observers.validation import real_number
+from observers.validation import as_matrix, real_number
 
 __all__ = ["DisturbanceCertificate", "verify_disturbance_certificate"]
 

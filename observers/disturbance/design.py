@@ -39,8 +39,7 @@ from observers.disturbance.certificate import (
 )
 from observers.disturbance.system import AugmentedLureSystem, orthonormal_complement
 from observers.lmi import InfeasibleDesignError, SolverAccuracyError, cvxpy_with
-from observers.lure import as_matrix
-from observers.validation import real_number
+from observers.validation import as_matrix, real_number
 
 __all__ = ["DisturbanceObserverDesign", "design_disturbance_observer"]
 

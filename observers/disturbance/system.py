@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from observers.lure import LureSystem, as_matrix
-from observers.validation import real_number
+from observers.lure import LureSystem
+from observers.validation import as_matrix, real_number
 
 __all__ = ["AugmentedLureSystem", "augment_disturbances", "orthonormal_complement"]
 
