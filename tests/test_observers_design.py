@@ -346,6 +346,7 @@ def test_printed_bound_8_is_not_implied():
 
 _GENERIC = (
     "lure", "monotone", "spr", "lmi", "bound", "discrete", "implicit_kernel", "disturbance",
+    "disturbance.system", "disturbance.certificate", "disturbance.design", "threads",
     "validation",
 )  # fmt: skip
 
