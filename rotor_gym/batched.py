@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.params import DEFAULT_PARAMS, RotorParams, check_params
 from rotor_gym.plant_kernel import kernel
 from rotor_gym.stepper import (
     _HMAX,
@@ -26,7 +26,7 @@ from rotor_gym.stepper import (
     check_substeps,
     stepper_coefficients,
 )
-from rotor_gym.validation import check_params, real_array, real_number
+from rotor_gym.validation import real_array, real_number
 
 __all__ = ["BatchedRotorStepper", "batched_transition"]
 

@@ -19,7 +19,7 @@ from typing import Any
 
 from rotor_gym.validation import real_number
 
-__all__ = ["DEFAULT_PARAMS", "MAGNITUDE_MAX", "STIFFNESS_MAX", "RotorParams"]
+__all__ = ["DEFAULT_PARAMS", "MAGNITUDE_MAX", "STIFFNESS_MAX", "RotorParams", "check_params"]
 
 #: Largest magnitude of any field: keeps every product of the model finite in float64.
 MAGNITUDE_MAX = 1.0e6
@@ -144,3 +144,13 @@ class RotorParams:
 
 
 DEFAULT_PARAMS = RotorParams()
+
+
+def check_params(params: Any) -> RotorParams:
+    """``params`` if it is a :class:`RotorParams` (``None``: Table I), else ``ValueError``
+    ("params must be a RotorParams")."""
+    if params is None:
+        return DEFAULT_PARAMS
+    if not isinstance(params, RotorParams):
+        raise ValueError(f"params must be a RotorParams, got {type(params).__name__}")
+    return params

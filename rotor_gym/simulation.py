@@ -18,7 +18,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.params import DEFAULT_PARAMS, RotorParams, check_params
 from rotor_gym.plant_kernel import kernel
 from rotor_gym.reference import reference_step, simulate_reference
 from rotor_gym.stepper import (
@@ -30,7 +30,7 @@ from rotor_gym.stepper import (
     check_substeps,
     stepper_coefficients,
 )
-from rotor_gym.validation import check_params, real_array, real_number
+from rotor_gym.validation import real_array, real_number
 
 __all__ = [
     "DEFAULT_MAX_STEP",

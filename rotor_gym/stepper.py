@@ -45,8 +45,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rotor_gym.friction import slip_branch
-from rotor_gym.params import RotorParams
-from rotor_gym.validation import check_params, real_number
+from rotor_gym.params import RotorParams, check_params
+from rotor_gym.validation import real_number
 
 __all__ = [
     "DEFAULT_MAX_STEP",

@@ -29,10 +29,10 @@ from typing import Any, overload
 import numpy as np
 from numpy.typing import NDArray
 
-from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.params import DEFAULT_PARAMS, RotorParams, check_params
 from rotor_gym.rewards import stick_slip_reward
 from rotor_gym.simulation import DEFAULT_MAX_STEP
-from rotor_gym.validation import check_params, flag, real_array, real_number
+from rotor_gym.validation import flag, real_array, real_number
 
 __all__ = [
     "DEFAULT_TASK",
@@ -43,11 +43,11 @@ __all__ = [
     "Y_MAX",
     "ResetRequest",
     "RotorTask",
-    "TaskAccessors",
     "action_value",
     "action_values",
     "check_finite_state",
     "initial_state",
+    "make_task",
     "observation",
     "reset_options",
     "reward",
@@ -152,6 +152,32 @@ class RotorTask:
 DEFAULT_TASK = RotorTask()
 """The default task (Table I, 10 ms period, 20 s episodes): the envs' argument defaults."""
 
+_FIELDS = tuple(f.name for f in dataclasses.fields(RotorTask) if f.init)
+
+
+def make_task(task: RotorTask | None = None, **kwargs: Any) -> RotorTask:
+    """The task of an env: ``task`` itself, or the :class:`RotorTask` of its arguments
+    ``kwargs`` (the defaults for the rest).
+
+    Raises
+    ------
+    TypeError
+        For an argument that is not one of the task's.
+    ValueError
+        For ``task`` that is not a :class:`RotorTask`, both ``task`` and arguments, or a
+        bad value (naming the argument).
+    """
+    unknown = sorted(set(kwargs) - set(_FIELDS))
+    if unknown:
+        raise TypeError(f"unexpected argument(s) {unknown}; the task's are {list(_FIELDS)}")
+    if task is None:
+        return RotorTask(**kwargs)
+    if not isinstance(task, RotorTask):
+        raise ValueError(f"task must be a RotorTask or None, got {type(task).__name__}")
+    if kwargs:
+        raise ValueError(f"pass a task or its arguments, not both (got task and {sorted(kwargs)})")
+    return task
+
 
 # --------------------------------------------------------------------- start state
 def initial_state(rng: np.random.Generator) -> F64:
@@ -208,6 +234,8 @@ def observation(
     """
     scalar = isinstance(x1, float)
     if task.plain_y:
+        if scalar:  # the single env's hot path
+            return np.array((Y_MAX if x1 > Y_MAX else (-Y_MAX if x1 < -Y_MAX else x1),))
         if out is not None:  # the vector env's hot path: two in-place passes
             col = out[:, 0]
             np.minimum(x1, Y_MAX, out=col)
@@ -267,7 +295,9 @@ def action_value(action: Any) -> float:
     Accepts an array (or list) of one real number, shape ``(1,)`` or ``()``; rejects bool,
     complex and string data, wrong shapes and NaN/inf with a ``ValueError``."""
     if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
-        a = float(action[0])
+        a = action.item()
+        if -1.0 <= a <= 1.0:  # the single env's hot path (NaN fails the comparison)
+            return a
     else:
         arr = real_array("action", action, finite=False)
         if arr.shape not in ((1,), ()):
@@ -303,32 +333,6 @@ def action_values(actions: Any, num_envs: int) -> F64:
         raise ValueError(f"actions must be finite; non-finite in sub-envs {bad}")
     np.minimum(arr, 1.0, out=arr)
     return np.maximum(arr, -1.0, out=arr)
-
-
-class TaskAccessors:
-    """Read-only attributes of an env's task ``self.task``, shared by both env shells.
-
-    A new set-point goes through ``reset(options={"omega_ref": w})``, never by assignment.
-    """
-
-    _task: RotorTask
-
-    @property
-    def task(self) -> RotorTask:
-        """The task (validated arguments); a new set-point: ``reset(options={"omega_ref": w})``."""
-        return self._task
-
-    params = property(lambda self: self.task.params, doc="Rotor parameters.")
-    dt = property(lambda self: self.task.dt, doc="Control period [s].")
-    omega_ref = property(lambda self: self.task.omega_ref, doc="Set-point [rad/s].")
-    horizon = property(lambda self: self.task.horizon, doc="Episode length [s].")
-    noise_std = property(lambda self: self.task.noise_std, doc="Noise on y [rad].")
-    quantization = property(lambda self: self.task.quantization, doc="Encoder step [rad].")
-    reward_width = property(lambda self: self.task.reward_width, doc="Reward width [rad/s].")
-    effort_weight = property(lambda self: self.task.effort_weight, doc="Effort cost weight.")
-    max_step = property(lambda self: self.task.max_step, doc="Largest sub-step [s].")
-    observe_encoders = property(lambda self: self.task.observe_encoders, doc="Encoders seen.")
-    u_max = property(lambda self: self.task.params.u_max, doc="Amplifier limit [V].")
 
 
 @dataclass(frozen=True)

@@ -12,15 +12,12 @@ Arrays follow the same rule element-wise (:func:`real_array`). Flags must be rea
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-if TYPE_CHECKING:
-    from rotor_gym.params import RotorParams
-
-__all__ = ["check_params", "flag", "real_array", "real_number"]
+__all__ = ["flag", "real_array", "real_number"]
 
 _REAL_KINDS = ("i", "u", "f")
 
@@ -105,15 +102,3 @@ def flag(name: str, value: Any) -> bool:
     if isinstance(value, (bool, np.bool_)):
         return bool(value)
     raise ValueError(f"{name} must be a bool (True or False), got {value!r}")
-
-
-def check_params(params: Any) -> RotorParams:
-    """``params`` if it is a :class:`~rotor_gym.params.RotorParams` (``None``: Table I),
-    else ``ValueError`` ("params must be a RotorParams")."""
-    from rotor_gym.params import DEFAULT_PARAMS, RotorParams
-
-    if params is None:
-        return DEFAULT_PARAMS
-    if not isinstance(params, RotorParams):
-        raise ValueError(f"params must be a RotorParams, got {type(params).__name__}")
-    return params

@@ -1,8 +1,8 @@
 """``RotorFriction-v0``: the two-disc rotor with set-valued Stribeck friction.
 
 A shell over the task core :mod:`rotor_gym.task` (start state, measurement, reward,
-argument checks) and the exact stepper :mod:`rotor_gym.simulation`: this module owns the
-spaces, the seeded generator, the episode clock and rendering.
+argument checks) and the exact stepper (:class:`rotor_gym.simulation.RotorStepper`): this
+module owns the spaces, the seeded generator, the episode clock and rendering.
 """
 
 from __future__ import annotations
@@ -15,27 +15,23 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from rotor_gym.params import RotorParams
+from rotor_gym.envs.accessors import TaskAccessors
 from rotor_gym.reference import reference_step
-from rotor_gym.rewards import stick_slip_reward
 from rotor_gym.simulation import get_stepper
 from rotor_gym.task import (
-    DEFAULT_TASK,
     THETA_MAX,
     Y_MAX,
     RotorTask,
-    TaskAccessors,
     action_value,
     check_finite_state,
     initial_state,
+    make_task,
     observation,
     reset_options,
+    reward,
 )
-from rotor_gym.validation import check_params
 
 __all__ = ["THETA_MAX", "Y_MAX", "RotorFrictionEnv"]
-_D = DEFAULT_TASK
-_F32 = np.dtype(np.float32)  # the action space's dtype: the fast path of step
 
 
 class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.float32]]):
@@ -103,7 +99,11 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
              horizon=20.0, noise_std=0.0, quantization=0.0, reward_width=1.0,
              effort_weight=0.01, integrator="event", max_step=0.01,
              observe_encoders=False, render_mode=None)
+    gym.make("RotorFriction-v0", task=RotorTask(...))  # or the task itself
     ```
+
+    The task arguments (all but ``integrator`` and ``render_mode``) are those of
+    :class:`rotor_gym.task.RotorTask`; pass either them or ``task``.
 
     * ``params``: :class:`rotor_gym.RotorParams` (Table I by default).
     * ``dt``: control period [s]; the physics stays accurate for any ``dt`` (sub-steps of at
@@ -137,33 +137,13 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
 
     def __init__(
         self,
-        params: RotorParams | None = None,
-        dt: float = _D.dt,
-        omega_ref: float = _D.omega_ref,
-        horizon: float = _D.horizon,
-        noise_std: float = _D.noise_std,
-        quantization: float = _D.quantization,
-        reward_width: float = _D.reward_width,
-        effort_weight: float = _D.effort_weight,
+        task: RotorTask | None = None,
+        *,
         integrator: str = "event",
-        max_step: float = _D.max_step,
-        observe_encoders: bool = _D.observe_encoders,
         render_mode: str | None = None,
+        **task_kwargs: Any,
     ) -> None:
-        self._use_task(
-            RotorTask(
-                check_params(params),  # None: Table I
-                dt,
-                omega_ref,
-                horizon,
-                noise_std,
-                quantization,
-                reward_width,
-                effort_weight,
-                max_step,
-                observe_encoders,
-            )
-        )
+        self._task = make_task(task, **task_kwargs)
         if not isinstance(integrator, str) or integrator not in ("event", "accurate"):
             raise ValueError(f"integrator must be 'event' or 'accurate', got {integrator!r}")
         self.integrator = integrator
@@ -189,20 +169,6 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
     # ----------------------------------------------------------------- accessors
     max_steps = property(lambda self: self.task.max_steps, doc="Episode length in steps.")
 
-    def _use_task(self, task: RotorTask) -> None:
-        """Make ``task`` current (construction, or a new set-point at reset)."""
-        self._task = task
-        # the fields step() reads, in one tuple (hot path)
-        self._hot = (
-            task.params.u_max,
-            task.dt,
-            task.omega_ref,
-            task.reward_width,
-            task.effort_weight,
-            task.max_steps,
-            task.plain_y,
-        )
-
     @property
     def state(self) -> NDArray[np.float64]:
         """Copy of the true state ``(x1, x2, x3)``."""
@@ -224,7 +190,7 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
         req = reset_options(self.task, options)  # validated as a whole: raises, changes nothing
         super().reset(seed=seed)
-        self._use_task(req.task)
+        self._task = req.task
         x = req.state if req.state is not None else initial_state(self.np_random)
         self._x1, self._x2, self._x3 = float(x[0]), float(x[1]), float(x[2])
         self._theta_l = 0.0
@@ -240,19 +206,13 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float64], SupportsFloat, bool, bool, dict[str, Any]]:
-        # fast path for the usual float (1,) array; anything else is checked by action_value
-        if type(action) is np.ndarray and action.dtype is _F32 and action.shape == (1,):
-            a = action.item()
-            if not -1.0 <= a <= 1.0:
-                a = action_value(action)  # NaN/inf raise here, before any change
-        else:
-            a = action_value(action)
-        u_max, dt, omega_ref, width, effort_weight, max_steps, plain_y = self._hot
-        u = u_max * a
+        a = action_value(action)  # NaN/inf or a wrong shape raise here, before any change
+        task = self._task
+        u = task.params.u_max * a
         if self.integrator == "event":
-            x1, x2, x3, dth = self._stepper.step(self._x1, self._x2, self._x3, u, dt)
+            x1, x2, x3, dth = self._stepper.step(self._x1, self._x2, self._x3, u, task.dt)
         else:
-            x, dth = reference_step(self.state, u, dt, self._task.params)
+            x, dth = reference_step(self.state, u, task.dt, task.params)
             x1, x2, x3 = float(x[0]), float(x[1]), float(x[2])
         sx = x1 + x2 + x3  # inf/NaN if a component is; then the exact check raises
         if sx - sx != 0.0:
@@ -261,20 +221,12 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
         self._x1, self._x2, self._x3 = x1, x2, x3
         self._u = u
         self._steps += 1
-        t = self._steps * dt
-        r = stick_slip_reward(x3, omega_ref, a, width, effort_weight)
-        truncated = self._steps >= max_steps
         if self.render_mode is not None:
-            self._trace.append((t, x2, x3, u))
+            self._trace.append((self.time, x2, x3, u))
             if self.render_mode == "human":
                 self.render()
-        if plain_y:
-            obs = np.array([Y_MAX if x1 > Y_MAX else (-Y_MAX if x1 < -Y_MAX else x1)])
-        else:
-            obs = self._observe()
-        # info built inline (hot path); same keys as _info()
-        info = {"state": np.array([x1, x2, x3]), "stuck": x3 == 0.0, "u": u, "time": t}
-        return obs, r, False, truncated, info
+        r = reward(task, x3, a)
+        return self._observe(), r, False, self._steps >= task.max_steps, self._info()
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:

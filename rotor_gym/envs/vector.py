@@ -28,23 +28,20 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from rotor_gym.batched import BatchedRotorStepper
-from rotor_gym.params import RotorParams
+from rotor_gym.envs.accessors import TaskAccessors
 from rotor_gym.task import (
-    DEFAULT_TASK,
     RotorTask,
-    TaskAccessors,
     action_values,
     initial_state,
+    make_task,
     observation,
     reset_options,
     reward,
 )
-from rotor_gym.validation import check_params
 
 __all__ = ["RotorFrictionVectorEnv"]
 
 F64 = NDArray[np.float64]
-_D = DEFAULT_TASK
 _EXECUTORS = {"auto": None, "compiled": True, "python": False}  # stepper= -> jit
 _NOISE_BUDGET = 1 << 22  # doubles in the pre-drawn noise blocks of all sub-envs (32 MiB)
 
@@ -63,9 +60,11 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
     ----------
     num_envs : int, optional
         Number of sub-environments N (>= 1).
-    params, dt, omega_ref, horizon, noise_std, quantization, reward_width, effort_weight,
-    max_step, observe_encoders
-        As for ``RotorFrictionEnv`` (shared by all sub-envs).
+    task : RotorTask or None, optional
+        The task of every sub-env; or its arguments as keywords (``params``, ``dt``,
+        ``omega_ref``, ``horizon``, ``noise_std``, ``quantization``, ``reward_width``,
+        ``effort_weight``, ``max_step``, ``observe_encoders``), as for
+        ``RotorFrictionEnv``.
     integrator : str, optional
         Only ``"event"`` (the exact event-driven RK4 stepper) is supported.
     render_mode : str or None, optional
@@ -118,21 +117,14 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
     def __init__(
         self,
         num_envs: int = 1,
-        params: RotorParams | None = None,
-        dt: float = _D.dt,
-        omega_ref: float = _D.omega_ref,
-        horizon: float = _D.horizon,
-        noise_std: float = _D.noise_std,
-        quantization: float = _D.quantization,
-        reward_width: float = _D.reward_width,
-        effort_weight: float = _D.effort_weight,
+        task: RotorTask | None = None,
+        *,
         integrator: str = "event",
-        max_step: float = _D.max_step,
-        observe_encoders: bool = _D.observe_encoders,
         render_mode: str | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         max_episode_steps: int | None = None,
         stepper: str = "auto",
+        **task_kwargs: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
@@ -140,18 +132,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         n = int(num_envs)
         self.num_envs = n
-        self._task = task = RotorTask(
-            check_params(params),  # None: Table I
-            dt,
-            omega_ref,
-            horizon,
-            noise_std,
-            quantization,
-            reward_width,
-            effort_weight,
-            max_step,
-            observe_encoders,
-        )
+        self._task = task = make_task(task, **task_kwargs)
         if integrator != "event":
             raise ValueError(
                 f"integrator must be 'event' for the vector env (the 'accurate' reference "
