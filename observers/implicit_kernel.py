@@ -85,7 +85,7 @@ HIST_MAX = 3
 
 # header of the coefficient vector (floats; integers stored exactly)
 _N, _M, _NSUB, _DAMP, _STIFF, _DEG = 0, 1, 2, 3, 4, 5
-_LEVEL, _T1, _C1, _T2, _C2, _VISC, _SLOPE0 = 6, 7, 8, 9, 10, 11, 12
+_LEVEL, _T1, _T2, _C1, _C2, _VISC, _SLOPE0 = 6, 7, 8, 9, 10, 11, 12  # StribeckForm order
 _B, _BETA, _KB, _ETOL = 13, 15, 17, 19  # per step k (0: main, 1: Euler half): [_B + k] ...
 _OFF = 21  # offsets of (m_x, alpha, P, Gamma, delta, eps) per step, then W[q], W_end[q]
 _HEADER = _OFF + 12 + 2 * (HIST_MAX + 1)
@@ -103,7 +103,8 @@ class StribeckForm(NamedTuple):
 
         rho(z) = (level + t1 tanh(c1 |z|) + t2 tanh(c2 |z|)) sign(z) + viscous z,  z != 0.
 
-    The loop-transformed friction (13)-(14) is ``(Tsl, T1, w1/2, T2, w2/2, bl - m)``; dry
+    The loop-transformed friction (13)-(14) is ``(Tsl, T1, T2, w1/2, w2/2, bl - m)`` (the
+    order of :class:`rotor_gym.friction.StribeckCoefficients`); dry
     friction has ``t1 = t2 = 0``, a linear map ``level = t1 = t2 = 0``. The map must be
     monotone (``rho(z) - level`` non-decreasing for ``z > 0``), which whoever builds the
     form guarantees (e.g. :func:`rotor_gym.friction.loop_transform` checks ``m``).
@@ -111,8 +112,8 @@ class StribeckForm(NamedTuple):
 
     level: float
     t1: float
-    c1: float
     t2: float
+    c1: float
     c2: float
     viscous: float
 

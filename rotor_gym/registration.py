@@ -24,7 +24,7 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
         "entry_point": "observers.rotor.wrapper:ObservedRotorEnv",
         "vector_entry_point": "observers.rotor.observed_vector:ObservedRotorVectorEnv",
     },
-    # the encoder observer in the loop (observers.rotor.encoders; issue 12)
+    # the encoder observer in the loop (observers.rotor.encoders)
     "RotorFrictionObservedEncoders-v0": {
         "entry_point": "observers.rotor.wrapper:encoder_observed_env",
         "vector_entry_point": "observers.rotor.encoders_vector:EncoderObservedVectorEnv",

@@ -83,7 +83,7 @@ class RotorFriction:
         """``T~fl`` as ``(Tsl, T1, w1/2, T2, w2/2, bl - m)`` for the compiled observer step
         (:mod:`observers.implicit_kernel`; same coefficients as :meth:`resolvent`)."""
         c = stribeck_coefficients(self.params)
-        return StribeckForm(c.tsl, c.t1, c.c1, c.t2, c.c2, c.bl - self.m)
+        return StribeckForm(c.tsl, c.t1, c.t2, c.c1, c.c2, c.bl - self.m)
 
 
 def rotor_lure_system(
