@@ -72,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
     steps, rounds = (2000, 2) if args.quick else (args.steps, args.rounds)
     rates: dict[str, list[float]] = {name: [] for name in CASES}
     pend = []
+    for name, kwargs in CASES.items():  # warm-up: compiled kernels load (or compile) here
+        steps_per_second(name, 10, **kwargs)
     for _ in range(rounds):
         for name, kwargs in CASES.items():
             rates[name].append(steps_per_second(name, steps, **kwargs))
