@@ -483,7 +483,7 @@ def _stick(
     # rounding error of the closed form (|x1eq| = km|u|/k_theta can be ~100 rad)
     scale = abs(x1eq) + abs(mc1) + abs(mc2)
     side = 0.0  # the side on which the threshold is crossed, if any
-    if abs(k * e1) > tsl:
+    if abs(k * e1) > tsl:  # (not "not stuck": a NaN end stays on this side)
         side = 1.0 if e1 > 0.0 else -1.0
     elif x2 * e2 < 0.0:
         # x1 has an extremum inside: is the threshold touched (and left again)?
@@ -641,7 +641,7 @@ def _stick_rows(c: Any, X: Any, u: Any, h: float, flag: Any) -> None:
     extremum of ``x1`` clearly below it) is advanced (``flag = 0``): the modal solution
     over ``h``, branch-free; the rotors with an extremum inside in a scalar loop."""
     n = X.shape[1]
-    b2, a21, k, tsl = c[_B2], c[_A21], c[_K], c[_TSL]
+    b2, a21 = c[_B2], c[_A21]
     l1, l2 = c[_L1R], c[_L2R]
     dl = l1 - l2
     E1, E2 = cmath.exp(complex(l1) * h).real, cmath.exp(complex(l2) * h).real
@@ -650,8 +650,8 @@ def _stick_rows(c: Any, X: Any, u: Any, h: float, flag: Any) -> None:
         x1 = x1r[i]
         x2 = x2r[i]
         _, _, _, e1, e2 = _stick_end(b2, a21, l1, l2, dl, E1, E2, x1, x2, u[i])
-        ok = (x3r[i] == 0.0) & (abs(k * x1) <= tsl)
-        ok &= (abs(k * e1) <= tsl) & (x2 * e2 >= 0.0)
+        ok = (x3r[i] == 0.0) & stuck(c, x1)
+        ok &= stuck(c, e1) & (x2 * e2 >= 0.0)
         x1r[i] = e1 if ok else x1
         x2r[i] = e2 if ok else x2
         flag[i] = 0.0 if ok else flag[i]
@@ -661,7 +661,7 @@ def _stick_rows(c: Any, X: Any, u: Any, h: float, flag: Any) -> None:
         x2 = x2r[i]
         if flag[i] != 0.0 and x3r[i] == 0.0 and stuck(c, x1):
             x1eq, mc1, mc2, e1, e2 = _stick_end(b2, a21, l1, l2, dl, E1, E2, x1, x2, u[i])
-            if abs(k * e1) <= tsl and x2 * e2 < 0.0:
+            if stuck(c, e1) and x2 * e2 < 0.0:
                 if _extremum_clear(c, lam1, lam2, x1eq, complex(mc1), complex(mc2), h):
                     x1r[i] = e1
                     x2r[i] = e2
