@@ -10,9 +10,10 @@ System with Discontinuous Friction*, in two layers:
   Theorem III.4 / (8) (:mod:`observers.bound`) and the chattering-free implicit
   discretisation (10) (:mod:`observers.discrete`);
 * the rotor of the paper, :mod:`observers.rotor`: the rotor instance and the paper's
-  gains, the :class:`Estimator` protocol with the SPR and comparison estimators, and the
-  Gymnasium wrapper. Its names are re-exported here and imported on first use, e.g.
-  ``from observers import rotor_lure_system, ObserverWrapper``.
+  gains, the :class:`Estimator` protocol with the SPR and comparison estimators, the
+  table of estimator types (``ESTIMATORS``, ``build_estimator``) and the Gymnasium
+  wrappers that put an estimator in the loop. Its names are re-exported here and
+  imported on first use, e.g. ``from observers import rotor_lure_system, ObserverWrapper``.
 
 Environment ids (``RotorFrictionObserved-v0`` included) are registered by
 ``import rotor_gym``, not here.
@@ -40,6 +41,7 @@ from observers.spr import SPRReport, verify_spr
 
 if TYPE_CHECKING:  # for type checkers; at run time __getattr__ imports them
     from observers.rotor import (
+        ESTIMATORS,
         MEASUREMENTS,
         PAPER_K,
         PAPER_L,
@@ -48,6 +50,7 @@ if TYPE_CHECKING:  # for type checkers; at run time __getattr__ imports them
         PAPER_Q,
         EncoderObserver,
         Estimator,
+        EstimatorObservation,
         LuenbergerObserver,
         NumDiffEstimator,
         ObservedRotorEnv,
@@ -57,6 +60,7 @@ if TYPE_CHECKING:  # for type checkers; at run time __getattr__ imports them
         RotorFriction,
         SmoothedFrictionEKF,
         SPREstimator,
+        build_estimator,
         encoder_design,
         measurement_width,
         paper_consistency,
@@ -69,6 +73,7 @@ if TYPE_CHECKING:  # for type checkers; at run time __getattr__ imports them
 #: The names of :mod:`observers.rotor` (its ``__all__`` is this tuple), re-exported here and
 #: imported on first use.
 _ROTOR_NAMES: tuple[str, ...] = (
+    "ESTIMATORS",
     "MEASUREMENTS",
     "PAPER_K",
     "PAPER_L",
@@ -77,6 +82,7 @@ _ROTOR_NAMES: tuple[str, ...] = (
     "PAPER_Q",
     "EncoderObserver",
     "Estimator",
+    "EstimatorObservation",
     "LuenbergerObserver",
     "NumDiffEstimator",
     "ObservedRotorEnv",
@@ -86,6 +92,7 @@ _ROTOR_NAMES: tuple[str, ...] = (
     "RotorFriction",
     "SPREstimator",
     "SmoothedFrictionEKF",
+    "build_estimator",
     "encoder_design",
     "measurement_width",
     "paper_consistency",

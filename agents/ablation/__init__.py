@@ -9,7 +9,8 @@ The command line is ``scripts/ablation.py`` (``--grid``, ``--out``, ``--jobs``,
 ``--force``).
 
 Modules, one concern each: :mod:`~agents.ablation.grid` (schema, cells, keys),
-:mod:`~agents.ablation.estimators` (the estimator table), :mod:`~agents.ablation.versions`
+:mod:`~agents.ablation.estimators` (the grid's name of the estimator table of
+:mod:`observers.rotor.factory`), :mod:`~agents.ablation.versions`
 (code and physics versions in every key), :mod:`~agents.ablation.measurement`
 (encoder noise and delay), :mod:`~agents.ablation.metrics`,
 :mod:`~agents.ablation.open_loop` and :mod:`~agents.ablation.closed_loop` (the two runs
@@ -33,12 +34,13 @@ A grid is a versioned JSON file in ``agents/data/ablation/<name>.json`` (``defau
      "observers": {"spr": {}, "luenberger": {}, "numdiff": {"cutoff_hz": 10.0}, ...},
      "conditions": {"nominal": {}, "noise-1e-3": {"encoder_noise_std": 0.001}, ...}}
 
-Observers (:data:`OBSERVERS`, options = keyword arguments of the class): ``spr``
-(:class:`observers.rotor.SPREstimator`), ``luenberger``
-(:class:`observers.rotor.LuenbergerObserver`), ``numdiff``
+Observers (:data:`OBSERVERS` = :data:`observers.rotor.factory.ESTIMATORS`, options =
+keyword arguments of the class): ``spr`` (:class:`observers.rotor.SPREstimator`),
+``luenberger`` (:class:`observers.rotor.LuenbergerObserver`), ``numdiff``
 (:class:`observers.rotor.NumDiffEstimator`), ``ekf``
 (:class:`observers.rotor.SmoothedFrictionEKF`), ``oracle``
-(:class:`observers.rotor.OracleEstimator`). All are built on the *nominal* model
+(:class:`observers.rotor.OracleEstimator`), ``encoder``
+(:class:`observers.rotor.EncoderObserver`). All are built on the *nominal* model
 (Table I); only the plant changes. An entry whose name is not an observer type is a
 *variant* and names its type: ``"ekf-r14": {"type": "ekf", "meas_std": 0.014}``.
 

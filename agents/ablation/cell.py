@@ -17,10 +17,11 @@ from collections.abc import Mapping
 from typing import Any
 
 from agents.ablation.closed_loop import run_closed_loop
-from agents.ablation.estimators import build_estimator
 from agents.ablation.grid import cell_key
 from agents.ablation.open_loop import run_open_loop
 from agents.ablation.versions import SCHEMA_VERSION, cell_versions
+from observers.rotor.factory import build_estimator
+from rotor_gym import DEFAULT_PARAMS
 
 __all__ = ["VersionMismatchError", "record_checksum", "run_cell"]
 
@@ -63,7 +64,8 @@ def run_cell(spec: Mapping[str, Any]) -> dict[str, Any]:
             "runtime_env with the working directory)"
         )
     start = time.perf_counter()
-    est = build_estimator(spec["observer"], spec["run"]["dt"])
+    observer = spec["observer"]  # estimators are built on the nominal model (Table I)
+    est = build_estimator(observer["type"], observer["options"], DEFAULT_PARAMS, spec["run"]["dt"])
     open_loop = run_open_loop(spec, est)
     closed = run_closed_loop(spec, est) if spec["run"]["closed_loop"] is not None else None
     record: dict[str, Any] = {

@@ -16,9 +16,12 @@ One concern per module:
 * comparison estimators: :mod:`observers.rotor.luenberger` (frictionless linear),
   :mod:`observers.rotor.numdiff` (differentiated encoders), :mod:`observers.rotor.kalman`
   (EKF on a smoothed friction model), :mod:`observers.rotor.oracle` (the true state);
-* :mod:`observers.rotor.wrapper`: the only module that joins env and observer
-  (``ObserverWrapper``, ``ObservedRotorEnv`` = ``RotorFrictionObserved-v0``), imported
-  on first use so that the model and the estimators load without the environment;
+* :mod:`observers.rotor.factory`: the estimators by name, one table (``ESTIMATORS``,
+  ``build_estimator``);
+* :mod:`observers.rotor.wrapper`: the only module that joins env and estimator
+  (``EstimatorObservation`` for any estimator, ``ObserverWrapper`` for the SPR and
+  encoder observers, ``ObservedRotorEnv`` = ``RotorFrictionObserved-v0``), imported on
+  first use so that the model and the estimators load without the environment;
 * the vector entry points :mod:`observers.rotor.observed_vector` (SPR observers) and
   :mod:`observers.rotor.encoders_vector` (encoder observers), on the shared shell
   :mod:`observers.rotor.vector_base`; imported by the Gymnasium registry, not here.
@@ -33,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 from observers import _ROTOR_NAMES
 from observers.rotor.encoders import EncoderObserver, encoder_design, rotor_encoder_system
 from observers.rotor.estimator import MEASUREMENTS, Estimator, measurement_width
+from observers.rotor.factory import ESTIMATORS, build_estimator
 from observers.rotor.kalman import SmoothedFrictionEKF
 from observers.rotor.luenberger import LuenbergerObserver
 from observers.rotor.model import (
@@ -55,11 +59,12 @@ from observers.rotor.paper import (
 from observers.rotor.spr_estimator import SPREstimator
 
 if TYPE_CHECKING:
-    from observers.rotor.wrapper import ObservedRotorEnv, ObserverWrapper
+    from observers.rotor.wrapper import EstimatorObservation, ObservedRotorEnv, ObserverWrapper
 
 __all__ = list(_ROTOR_NAMES)  # written once, in observers/__init__.py
 
 _LAZY = {
+    "EstimatorObservation": "observers.rotor.wrapper",
     "ObservedRotorEnv": "observers.rotor.wrapper",
     "ObserverWrapper": "observers.rotor.wrapper",
 }

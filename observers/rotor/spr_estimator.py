@@ -40,6 +40,10 @@ class SPREstimator:
         Sampling period [s].
     design : SPRDesign, optional
         Gains to use (default: ``rotor_design(params)``).
+    gains : tuple (L, K), optional
+        Gains to use instead of a design (checked for shape and values, not certified:
+        :class:`~observers.rotor.wrapper.ObserverWrapper` certifies a user's gains);
+        :attr:`design` is then ``None``. Not together with ``design``.
     **options
         Keyword arguments of :class:`observers.SPRObserver` (``substeps``, ``method``,
         ``y_interp``, ...; unknown names raise ``ValueError``).
@@ -47,7 +51,13 @@ class SPREstimator:
     Raises
     ------
     ValueError
-        On a bad ``params``/``dt``, an unknown option or a bad option value.
+        On a bad ``params``/``dt``, an unknown option, a bad option value, bad gains or
+        both ``design`` and ``gains``.
+
+    Attributes
+    ----------
+    design : SPRDesign or None
+        The design whose gains the observer uses (``None`` with ``gains``).
     """
 
     name = "spr"
@@ -61,6 +71,7 @@ class SPREstimator:
         dt: float = 0.01,
         *,
         design: SPRDesign | None = None,
+        gains: tuple[ArrayLike, ArrayLike] | None = None,
         **options: Any,
     ) -> None:
         self.params = check_params(params)
@@ -72,12 +83,22 @@ class SPREstimator:
             )
         if design is not None and not isinstance(design, SPRDesign):
             raise ValueError(f"design must be an SPRDesign, got {type(design).__name__}")
+        if design is not None and gains is not None:
+            raise ValueError("give design or gains, not both")
         self.system = rotor_lure_system(params)
-        self.design = design if design is not None else rotor_design(params)
+        self.design: SPRDesign | None = None
+        L: ArrayLike
+        K: ArrayLike
+        if gains is None:
+            self.design = design if design is not None else rotor_design(params)
+            L, K = self.design.L, self.design.K
+        else:
+            try:
+                L, K = gains
+            except (TypeError, ValueError):
+                raise ValueError("gains must be a pair (L, K)") from None
         self.options = dict(options)
-        self._obs = SPRObserver(
-            self.system, self.design.L, self.design.K, np.zeros(_N), self.dt, **options
-        )
+        self._obs = SPRObserver(self.system, L, K, np.zeros(_N), self.dt, **options)
 
     @property
     def observer(self) -> SPRObserver:

@@ -1,8 +1,12 @@
-"""Gymnasium wrapper: replace the measured output of ``RotorFriction-v0`` by the SPR estimate.
+"""The estimator in the loop: Gymnasium wrappers that observe an estimate ``x^`` instead of ``y``.
 
-The wrapped environment observes ``x^ = (x1^, x2^, x3^)``, the estimate of the SPR observer
-(5) fed only with the applied input ``u`` and the measured output ``y = x1`` at the control
-rate (discretised by :class:`~observers.discrete.SPRObserver`). This is the only module of
+:class:`EstimatorObservation` puts any :class:`~observers.rotor.estimator.Estimator` in
+the loop of ``RotorFriction-v0``: the estimator is fed the applied input ``u`` and the
+measurement it names, at the control rate, and the wrapped env observes its estimate
+``x^ = (x1^, x2^, x3^)``. :class:`ObserverWrapper` is its specialisation to the paper's
+SPR observer (5) on ``y = x1`` (or the encoder observer on both disc angles): it designs
+or certifies the gains and flags saturated ``y``. :class:`ObservedRotorEnv` is the latter
+as one unwrapped env (``RotorFrictionObserved-v0``). This is the only module of
 :mod:`observers` that touches the environment.
 """
 
@@ -19,8 +23,9 @@ from numpy.typing import ArrayLike, NDArray
 from observers.discrete import Interpolation, Method, SPRObserver
 from observers.lmi import InfeasibleDesignError, SolverAccuracyError, SPRDesign
 from observers.rotor.encoders import EncoderObserver
-from observers.rotor.estimator import check_x0_hat
-from observers.rotor.model import rotor_certificate, rotor_design, rotor_lure_system
+from observers.rotor.estimator import Estimator, check_x0_hat
+from observers.rotor.model import rotor_certificate, rotor_design
+from observers.rotor.spr_estimator import SPREstimator
 from rotor_gym.envs.rotor_friction import Y_MAX, RotorFrictionEnv
 from rotor_gym.params import RotorParams
 
@@ -28,6 +33,7 @@ __all__ = [
     "ENCODERS_ENV_ID",
     "ESTIMATE_BOUND",
     "OBSERVED_ENV_ID",
+    "EstimatorObservation",
     "ObservedRotorEnv",
     "ObserverWrapper",
     "encoder_observed_env",
@@ -55,10 +61,136 @@ def _certify(L: ArrayLike, K: ArrayLike, params: RotorParams) -> SPRDesign:
         ) from None
 
 
-class ObserverWrapper(
-    gym.Wrapper[NDArray[np.float64], Any, Any, Any], gym.utils.RecordConstructorArgs
-):
+class EstimatorObservation(gym.Wrapper[NDArray[np.float64], Any, Any, Any]):
+    """Observe the estimate ``x^`` of any :class:`~observers.rotor.estimator.Estimator`.
+
+    The estimator gets the measurement it names (``estimator.measurement``): ``y`` (the
+    first observation entry), the encoder triple ``(y, theta_u, theta_l)`` of an env made
+    with ``observe_encoders=True``, or the true state ``info["state"]`` (the oracle); and
+    the input ``info["u"]`` (the voltage actually applied, after clipping) when
+    available, else ``u_max * clip(action, -1, 1)``. The estimators of
+    :data:`observers.rotor.factory.ESTIMATORS` (SPR, Luenberger, encoder
+    differentiation, EKF, encoder observer, oracle) all go in the loop this way.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        ``RotorFriction-v0`` (possibly wrapped; with ``observe_encoders=True`` for an
+        ``"encoders"`` estimator).
+    estimator : Estimator
+        Batch shape ``()`` (one env).
+    x0_hat : array_like, shape (3,)
+        Initial estimate at every reset; overridable per reset via
+        ``options={"x0_hat": [...]}``.
+
+    Attributes
+    ----------
+    estimator : Estimator
+        The estimator in the loop.
+    x0_hat : ndarray, shape (3,)
+        The initial estimate of every reset.
+
+    Notes
+    -----
+    ``info`` gains ``"x_hat"`` (the estimate, also the observation), the keys of
+    :meth:`_extra_info` (none here) and, when the environment reports ``info["state"]``,
+    ``"estimation_error" = state - x_hat`` (for evaluation only; no estimator but the
+    oracle sees the state).
+
+    Raises
+    ------
+    ValueError
+        On a bad ``x0_hat``, or an ``"encoders"`` estimator on an env without the
+        encoder observation.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        estimator: Estimator,
+        x0_hat: Sequence[float] | ArrayLike = (3.0, 3.0, 3.0),
+    ) -> None:
+        gym.Wrapper.__init__(self, env)
+        self.estimator = estimator
+        self.x0_hat = check_x0_hat(x0_hat, "x0_hat")
+        if estimator.measurement == "encoders" and env.observation_space.shape != (3,):
+            raise ValueError(
+                "an 'encoders' estimator needs RotorFriction-v0(observe_encoders=True)"
+            )
+        base = env.unwrapped
+        u_max = getattr(base, "u_max", getattr(getattr(base, "params", None), "u_max", None))
+        self._u_max = None if u_max is None else float(u_max)
+        self.observation_space = spaces.Box(
+            -ESTIMATE_BOUND, ESTIMATE_BOUND, shape=(3,), dtype=np.float64
+        )
+
+    def _measurement(self, obs: Any, info: dict[str, Any]) -> NDArray[np.float64]:
+        """What the estimator is fed from an env observation ``obs`` and its ``info``."""
+        if self.estimator.measurement == "state":
+            return np.asarray(info["state"], dtype=np.float64)
+        m = np.asarray(obs, dtype=np.float64).reshape(-1)
+        return m[:3].copy() if self.estimator.measurement == "encoders" else m[:1].copy()
+
+    def _extra_info(self, info: dict[str, Any], obs: Any, *, reset: bool) -> None:
+        """Add estimator-specific ``info`` keys (``reset``: at a reset); none here."""
+
+    def _info(
+        self, info: dict[str, Any], x_hat: NDArray[np.float64], obs: Any, *, reset: bool
+    ) -> dict[str, Any]:
+        info = dict(info)
+        info["x_hat"] = x_hat.copy()
+        self._extra_info(info, obs, reset=reset)
+        if "state" in info:
+            info["estimation_error"] = np.asarray(info["state"], dtype=np.float64) - x_hat
+        return info
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        """Reset the environment and restart the estimator at ``x0_hat``.
+
+        ``options["x0_hat"]`` overrides the initial estimate for this episode; the other
+        options go to the environment.
+        """
+        env_options = None if options is None else dict(options)
+        x0 = self.x0_hat
+        if env_options is not None and "x0_hat" in env_options:
+            x0 = check_x0_hat(env_options.pop("x0_hat"), 'options["x0_hat"]')
+        obs, info = self.env.reset(seed=seed, options=env_options)
+        x_hat = np.asarray(
+            self.estimator.reset(x0, self._measurement(obs, info)), dtype=np.float64
+        )
+        return x_hat.copy(), self._info(info, x_hat, obs, reset=True)
+
+    def step(
+        self, action: Any
+    ) -> tuple[NDArray[np.float64], SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the environment, then advance the estimator with the applied ``u`` and the
+        new measurement. An invalid action raises in the environment before either the
+        plant or the estimator changes."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if "u" in info:
+            u = float(info["u"])
+        elif self._u_max is not None:
+            a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+            u = self._u_max * a
+        else:
+            raise ValueError("the env reports no info['u'] and its unwrapped env no u_max")
+        x_hat = np.asarray(
+            self.estimator.update(np.array([u]), self._measurement(obs, info)),
+            dtype=np.float64,
+        )
+        info = self._info(info, x_hat, obs, reset=False)
+        return x_hat.copy(), reward, terminated, truncated, info
+
+
+class ObserverWrapper(EstimatorObservation, gym.utils.RecordConstructorArgs):
     """Observe the SPR-observer estimate ``x^`` instead of ``y``.
+
+    :class:`EstimatorObservation` with the paper's observer
+    (:class:`~observers.rotor.spr_estimator.SPREstimator`, or the encoder observer),
+    configured here: its gains designed by the LMI (6) or, for user gains, certified by
+    it; and the saturated samples of ``y`` flagged in ``info``.
 
     Parameters
     ----------
@@ -97,26 +229,28 @@ class ObserverWrapper(
 
     Attributes
     ----------
+    estimator : SPREstimator or EncoderObserver
+        The estimator in the loop.
     observer : SPRObserver
-        The discrete observer.
+        The discrete observer (of the estimator).
     design : SPRDesign or None
         The LMI design of the default gains, or the certificate of user gains;
-        ``None`` for user gains with ``certify=False``.
+        ``None`` for user gains with ``certify=False`` and for the encoder observer
+        (whose design is ``encoder_observer.design``).
+    encoder_observer : EncoderObserver or None
+        The estimator, for ``measurement="encoders"``.
     y_saturated_steps : int
         Samples of ``y`` at the sensor limit ``+-Y_MAX`` since the last reset.
 
     Notes
     -----
-    ``info`` gains ``"x_hat"`` (the estimate, also the observation) and, when the
-    environment reports ``info["state"]``, ``"estimation_error" = state - x_hat`` (for
-    evaluation only; the observer never sees the state). The sensor clips ``y`` at
+    ``info`` gains the keys of :class:`EstimatorObservation` (``"x_hat"``,
+    ``"estimation_error"``) and the saturation flags: the sensor clips ``y`` at
     ``+-Y_MAX`` (50 rad); such a sample is not the twist, and the observer is fed it
     anyway (it has nothing better), so ``info["y_saturated"]`` flags it and
     ``info["y_saturated_steps"]`` counts the flagged samples of the episode (the
-    estimate is not to be trusted while they grow). The input fed to the observer is
-    ``info["u"]`` (the voltage actually applied, after clipping) when available, else
-    ``u_max * clip(action, -1, 1)``. An invalid action raises in the environment before
-    either the plant or the observer changes.
+    estimate is not to be trusted while they grow). An invalid action raises in the
+    environment before either the plant or the observer changes.
 
     Raises
     ------
@@ -127,6 +261,8 @@ class ObserverWrapper(
     ValueError
         On invalid gains, parameters or options.
     """
+
+    estimator: SPREstimator | EncoderObserver
 
     def __init__(
         self,
@@ -154,7 +290,6 @@ class ObserverWrapper(
             decay_rate=decay_rate,
             measurement=measurement,
         )
-        gym.Wrapper.__init__(self, env)
         base = env.unwrapped
         params = getattr(base, "params", None)
         dt = getattr(base, "dt", None)
@@ -167,10 +302,8 @@ class ObserverWrapper(
                 f"nominal_params must be RotorParams, got {type(nominal_params).__name__}"
             )
         self.nominal_params = nominal_params
-        self.x0_hat = check_x0_hat(x0_hat, "x0_hat")
-        # --- measurement="encoders": the encoder observer (observers.rotor.encoders) ---
+        x0 = check_x0_hat(x0_hat, "x0_hat")
         self.measurement = measurement
-        self.encoder_observer: EncoderObserver | None = None
         if measurement not in ("y", "encoders"):
             raise ValueError(f"measurement must be 'y' or 'encoders', got {measurement!r}")
         if measurement == "encoders":
@@ -183,26 +316,25 @@ class ObserverWrapper(
                     'measurement="encoders" uses its own LMI design: gains and decay_rate '
                     "apply to the SPR observer on y only"
                 )
-            self.encoder_observer = EncoderObserver(
-                nominal_params, float(dt), substeps=substeps, method=method, y_interp=y_interp
-            )
-        # --- end of the encoder branch ---
         if not isinstance(certify, (bool, np.bool_)):
             raise ValueError(f"certify must be True or False, got {certify!r}")
         self.design: SPRDesign | None = None
-        if self.encoder_observer is not None:  # six states (x1, x2, x3, theta_l, d_u, d_l)
-            self.observer = self.encoder_observer.observer  # design: encoder_observer.design
+        self.encoder_observer: EncoderObserver | None = None
+        estimator: SPREstimator | EncoderObserver
+        if measurement == "encoders":  # six states (x1, x2, x3, theta_l, d_u, d_l)
+            estimator = self.encoder_observer = EncoderObserver(
+                nominal_params, float(dt), substeps=substeps, method=method, y_interp=y_interp
+            )
         else:  # the SPR observer on y: the LMI design, or the user's gains certified
-            self.observer = self._spr_observer(
+            estimator = self._spr_estimator(
                 gains, certify, decay_rate, substeps, method, y_interp, float(dt)
             )
+        self.observer: SPRObserver = estimator.observer
         self.y_saturated_steps = 0
+        EstimatorObservation.__init__(self, env, estimator, x0)
         self._u_max = float(getattr(base, "u_max", params.u_max))
-        self.observation_space = spaces.Box(
-            -ESTIMATE_BOUND, ESTIMATE_BOUND, shape=(3,), dtype=np.float64
-        )
 
-    def _spr_observer(
+    def _spr_estimator(
         self,
         gains: tuple[ArrayLike, ArrayLike] | None,
         certify: bool,
@@ -211,86 +343,33 @@ class ObserverWrapper(
         method: Method,
         y_interp: Interpolation,
         dt: float,
-    ) -> SPRObserver:
+    ) -> SPREstimator:
         """The SPR observer on ``y`` for ``nominal_params``; sets :attr:`design`."""
-        system = rotor_lure_system(self.nominal_params)
-        L: ArrayLike
-        K: ArrayLike
+        options: dict[str, Any] = {"substeps": substeps, "method": method, "y_interp": y_interp}
         if gains is None:
             self.design = rotor_design(self.nominal_params, decay_rate=decay_rate)
-            L, K = self.design.L, self.design.K
-        else:
-            if decay_rate is not None:
-                raise ValueError("decay_rate sets the default design: do not pass it with gains")
-            try:
-                L, K = gains
-            except (TypeError, ValueError):
-                raise ValueError("gains must be a pair (L, K)") from None
-        observer = SPRObserver(
-            system, L, K, self.x0_hat, dt, substeps=substeps, method=method, y_interp=y_interp
-        )  # checks the gains' shapes and values first
-        if gains is not None and certify:
-            self.design = _certify(observer.L, observer.K, self.nominal_params)
-        return observer
+            return SPREstimator(self.nominal_params, dt, design=self.design, **options)
+        if decay_rate is not None:
+            raise ValueError("decay_rate sets the default design: do not pass it with gains")
+        # SPRObserver checks the gains' shapes and values before they are certified
+        estimator = SPREstimator(self.nominal_params, dt, gains=gains, **options)
+        if certify:
+            self.design = _certify(estimator.observer.L, estimator.observer.K, self.nominal_params)
+        return estimator
 
-    @staticmethod
-    def _y(obs: Any) -> NDArray[np.float64]:
-        return np.asarray(obs, dtype=np.float64).reshape(-1)[:1].copy()
-
-    def _augment(
-        self, info: dict[str, Any], x_hat: NDArray[np.float64], y: NDArray[np.float64]
-    ) -> dict[str, Any]:
-        info = dict(info)
-        info["x_hat"] = x_hat.copy()
-        saturated = bool(abs(y[0]) >= Y_MAX)
+    def _extra_info(self, info: dict[str, Any], obs: Any, *, reset: bool) -> None:
+        """``"y_saturated"``, ``"y_saturated_steps"`` (and the encoder observer's
+        ``"theta_l_hat"``, ``"torques_hat"``)."""
+        if reset:
+            self.y_saturated_steps = 0
+        y = float(np.asarray(obs, dtype=np.float64).reshape(-1)[0])
+        saturated = bool(abs(y) >= Y_MAX)
         self.y_saturated_steps += saturated
         info["y_saturated"] = saturated
         info["y_saturated_steps"] = self.y_saturated_steps
         if self.encoder_observer is not None:
             info["theta_l_hat"] = float(self.encoder_observer.theta_l)
             info["torques_hat"] = self.encoder_observer.disturbance
-        if "state" in info:
-            info["estimation_error"] = np.asarray(info["state"], dtype=np.float64) - x_hat
-        return info
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
-        """Reset the environment and restart the observer at ``x0_hat``.
-
-        ``options["x0_hat"]`` overrides the initial estimate for this episode; the other
-        options go to the environment.
-        """
-        env_options = None if options is None else dict(options)
-        x0 = self.x0_hat
-        if env_options is not None and "x0_hat" in env_options:
-            x0 = check_x0_hat(env_options.pop("x0_hat"), 'options["x0_hat"]')
-        obs, info = self.env.reset(seed=seed, options=env_options)
-        y = self._y(obs)
-        if self.encoder_observer is not None:
-            x_hat = self.encoder_observer.reset(x0, obs)
-        else:
-            x_hat = self.observer.reset(x0, y)
-        self.y_saturated_steps = 0
-        return x_hat.copy(), self._augment(info, x_hat, y)
-
-    def step(
-        self, action: Any
-    ) -> tuple[NDArray[np.float64], SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the environment, then advance the observer with the applied ``u`` and the
-        new ``y``."""
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        if "u" in info:
-            u = float(info["u"])
-        else:
-            a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
-            u = self._u_max * a
-        y = self._y(obs)
-        if self.encoder_observer is not None:
-            x_hat = self.encoder_observer.update([u], obs)
-        else:
-            x_hat = self.observer.update([u], y)
-        return x_hat.copy(), reward, terminated, truncated, self._augment(info, x_hat, y)
 
 
 class ObservedRotorEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
