@@ -319,15 +319,16 @@ class Checkpointer:
         FileNotFoundError
             If a file of the checkpoint is missing.
         CorruptFileError
-            If the state file is damaged, or only the old pickle files are there.
+            If the state file is damaged, or only pickled RNG files (``rng_<n>.pkl``)
+            are there.
         """
         files = self._files(n)
         if not files.state.is_file():
-            legacy = self.dir / f"rng_{n}.pkl"
-            if legacy.exists():
+            pickled = self.dir / f"rng_{n}.pkl"
+            if pickled.exists():
                 raise CorruptFileError(
-                    f"{legacy} is a pickle (the format before state_<n>.json); it is not "
-                    "loaded, because unpickling a file can run code. Start a new run."
+                    f"{pickled} is a pickle, not a state_<n>.json file; it is not loaded, "
+                    "because unpickling a file can run code. Start a new run."
                 )
             raise FileNotFoundError(f"no state file {files.state}")
         state = read_json(files.state)

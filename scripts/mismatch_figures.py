@@ -10,7 +10,7 @@ both observers are built on Table I. Figures in the style of the paper's Fig. 5
 (``states_<case>.png``: true and estimated states, SPR left, encoder observer right) and
 Fig. 6 (``error.png``: ``|e(t)|`` on a log scale). Closed loop: the LQI baseline of
 :mod:`agents.baselines` on either estimate, set-point 3.5 rad/s from rest, under the
-plant mismatches of issue 12 (friction +-10 %, ``Jl`` +10 %, ``km`` -5 % and
+plant mismatches (friction +-10 %, ``Jl`` +10 %, ``km`` -5 % and
 combinations, with and without 2000-count encoders), through the evaluation harness
 ``agents.evaluation.run_scenario`` (tracking RMS and stuck fraction over t >= 10 s).
 Writes ``summary.json`` and ``closed_loop.md`` beside the figures.

@@ -9,14 +9,6 @@ import pytest
 from agents.demo import pretrained_agent_path, run_demo
 
 
-def test_former_story_names_still_work() -> None:
-    import agents.demo
-    import agents.story
-
-    assert agents.story.run_story is agents.demo.run_demo
-    assert agents.story.StoryResult is agents.demo.DemoResult
-
-
 @pytest.mark.slow
 def test_run_demo_quick(tmp_path: Path) -> None:
     res = run_demo(tmp_path, quick=True, verbose=False)

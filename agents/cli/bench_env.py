@@ -23,7 +23,7 @@ from agents.cli._common import describe, positive_int
 #: case is stepped in the same rounds (interleaved with Pendulum) and gets its own ratio.
 CASES: dict[str, dict[str, Any]] = {
     "RotorFriction-v0": {},
-    # the SPR observer in the loop, 10 sub-steps (issue 9: required >= 0.3, goal >= 1)
+    # the SPR observer in the loop, 10 sub-steps (required ratio >= 0.3 to Pendulum-v1, goal >= 1)
     "RotorFrictionObserved-v0": {},
 }
 

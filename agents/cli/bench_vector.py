@@ -105,7 +105,7 @@ IMPLEMENTATIONS: dict[str, Any] = {
     "native vector env, numpy stepper": lambda n: gym.make_vec(
         "RotorFriction-v0", num_envs=n, vectorization_mode="vector_entry_point", stepper="numpy"
     ),
-    # N plants + N SPR observers (10 sub-steps, compiled kernel; issue 9: >= 30x at N = 1024),
+    # N plants + N SPR observers (10 sub-steps, compiled kernel; goal: ratio >= 30 at N = 1024),
     # with the default observer_threads (blocks of >= 2048 on worker threads), then with
     # the observers split over every CPU whatever N
     "observed vector env": lambda n: gym.make_vec(
