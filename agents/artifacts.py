@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.envs import VARIANTS, split_env_key
+from agents.envs import POLICY_ENVS, alias_of, policy_env_id
 from agents.io import CorruptFileError, atomic_path, atomic_write_json, read_json
 from agents.safe_load import ALGOS, load_sb3_model
 
@@ -30,19 +30,20 @@ PRETRAINED_DIR = "pretrained"
 class Agent:
     """A trained SB3 model with what the harness needs to run it.
 
-    Callable ``obs -> action`` (deterministic), with ``variant`` and ``n_frames`` telling
+    Callable ``obs -> action`` (deterministic), with ``env_id`` (the registered policy
+    env id, :data:`agents.envs.POLICY_ENVS`) and ``n_frames`` telling
     :func:`agents.evaluate` which observation to build.
     """
 
     model: Any
-    variant: str
+    env_id: str
     n_frames: int = 8
     meta: dict[str, Any] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
-        """Display name, e.g. ``PPO (observer)``."""
-        return f"{type(self.model).__name__} ({self.variant})"
+        """Display name: the algorithm and the policy env's alias, e.g. ``PPO (observer)``."""
+        return f"{type(self.model).__name__} ({alias_of(self.env_id)})"
 
     @property
     def __name__(self) -> str:  # used by agents.policies.as_policy for labels
@@ -61,7 +62,7 @@ class Agent:
             self.model.save(tmp)
         atomic_write_json(
             folder / "agent.json",
-            {**self.meta, "variant": self.variant, "n_frames": self.n_frames},
+            {**self.meta, "env_id": self.env_id, "n_frames": self.n_frames},
         )
         return folder / "model.zip"
 
@@ -97,20 +98,19 @@ def pretrained_path(name: str) -> Path:
 
 
 def _validated_meta(meta_path: Path) -> tuple[dict[str, Any], str, str, int, dict[str, Any]]:
-    """``agent.json`` as (meta, algo, variant, n_frames, algo kwargs); errors name the file."""
+    """``agent.json`` as (meta, algo, env_id, n_frames, algo kwargs); errors name the file."""
     meta = read_json(meta_path)
     if not isinstance(meta, dict):
         raise CorruptFileError(f"{meta_path} holds a JSON {type(meta).__name__}, not an object")
     algo = meta.get("algo")
     if not isinstance(algo, str) or algo.lower() not in ALGOS:
         raise ValueError(f"{meta_path}: algo {algo!r} is not one of {ALGOS}")
-    variant = meta.get("variant")
     try:
-        variant = split_env_key(variant) if isinstance(variant, str) else None
+        env_id = policy_env_id(meta.get("env_id"))
     except ValueError:
-        variant = None
-    if variant is None:
-        raise ValueError(f"{meta_path}: variant {meta.get('variant')!r} is not one of {VARIANTS}")
+        raise ValueError(
+            f"{meta_path}: env_id {meta.get('env_id')!r} is not one of {list(POLICY_ENVS)}"
+        ) from None
     n_frames = meta.get("n_frames", 8)
     if type(n_frames) is not int or n_frames < 1:
         raise ValueError(f"{meta_path}: n_frames {n_frames!r} is not a positive integer")
@@ -122,7 +122,7 @@ def _validated_meta(meta_path: Path) -> tuple[dict[str, Any], str, str, int, dic
         raise ValueError(f"{meta_path}: config.algo_kwargs is not an object")
     if "policy" in config:
         kwargs = {**kwargs, "policy": config["policy"]}
-    return meta, algo.lower(), variant, n_frames, kwargs
+    return meta, algo.lower(), env_id, n_frames, kwargs
 
 
 def load_agent(path: str | Path, device: str = "cpu") -> Agent:
@@ -147,7 +147,8 @@ def load_agent(path: str | Path, device: str = "cpu") -> Agent:
         If the zip or the JSON is damaged, the zip holds another algorithm than
         ``agent.json`` says, or it could only be loaded by running code.
     ValueError
-        If ``agent.json`` names an unknown algorithm or variant, or a bad ``n_frames``.
+        If ``agent.json`` names an unknown algorithm or policy env (``env_id``), or a bad
+        ``n_frames``.
     """
     p = Path(path)
     if not p.exists() and len(p.parts) == 1 and p.name in list_pretrained():
@@ -162,6 +163,6 @@ def load_agent(path: str | Path, device: str = "cpu") -> Agent:
         )
     if not meta_path.is_file():
         raise FileNotFoundError(f"no agent.json beside {model_path}")
-    meta, algo, variant, n_frames, kwargs = _validated_meta(meta_path)
+    meta, algo, env_id, n_frames, kwargs = _validated_meta(meta_path)
     model = load_sb3_model(model_path, algo, algo_kwargs=kwargs, device=device)
-    return Agent(model, variant, n_frames, dict(meta))
+    return Agent(model, env_id, n_frames, dict(meta))

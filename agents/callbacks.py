@@ -89,8 +89,9 @@ class EvalCallback(BaseCallback):
         Interval in env steps.
     suite : str
         Scenario suite of the evaluation.
-    variant, n_frames : str, int
-        What the policy observes (for :class:`Agent`).
+    env_id, n_frames : str, int
+        What the policy observes: the policy env id and the frame count (for
+        :class:`Agent`).
     history : list of dict
         Earlier evaluations of the run (appended to; the best of them is the bar).
     meta : callable
@@ -98,7 +99,7 @@ class EvalCallback(BaseCallback):
     clock : RunClock
         Elapsed time recorded with each evaluation.
     agent_meta : mapping
-        ``meta`` of the evaluated :class:`Agent` (algorithm and env key).
+        ``meta`` of the evaluated :class:`Agent` (algorithm and policy env id).
     observer_kwargs : mapping, optional
         The training env's ``observer_kwargs``: its ``estimator`` (and
         ``estimator_options``) is put in the loop of the evaluation too.
@@ -109,7 +110,7 @@ class EvalCallback(BaseCallback):
         out_dir: str | Path,
         eval_freq: int,
         suite: str,
-        variant: str,
+        env_id: str,
         n_frames: int,
         history: list[dict[str, Any]],
         meta: Callable[[int, float], dict[str, Any]],
@@ -119,7 +120,7 @@ class EvalCallback(BaseCallback):
         observer_kwargs: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__(verbose=0)
-        # an ablation estimator in the loop (agents.envs.split_observer_kwargs) is
+        # an estimator of the factory in the loop (agents.envs.split_observer_kwargs) is
         # evaluated with that estimator; the SPR observer's own options stay at the
         # evaluation defaults
         okw = dict(observer_kwargs or {})
@@ -129,7 +130,7 @@ class EvalCallback(BaseCallback):
         self.out = Path(out_dir)
         self.eval_freq = int(eval_freq)
         self.suite = suite
-        self.variant = variant
+        self.env_id = env_id
         self.n_frames = int(n_frames)
         self.history = history
         self.meta = meta
@@ -151,7 +152,7 @@ class EvalCallback(BaseCallback):
         """One evaluation of the current model (see the class docstring)."""
         from agents.evaluation import evaluate
 
-        agent = Agent(self.model, self.variant, self.n_frames, dict(self.agent_meta))
+        agent = Agent(self.model, self.env_id, self.n_frames, dict(self.agent_meta))
         res = evaluate(
             agent, self.suite, observer_kwargs=self.observer_kwargs or None, record=False
         )

@@ -12,10 +12,11 @@ observes is either
 * a *base* observation (``observation=``): ``"x_hat"`` (SPR observer estimate, 3),
   ``"y"`` (raw measurement, 1) or ``"state"`` (true state, 3); used by the model-based
   controllers, which also get the scenario context (set-point, nominal model) at reset;
-* an RL *variant* (``variant=``): ``"observer"``, ``"framestack"`` or ``"state"`` of
-  :mod:`agents.envs` (scaled, with the set-point features).
+* a *policy env* (``env_id=``): a registered id of :data:`agents.envs.POLICY_ENVS`
+  (``"RotorFrictionObservedIntegral-v0"``, ..., or its alias, e.g. ``"observer"``):
+  scaled, with the set-point features; used by RL agents.
 
-If neither is given, the policy's own ``variant`` or ``observation`` attribute is used.
+If neither is given, the policy's own ``env_id`` or ``observation`` attribute is used.
 
 Metrics per scenario (:mod:`agents.metrics`, window ``t >= t_transient``): fraction of
 time stuck, RMS of ``x3 - omega_ref``, peak-to-peak ``x3``, RMS voltage over the whole
@@ -39,11 +40,11 @@ from numpy.typing import NDArray
 
 from agents import metrics
 from agents.envs import (
-    VARIANTS,
+    POLICY_ENVS,
     base_observation,
     make_base_env,
     make_policy_env,
-    split_env_key,
+    policy_env_id,
 )
 from agents.io import atomic_write_json, atomic_write_text
 from agents.policies import OBSERVATIONS, ScenarioContext, as_policy
@@ -230,26 +231,26 @@ def _finite_action(raw: Any, where: str) -> NDArray[np.float32]:
 
 
 def _resolve_observation(
-    policy: Any, variant: str | None, observation: str | None
+    policy: Any, env_id: str | None, observation: str | None
 ) -> tuple[str, str]:
-    """``("variant"|"base", name)`` of what the policy observes."""
-    if variant is not None and observation is not None:
-        raise ValueError("give either variant= (RL features) or observation= (base), not both")
-    if variant is None and observation is None:
-        variant = getattr(policy, "variant", None)
-        observation = getattr(policy, "observation", None) if variant is None else None
-    if variant is not None:
-        return "variant", split_env_key(variant)
+    """``("policy_env"|"base", name)`` of what the policy observes."""
+    if env_id is not None and observation is not None:
+        raise ValueError("give either env_id= (RL features) or observation= (base), not both")
+    if env_id is None and observation is None:
+        env_id = getattr(policy, "env_id", None)
+        observation = getattr(policy, "observation", None) if env_id is None else None
+    if env_id is not None:
+        return "policy_env", policy_env_id(env_id)
     if observation is not None:
         if observation not in OBSERVATIONS:
             raise ValueError(
                 f"unknown observation {observation!r}; choose one of "
-                f"{OBSERVATIONS} (or variant= one of {VARIANTS})"
+                f"{OBSERVATIONS} (or env_id= one of {list(POLICY_ENVS)})"
             )
         return "base", observation
     raise ValueError(
-        "cannot tell what the policy observes: pass variant= (one of "
-        f"{VARIANTS}) or observation= (one of {OBSERVATIONS})"
+        "cannot tell what the policy observes: pass env_id= (one of "
+        f"{list(POLICY_ENVS)}) or observation= (one of {OBSERVATIONS})"
     )
 
 
@@ -257,7 +258,7 @@ def run_scenario(
     policy: Any,
     scenario: Scenario,
     *,
-    variant: str | None = None,
+    env_id: str | None = None,
     observation: str | None = None,
     nominal_params: RotorParams = DEFAULT_PARAMS,
     env_kwargs: dict[str, Any] | None = None,
@@ -267,13 +268,13 @@ def run_scenario(
 ) -> ScenarioResult:
     """Run one episode of ``scenario`` and compute its metrics (see :func:`evaluate`)."""
     adapter = as_policy(policy)
-    kind, what = _resolve_observation(policy, variant, observation)
+    kind, what = _resolve_observation(policy, env_id, observation)
     kwargs = {**scenario.env_kwargs(nominal_params), **dict(env_kwargs or {})}
     okw = dict(observer_kwargs or {})
     if scenario.x0_hat is not None:
         okw.setdefault("x0_hat", scenario.x0_hat)
     start = time.perf_counter()
-    if kind == "variant":
+    if kind == "policy_env":
         env = make_policy_env(
             what,
             env_kwargs=kwargs,
@@ -364,7 +365,7 @@ def evaluate(
     suite: str | Path | Suite = "default-v1",
     *,
     scenarios: Sequence[str] | None = None,
-    variant: str | None = None,
+    env_id: str | None = None,
     observation: str | None = None,
     nominal_params: RotorParams = DEFAULT_PARAMS,
     env_kwargs: dict[str, Any] | None = None,
@@ -385,7 +386,7 @@ def evaluate(
         :class:`~agents.scenarios.Suite`.
     scenarios : sequence of str, optional
         Only these scenarios (unknown names raise ``ValueError``).
-    variant, observation : str, optional
+    env_id, observation : str, optional
         What the policy observes (see the module docstring).
     nominal_params : RotorParams
         Model of the controller/observer; plants are derived from it per scenario.
@@ -394,7 +395,7 @@ def evaluate(
     observer_kwargs : dict, optional
         Extra ``ObserverWrapper`` arguments (``x0_hat`` comes from the scenario).
     n_frames : int, optional
-        History length for ``variant="framestack"`` (default: the policy's ``n_frames``
+        History length of ``RotorFrictionFrameStack-v0`` (default: the policy's ``n_frames``
         attribute, else 8).
     n_jobs : int
         Worker processes (``fork``); 1 runs in-process.
@@ -410,7 +411,7 @@ def evaluate(
     Raises
     ------
     ValueError
-        Unknown suite/scenario/variant, or a policy action that is NaN/inf or of the wrong
+        Unknown suite/scenario/policy env, or a policy action that is NaN/inf or of the wrong
         shape (the message names the scenario and step).
     """
     s = load_suite(suite)
@@ -418,11 +419,11 @@ def evaluate(
         s = s.select(scenarios)
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
         raise ValueError(f"n_jobs must be a positive integer, got {n_jobs!r}")
-    kind, what = _resolve_observation(policy, variant, observation)
+    kind, what = _resolve_observation(policy, env_id, observation)
     adapter = as_policy(policy, name)
     frames = n_frames if n_frames is not None else int(getattr(policy, "n_frames", 8))
     options: dict[str, Any] = {
-        "variant" if kind == "variant" else "observation": what,
+        "env_id" if kind == "policy_env" else "observation": what,
         "nominal_params": nominal_params,
         "env_kwargs": env_kwargs,
         "observer_kwargs": observer_kwargs,
@@ -439,7 +440,7 @@ def evaluate(
             workers, mp_context=ctx, initializer=_init_worker, initargs=(adapter, options)
         ) as pool:
             results = list(pool.map(_run_in_worker, s.scenarios))
-    label = f"{what}" if kind == "base" else f"variant {what}"
+    label = what
     return EvaluationResult(
         adapter.name, s.name, s.version, label, tuple(results), time.perf_counter() - start
     )

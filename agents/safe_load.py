@@ -52,6 +52,7 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.io import CorruptFileError, check_zip
+from agents.zoo import ALGOS, algo_class, resolve_policy_kwargs
 from rotor_gym.extras import require
 
 # torch and SB3 are imported where used (slow imports); check up front that they exist
@@ -59,8 +60,6 @@ require("agents.safe_load (loading SB3 agents)", "torch", "stable_baselines3")
 
 __all__ = ["ALGOS", "algo_class", "load_sb3_model", "pickle_globals", "resolve_policy_kwargs"]
 
-#: Algorithms by name (lower case, as in the hyperparameter file names).
-ALGOS = ("ppo", "sac", "td3", "a2c")
 #: Policies that can be rebuilt (the observations are flat vectors).
 _POLICIES = ("MlpPolicy",)
 #: Members of an SB3 zip besides ``*.pth``.
@@ -84,44 +83,6 @@ _LINEAR = re.compile(
     rf"(?:FloatSchedule\()?LinearSchedule\(start={_FLOAT}, end={_FLOAT}, "
     rf"end_fraction={_FLOAT}\)\)?"
 )
-
-
-def algo_class(algo: str) -> type[Any]:
-    """The SB3 class of ``algo`` (``"ppo"``, ``"sac"``, ``"td3"`` or ``"a2c"``).
-
-    Raises
-    ------
-    ValueError
-        For any other name.
-    """
-    import stable_baselines3 as sb3
-
-    classes: dict[str, type[Any]] = {
-        "ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "a2c": sb3.A2C,
-    }  # fmt: skip
-    if not isinstance(algo, str) or algo not in classes:
-        raise ValueError(f"unknown algorithm {algo!r}; choose one of {ALGOS}")
-    return classes[algo]
-
-
-def resolve_policy_kwargs(raw: Mapping[str, Any] | None) -> dict[str, Any]:
-    """YAML-friendly ``policy_kwargs``: ``activation_fn`` given by its ``torch.nn`` name.
-
-    Raises
-    ------
-    ValueError
-        If ``activation_fn`` names no ``torch.nn`` module.
-    """
-    import torch.nn as nn
-
-    kw = dict(raw or {})
-    act = kw.get("activation_fn")
-    if isinstance(act, str):
-        cls = getattr(nn, act, None)
-        if not (isinstance(cls, type) and issubclass(cls, nn.Module)):
-            raise ValueError(f"policy_kwargs.activation_fn {act!r} is not a torch.nn module")
-        kw["activation_fn"] = cls
-    return kw
 
 
 # ------------------------------------------------------------------- allow-lists

@@ -2,7 +2,7 @@
 
 Layout of a run folder ``out_dir``::
 
-    config.json                 algorithm, env key, seed, resolved hyperparameters
+    config.json                 algorithm, policy env id, seed, resolved hyperparameters
     tb/                         TensorBoard logs (SB3 logger + eval/* scalars)
     checkpoints/latest.json     pointer to the newest complete checkpoint (written last)
     checkpoints/model_<n>.zip   model at step n              } one set per checkpoint
@@ -38,6 +38,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from agents import zoo
 from agents.artifacts import Agent, list_pretrained, load_agent
 from agents.checkpoints import (
     Checkpoint,
@@ -46,9 +47,10 @@ from agents.checkpoints import (
     restore_episode_stats,
     set_rng_state,
 )
-from agents.envs import env_key, make_policy_env, split_env_key
+from agents.envs import make_policy_env, policy_env_id
 from agents.io import atomic_write_json, read_json, remove_stale_temporaries
-from agents.safe_load import ALGOS, algo_class, load_sb3_model, resolve_policy_kwargs
+from agents.safe_load import load_sb3_model
+from agents.zoo import ALGOS, algo_class, resolve_policy_kwargs
 from rotor_gym.extras import require, requires_extra
 
 with requires_extra("agents.training (training and loading SB3 agents)"):
@@ -63,7 +65,6 @@ __all__ = [
     "TrainResult",
     "list_pretrained",
     "load_agent",
-    "load_hyperparams",
     "make_callbacks",
     "make_config",
     "make_training_env",
@@ -79,38 +80,12 @@ _OWN_KEYS = (
 )  # fmt: skip
 
 
-def load_hyperparams(algo: str, key: str, path: str | Path | None = None) -> dict[str, Any]:
-    """Hyperparameters of ``algo`` for a policy env (e.g. ``RotorFrictionObservedIntegral-v0``).
-
-    The RL-Zoo files ``agents/hyperparams/<algo>.yml``, read by
-    :func:`agents.zoo.load_hyperparams` (the env's entry plus the ``agents.training``
-    section).
-
-    Parameters
-    ----------
-    algo : str
-        ``"ppo"``, ``"sac"``, ... (the file ``agents/hyperparams/<algo>.yml``).
-    key : str
-        Registered id, variant name or former key (``RotorFriction-v0-observer``).
-    path : path, optional
-        Another YAML file with the same layout.
-
-    Raises
-    ------
-    ValueError
-        Unknown algorithm, missing file, or no entry for the key.
-    """
-    from agents.zoo import load_hyperparams as load_zoo_hyperparams
-
-    return load_zoo_hyperparams(algo, key, path)
-
-
 @dataclass(frozen=True)
 class TrainConfig:
     """Resolved configuration of one training run (saved as ``config.json``)."""
 
     algo: str
-    env_key: str
+    env_id: str
     seed: int
     n_timesteps: int
     n_envs: int
@@ -124,11 +99,6 @@ class TrainConfig:
     eval_suite: str
     shaping: float = 0.0
     observer_kwargs: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def variant(self) -> str:
-        """Observation variant (``observer``, ``framestack`` or ``state``)."""
-        return split_env_key(self.env_key)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly dict."""
@@ -151,15 +121,20 @@ def _positive_int(name: str, value: Any) -> int:
 
 def make_config(
     algo: str,
-    key: str,
+    env_id: str,
     *,
     seed: int = 0,
     n_timesteps: int | None = None,
     overrides: Mapping[str, Any] | None = None,
     hyperparams_path: str | Path | None = None,
 ) -> TrainConfig:
-    """Resolve the hyperparameters of ``(algo, key)`` plus ``overrides`` into a config."""
-    hp = load_hyperparams(algo, key, hyperparams_path)
+    """Resolve the hyperparameters of ``(algo, env_id)`` plus ``overrides`` into a config.
+
+    ``env_id`` is a registered policy env id (or its alias, :func:`agents.envs.policy_env_id`);
+    the hyperparameters are its entry of ``agents/hyperparams/<algo>.yml``
+    (:func:`agents.zoo.load_hyperparams`) or of ``hyperparams_path``.
+    """
+    hp = zoo.load_hyperparams(algo, env_id, hyperparams_path)
     for k, v in dict(overrides or {}).items():
         if isinstance(v, Mapping) and isinstance(hp.get(k), Mapping):
             hp[k] = {**hp[k], **v}
@@ -180,7 +155,7 @@ def make_config(
     steps = n_timesteps if n_timesteps is not None else hp.get("n_timesteps", 100_000)
     return TrainConfig(
         algo=algo.lower(),
-        env_key=env_key(split_env_key(key)),
+        env_id=policy_env_id(env_id),
         seed=int(seed),
         n_timesteps=_positive_int("n_timesteps", steps),
         n_envs=_positive_int("n_envs", hp.get("n_envs", 1)),
@@ -204,7 +179,7 @@ def _env_factory(config: TrainConfig, rank: int) -> Callable[[], gym.Env[Any, An
 
         r = config.randomize
         env = make_policy_env(
-            config.variant,
+            config.env_id,
             env_kwargs=config.env_kwargs,
             randomize=(r.get("low", 1.5), r.get("high", 6.5), r.get("p_rest", 0.5)),
             n_frames=config.n_frames,
@@ -235,7 +210,7 @@ def make_training_env(config: TrainConfig, *, batched: bool = True) -> Any:
     from agents.vec_env import SB3VecEnv
 
     vector_env = gym.make_vec(
-        config.env_key,
+        config.env_id,
         num_envs=config.n_envs,
         vectorization_mode="vector_entry_point",
         randomize=dict(config.randomize),
@@ -341,12 +316,12 @@ def make_callbacks(
                 out_dir,
                 config.eval_freq,
                 config.eval_suite,
-                config.variant,
+                config.env_id,
                 config.n_frames,
                 history,
                 lambda steps, wall: _meta(config, steps, wall),
                 clock,
-                {"algo": config.algo, "env_key": config.env_key},
+                {"algo": config.algo, "env_id": config.env_id},
                 observer_kwargs=config.observer_kwargs,
             )
         )
@@ -399,7 +374,7 @@ def _read_history(path: Path) -> list[dict[str, Any]]:
 
 def train(
     algo: str,
-    key: str,
+    env_id: str,
     out_dir: str | Path,
     *,
     seed: int = 0,
@@ -412,15 +387,15 @@ def train(
     evaluate_during_training: bool = True,
     verbose: int = 0,
 ) -> TrainResult:
-    """Train ``algo`` on the env variant ``key`` and save the final agent.
+    """Train ``algo`` on the policy env ``env_id`` and save the final agent.
 
     Parameters
     ----------
     algo : str
         ``"ppo"``, ``"sac"``, ``"td3"`` or ``"a2c"``.
-    key : str
-        ``"RotorFriction-v0-observer"`` / ``-framestack`` / ``-state`` (or the bare
-        variant).
+    env_id : str
+        A registered policy env id (:data:`agents.envs.POLICY_ENVS`, e.g.
+        ``"RotorFrictionObservedIntegral-v0"``) or its alias.
     out_dir : path
         Run folder (see the module docstring).
     seed : int
@@ -465,7 +440,7 @@ def train(
     # setup
     config = make_config(
         algo,
-        key,
+        env_id,
         seed=seed,
         n_timesteps=n_timesteps,
         overrides=overrides,
@@ -515,7 +490,7 @@ def train(
     wall = clock.elapsed()
     checkpointer.save(model, wall)
     agent = Agent(
-        model, config.variant, config.n_frames, _meta(config, int(model.num_timesteps), wall)
+        model, config.env_id, config.n_frames, _meta(config, int(model.num_timesteps), wall)
     )
     final = agent.save(out / "final")
     vec_env.close()
@@ -529,8 +504,7 @@ def _meta(config: TrainConfig, steps: int, wall: float) -> dict[str, Any]:
 
     return {
         "algo": config.algo,
-        "env_key": config.env_key,
-        "variant": config.variant,
+        "env_id": config.env_id,
         "n_frames": config.n_frames,
         "seed": config.seed,
         "num_timesteps": steps,

@@ -1,7 +1,7 @@
 """Batched policy envs: the features of :mod:`agents.envs` over a vector env of rotors.
 
 :class:`PolicyVectorEnv` is the ``vector_entry_point`` of every id of
-:data:`agents.envs.POLICY_ENVS`::
+:data:`agents.envs.ids.POLICY_ENVS`::
 
     envs = gym.make_vec("RotorFrictionObservedIntegral-v0", num_envs=16,
                         vectorization_mode="vector_entry_point", horizon=10.0)
@@ -10,10 +10,13 @@ Sub-env ``i`` is the single policy env of the same id (:func:`agents.envs.policy
 reset with seed ``s + i``: the same set-point draws (:func:`agents.envs.setpoint_rng`),
 starts, observer estimates, features and rewards, step for step
 (``tests/test_sb3_adapter.py`` compares them through the SB3 adapter). The rotors, and
-the SPR observers where the variant has one, are stepped by a native vector env:
+the SPR observers where the policy env has one, are stepped by a native vector env:
 ``RotorFriction-v0``'s, or ``RotorFrictionObserved-v0``'s (plants and observers together);
-an estimator of the ablation's table (``observer_kwargs={"estimator": ...}``) runs one
-instance per sub-env beside ``RotorFriction-v0``'s. The features,
+an estimator of :data:`observers.rotor.factory.ESTIMATORS`
+(``observer_kwargs={"estimator": ...}``, built by the same
+:func:`~observers.rotor.factory.build_estimator` as the single env's) runs beside
+``RotorFriction-v0``'s: one batch where the estimator restarts single rows, else one
+instance per sub-env. The features,
 the set-points, the reward at each sub-env's set-point and the training-only shaping are
 computed here on ``(N, ...)`` arrays.
 
@@ -34,18 +37,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from agents.envs import (
-    BASE_ENV_ID,
+from agents.envs.factory import _check_x0_hat, _one_env_id, split_observer_kwargs
+from agents.envs.features import ObservationScale
+from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS
+from agents.envs.setpoints import (
     TRAINING_RANDOMIZE,
-    ObservationScale,
-    _check_x0_hat,
-    base_observation,
-    build_estimator,
     check_randomize,
     randomize_tuple,
     setpoint_rng,
-    split_env_key,
-    split_observer_kwargs,
 )
 from rotor_gym.rewards import stick_slip_reward
 
@@ -56,14 +55,18 @@ F64 = NDArray[np.float64]
 
 
 class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
-    """``num_envs`` policy envs of one variant, batched (see the module docstring).
+    """``num_envs`` policy envs of one id, batched (see the module docstring).
 
     Parameters
     ----------
     num_envs : int
         Number of sub-envs ``N``.
-    variant : str
-        Registered id or variant name (:func:`agents.envs.split_env_key`).
+    env_id : str
+        The policy env: a registered id or its alias
+        (:func:`agents.envs.ids.policy_env_id`).
+    variant : str, optional
+        The same, under the keyword the registry's ``kwargs`` give it
+        (``rotor_gym/registration.py``); give one of the two.
     randomize, shaping, n_frames, observer_kwargs, nominal_params
         As :func:`agents.envs.policy_env`.
     autoreset_mode : AutoresetMode or str
@@ -73,10 +76,13 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
 
     Attributes
     ----------
+    env_id : str
+        The registered id.
     omega_ref : ndarray, shape (N,)
         Set-point of each sub-env [rad/s].
     z : ndarray, shape (N,)
-        Integral of the speed error (``observer-integral``; :class:`IntegralErrorFeature`).
+        Integral of the speed error (``RotorFrictionObservedIntegral-v0``;
+        :class:`~agents.envs.features.IntegralErrorFeature`).
     """
 
     metadata: dict[str, Any] = {
@@ -88,7 +94,8 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self,
         num_envs: int = 1,
         *,
-        variant: str,
+        env_id: str | None = None,
+        variant: str | None = None,
         randomize: Mapping[str, float] | Sequence[float] | None = TRAINING_RANDOMIZE,
         shaping: float = 0.0,
         n_frames: int = 8,
@@ -103,7 +110,8 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             or num_envs < 1
         ):
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        self.variant = split_env_key(variant)
+        self.env_id = _one_env_id(env_id, variant)
+        spec = self._spec = POLICY_ENVS[self.env_id]
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
@@ -117,7 +125,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             )
         if not (isinstance(shaping, (int, float)) and np.isfinite(shaping) and shaping >= 0.0):
             raise ValueError(f"shaping must be a finite number >= 0, got {shaping!r}")
-        if self.variant == "framestack" and (
+        if spec.features == "framestack" and (
             isinstance(n_frames, bool) or int(n_frames) != n_frames or n_frames < 1
         ):
             raise ValueError(f"n_frames must be a positive integer, got {n_frames!r}")
@@ -143,18 +151,21 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self.shaping = float(shaping)
         self.n_frames = int(n_frames)
 
-        base = base_observation(self.variant)
+        base = spec.base
         name, est_options, okw = split_observer_kwargs(observer_kwargs)
         if name is not None and base != "x_hat":
             raise ValueError(
-                f"observer_kwargs['estimator'] needs an observer variant, not {self.variant!r}"
+                f"observer_kwargs['estimator'] needs a policy env that observes x_hat, "
+                f"not {self.env_id!r}"
             )
         self._estimators: list[Any] = []
         self._batched = False
         self.inner: Any
         if name is not None:
-            # the ablation's estimator, fed by the native vector env: one batch of N for
-            # an estimator that restarts single rows (restart()), else one per sub-env
+            # the estimator of the factory, fed by the native vector env: one batch of N
+            # for an estimator that restarts single rows (restart()), else one per sub-env
+            from observers.rotor.factory import build_estimator
+
             first = build_estimator(name, est_options, nominal, self.dt)
             self._measurement = first.measurement
             self._x0 = _check_x0_hat(okw.get("x0_hat", (3.0, 3.0, 3.0)), "x0_hat")
@@ -189,9 +200,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 BASE_ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
                 autoreset_mode=mode, **env_kwargs,
             )  # fmt: skip
-        dim = {"observer": 5, "state": 5, "observer-integral": 6}.get(
-            self.variant, 2 * self.n_frames + 1
-        )
+        dim = {"setpoint": 5, "integral": 6}.get(spec.features, 2 * self.n_frames + 1)
         self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, n)
@@ -323,7 +332,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self, obs: Any, info: dict[str, Any], rest: NDArray[np.bool_], opts: dict[str, Any]
     ) -> tuple[Any, dict[str, Any]]:
         """Restart the sub-envs of ``rest`` at the paper's ``x(0) = 0`` (with the reset's
-        other ``opts``, as :class:`agents.envs.SetpointRandomizer`)."""
+        other ``opts``, as :class:`agents.envs.setpoints.SetpointRandomizer`)."""
         if not rest.any():
             return obs, info
         opts = {**opts, "reset_mask": rest, "state": np.zeros(3)}
@@ -374,7 +383,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
     ) -> NDArray[np.float32]:
         """Scaled policy observation; ``new``: sub-envs (re)started now."""
         s, w = self.scale, self.omega_ref
-        if self.variant == "framestack":
+        if self._spec.features == "framestack":
             y = np.asarray(obs, dtype=np.float64)[:, 0] / s.twist
             fr = self._frames
             if a is not None:
@@ -385,7 +394,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             fr[new, :, 1] = 0.0
             flat = fr.reshape(self.num_envs, -1)
             return np.concatenate((flat, (w / s.speed)[:, None]), axis=1).astype(np.float32)
-        if self.variant == "state":
+        if self._spec.base == "state":
             x = np.asarray(info["state"], dtype=np.float64)
         else:
             x = np.asarray(obs, dtype=np.float64)
@@ -394,7 +403,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         f[:, :3] = x / self._div
         f[:, 3] = w / s.speed
         f[:, 4] = (x[:, 2] - w) / s.speed
-        if self.variant != "observer-integral":
+        if self._spec.features != "integral":
             return f
         if a is not None:  # the step's error: that of the observation the action saw
             inside = np.abs(self._err) <= self._band

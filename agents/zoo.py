@@ -16,6 +16,11 @@ trains from them, and :mod:`agents.training` reads the same files through
 * the top-level section ``agents.training`` holds what only the project's trainer uses
   (:data:`TRAINER_KEYS`: periodic harness evaluation and checkpoints); RL-Zoo reads
   only the entry of the env it trains, so it never sees that section.
+
+The names of the files resolve to classes here too: an algorithm name (:data:`ALGOS`,
+the file names) to its SB3 class (:func:`algo_class`), a ``policy_kwargs`` activation
+name to its ``torch.nn`` class (:func:`resolve_policy_kwargs`). Both import SB3/torch on
+first use; importing this module imports neither.
 """
 
 from __future__ import annotations
@@ -27,15 +32,18 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from agents.envs import env_key
+from agents.envs import policy_env_id
 
 __all__ = [
+    "ALGOS",
     "TRAINER_KEYS",
     "TRAINER_SECTION",
     "ZOO_KEYS",
+    "algo_class",
     "load_hyperparams",
     "parse_policy_kwargs",
     "read_hyperparams_file",
+    "resolve_policy_kwargs",
 ]
 
 #: Top-level section of the files read by :mod:`agents.training` only.
@@ -91,8 +99,8 @@ def load_hyperparams(algo: str, env: str, path: str | Path | None = None) -> dic
     algo : str
         ``"ppo"``, ``"sac"``, ... (the file ``agents/hyperparams/<algo>.yml``).
     env : str
-        Registered id (``"RotorFrictionObservedIntegral-v0"``) or an alias
-        (:func:`agents.envs.split_env_key`).
+        Registered policy env id (``"RotorFrictionObservedIntegral-v0"``) or its alias
+        (:func:`agents.envs.policy_env_id`).
     path : path, optional
         Another file in the same layout.
 
@@ -108,7 +116,7 @@ def load_hyperparams(algo: str, env: str, path: str | Path | None = None) -> dic
         Unknown algorithm or env, missing file, or no entry for the env.
     """
     data, where = read_hyperparams_file(algo, path)
-    env_id = env_key(env)
+    env_id = policy_env_id(env)
     if env_id not in data:
         entries = sorted(k for k in data if k != TRAINER_SECTION)
         raise ValueError(f"{where} has no entry {env_id!r}; entries: {entries}")
@@ -180,7 +188,7 @@ def parse_policy_kwargs(value: str | Mapping[str, Any] | None) -> dict[str, Any]
     -------
     dict
         ``activation_fn`` as the bare ``torch.nn`` name (``"Tanh"``), which
-        :func:`agents.safe_load.resolve_policy_kwargs` turns into the class.
+        :func:`resolve_policy_kwargs` turns into the class.
 
     Raises
     ------
@@ -227,3 +235,42 @@ def _has_name(value: Any) -> bool:
     if isinstance(value, dict):
         return any(_has_name(v) for v in value.values())
     return False
+
+
+# ------------------------------------------------------------------ classes
+def algo_class(algo: str) -> type[Any]:
+    """The SB3 class of ``algo`` (``"ppo"``, ``"sac"``, ``"td3"`` or ``"a2c"``).
+
+    Raises
+    ------
+    ValueError
+        For any other name.
+    """
+    import stable_baselines3 as sb3
+
+    classes: dict[str, type[Any]] = {
+        "ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "a2c": sb3.A2C,
+    }  # fmt: skip
+    if not isinstance(algo, str) or algo not in classes:
+        raise ValueError(f"unknown algorithm {algo!r}; choose one of {ALGOS}")
+    return classes[algo]
+
+
+def resolve_policy_kwargs(raw: Mapping[str, Any] | None) -> dict[str, Any]:
+    """YAML-friendly ``policy_kwargs``: ``activation_fn`` given by its ``torch.nn`` name.
+
+    Raises
+    ------
+    ValueError
+        If ``activation_fn`` names no ``torch.nn`` module.
+    """
+    import torch.nn as nn
+
+    kw = dict(raw or {})
+    act = kw.get("activation_fn")
+    if isinstance(act, str):
+        cls = getattr(nn, act, None)
+        if not (isinstance(cls, type) and issubclass(cls, nn.Module)):
+            raise ValueError(f"policy_kwargs.activation_fn {act!r} is not a torch.nn module")
+        kw["activation_fn"] = cls
+    return kw

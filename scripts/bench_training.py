@@ -49,20 +49,20 @@ def _setups(
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
 
-    from agents.safe_load import resolve_policy_kwargs
     from agents.training import make_config, make_training_env
+    from agents.zoo import resolve_policy_kwargs
 
     cfg = make_config("ppo", env_id, overrides=overrides)
     kw = dict(cfg.algo_kwargs)
     kw["policy_kwargs"] = resolve_policy_kwargs(kw.get("policy_kwargs"))
     runs: list[tuple[str, Any]] = [
-        (f"{cfg.env_key} (batched + SB3VecEnv)", lambda: make_training_env(cfg)),
+        (f"{cfg.env_id} (batched + SB3VecEnv)", lambda: make_training_env(cfg)),
         ("CartPole-v1 (DummyVecEnv)", lambda: make_vec_env(gym.make, cfg.n_envs,
                                                            env_kwargs={"id": "CartPole-v1"})),
     ]  # fmt: skip
     if dummy:
         runs.insert(
-            1, (f"{cfg.env_key} (DummyVecEnv)", lambda: make_training_env(cfg, batched=False))
+            1, (f"{cfg.env_id} (DummyVecEnv)", lambda: make_training_env(cfg, batched=False))
         )
     return {"n_envs": cfg.n_envs, "policy": cfg.policy, **kw}, runs
 

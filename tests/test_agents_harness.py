@@ -82,13 +82,13 @@ def test_observation_must_be_known() -> None:
         evaluate(lambda o: [0.0], SHORT)
     with pytest.raises(ValueError, match="unknown observation"):
         evaluate(lambda o: [0.0], SHORT, observation="speed")
-    with pytest.raises(ValueError, match="unknown env key"):
-        evaluate(lambda o: [0.0], SHORT, variant="pixels")
+    with pytest.raises(ValueError, match="unknown policy env"):
+        evaluate(lambda o: [0.0], SHORT, env_id="pixels")
     with pytest.raises(ValueError, match="policy must be"):
         evaluate(42, SHORT, observation="y")
 
 
-def test_variants_give_the_documented_observations() -> None:
+def test_policy_envs_give_the_documented_observations() -> None:
     seen: dict[str, tuple[int, ...]] = {}
 
     def probe(key: str):
@@ -101,9 +101,9 @@ def test_variants_give_the_documented_observations() -> None:
     sc = SHORT.scenarios[0]
     run_scenario(probe("y"), sc, observation="y")
     run_scenario(probe("state"), sc, observation="state")
-    run_scenario(probe("framestack"), sc, variant="framestack", n_frames=4)
-    run_scenario(probe("state-variant"), sc, variant="RotorFriction-v0-state")
-    assert seen == {"y": (1,), "state": (3,), "framestack": (9,), "state-variant": (5,)}
+    run_scenario(probe("framestack"), sc, env_id="framestack", n_frames=4)
+    run_scenario(probe("state-env"), sc, env_id="RotorFrictionState-v0")
+    assert seen == {"y": (1,), "state": (3,), "framestack": (9,), "state-env": (5,)}
 
 
 def test_open_loop_stick_slips_and_results_are_saved(tmp_path: Path) -> None:

@@ -1,4 +1,4 @@
-"""The ``observer-integral`` variant: integral-of-error feature and a tiny training."""
+"""``RotorFrictionObservedIntegral-v0``: integral-of-error feature and a tiny training."""
 
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ from agents.envs import (
     IntegralErrorFeature,
     ObservationScale,
     SetpointFeatures,
-    env_key,
+    alias_of,
     make_base_env,
     make_policy_env,
-    split_env_key,
+    policy_env_id,
 )
 from agents.evaluation import evaluate
 from agents.scenarios import make_suite
@@ -36,9 +36,10 @@ def _env(horizon: float = 2.0, omega_ref: float = 3.5) -> IntegralErrorFeature:
 
 
 def test_key_and_space() -> None:
-    assert env_key("observer-integral") == KEY and split_env_key(KEY) == "observer-integral"
-    # the former key stays an alias (shipped agent.json files carry it)
-    assert split_env_key("RotorFriction-v0-observer-integral") == "observer-integral"
+    assert policy_env_id("observer-integral") == KEY == policy_env_id(KEY)
+    assert alias_of(KEY) == "observer-integral"
+    with pytest.raises(ValueError, match="unknown policy env"):
+        policy_env_id("RotorFriction-v0-observer-integral")
     env = _env()
     assert env.observation_space.shape == (6,)
     obs, _ = env.reset(seed=0)
@@ -91,18 +92,18 @@ def test_integral_is_clipped_and_frozen_outside_band() -> None:
 
 def test_tiny_training_round_trip(tmp_path: Path) -> None:
     cfg = make_config("ppo", KEY)
-    assert cfg.variant == "observer-integral"
+    assert cfg.env_id == KEY
     tiny = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2,
             "checkpoint_freq": 128, "eval_freq": 10**9,
             "env_kwargs": {"horizon": 1.0}}  # fmt: skip
     res = train("ppo", KEY, tmp_path / "run", n_timesteps=256, overrides=tiny,
                 evaluate_during_training=False, tensorboard=False)  # fmt: skip
     agent = load_agent(tmp_path / "run")
-    assert agent.variant == "observer-integral"
+    assert agent.env_id == KEY and agent.name == "PPO (observer-integral)"
     assert agent.model.observation_space.shape == (6,)
     assert agent.meta["num_timesteps"] == res.num_timesteps
     suite = make_suite("tiny", [{"name": "w3.5", "omega_ref": 3.5, "horizon": 1.0,
                                  "t_transient": 0.5}])  # fmt: skip
     ev = evaluate(agent, suite, record=False)
-    assert ev.observation == "variant observer-integral"
+    assert ev.observation == KEY
     assert np.isfinite(ev.aggregate["episode_return"])

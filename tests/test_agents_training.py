@@ -11,7 +11,8 @@ import pytest
 from agents.evaluation import evaluate
 from agents.io import CorruptFileError
 from agents.scenarios import make_suite
-from agents.training import load_agent, load_hyperparams, make_config, train
+from agents.training import load_agent, make_config, train
+from agents.zoo import load_hyperparams
 
 TINY = {
     "ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2,
@@ -27,15 +28,18 @@ EVAL = make_suite("tiny", [{"name": "w3.5", "omega_ref": 3.5, "horizon": 1.0,
 
 def test_hyperparameters_are_data() -> None:
     for algo in ("ppo", "sac"):
-        for variant in ("observer", "framestack", "state"):
-            hp = load_hyperparams(algo, f"RotorFriction-v0-{variant}")
+        for env_id in ("RotorFrictionObservedTracking-v0", "RotorFrictionFrameStack-v0",
+                       "RotorFrictionState-v0"):  # fmt: skip
+            hp = load_hyperparams(algo, env_id)
             assert hp["n_timesteps"] > 0 and "policy" in hp
     cfg = make_config("ppo", "framestack")
     assert cfg.n_frames == 16 and "n_timesteps" not in cfg.algo_kwargs
     with pytest.raises(ValueError, match="unknown algorithm"):
         load_hyperparams("dqn", "observer")
-    with pytest.raises(ValueError, match="unknown env key"):
+    with pytest.raises(ValueError, match="unknown policy env"):
         load_hyperparams("ppo", "RotorFriction-v0-pixels")
+    with pytest.raises(ValueError, match="unknown policy env"):
+        load_hyperparams("ppo", "RotorFriction-v0-observer")
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
@@ -43,7 +47,7 @@ def test_train_save_load_resume(algo: str, tmp_path: Path) -> None:
     out = tmp_path / algo
     res = train(
         algo,
-        "RotorFriction-v0-observer",
+        "RotorFrictionObservedTracking-v0",
         out,
         n_timesteps=256,
         overrides=TINY[algo],
@@ -57,7 +61,9 @@ def test_train_save_load_resume(algo: str, tmp_path: Path) -> None:
         assert (out / "checkpoints" / latest["replay_buffer"]).is_file()
     assert any((out / "tb").rglob("events.out.tfevents*"))
     agent = load_agent(out)
-    assert agent.variant == "observer" and agent.meta["num_timesteps"] == res.num_timesteps
+    assert agent.env_id == "RotorFrictionObservedTracking-v0"
+    assert agent.meta["num_timesteps"] == res.num_timesteps
+    assert agent.meta["env_id"] == agent.meta["config"]["env_id"] == agent.env_id
     ev = evaluate(agent, EVAL, record=False)
     assert np.isfinite(ev.aggregate["episode_return"])
     # refuse to overwrite a run silently; resume continues from the checkpoint
@@ -91,7 +97,7 @@ def test_periodic_eval_best_model_and_corrupt_checkpoint(tmp_path: Path) -> None
     train("ppo", "state", out, n_timesteps=256, overrides=over, tensorboard=False)
     history = json.loads((out / "evals" / "history.json").read_text())
     assert len(history) >= 1 and "stuck_fraction" in history[0]["aggregate"]
-    assert load_agent(out / "best").variant == "state"
+    assert load_agent(out / "best").env_id == "RotorFrictionState-v0"
     latest = json.loads((out / "checkpoints" / "latest.json").read_text())
     ckpt = out / "checkpoints" / latest["model"]
     ckpt.write_bytes(ckpt.read_bytes()[:100])  # a crash cannot do this, a disk fault can

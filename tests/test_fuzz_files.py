@@ -99,7 +99,7 @@ def _edit_meta(key: str, value: Any, delete: bool) -> dict[str, Any]:
     return meta
 
 
-meta_keys = st.sampled_from(["algo", "variant", "n_frames", "config", "env_key"])
+meta_keys = st.sampled_from(["algo", "env_id", "n_frames", "config"])
 data_keys = st.sampled_from([*sorted(DATA), "not_an_entry"])
 
 

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import torch
 
+from agents.envs import policy_env_id
 from agents.io import CorruptFileError
 from agents.training import load_agent, train
 
@@ -122,7 +123,8 @@ def test_shipped_agents_load_by_name_and_act_as_their_weights(name: str) -> None
 
     assert name in list_pretrained()
     agent = load_agent(name)
-    assert agent.variant == name.removeprefix("ppo-") and agent.meta["algo"] == "ppo"
+    assert agent.env_id == policy_env_id(name.removeprefix("ppo-"))
+    assert agent.meta["env_id"] == agent.env_id and agent.meta["algo"] == "ppo"
     d = agent.model.observation_space.shape[0]
     obs = np.random.default_rng(0).normal(size=(256, d)).astype(np.float32)
     ref = _policy_mean_action(PRETRAINED / name / "model.zip", obs)
@@ -178,8 +180,8 @@ DAMAGE: dict[str, tuple[Callable[[Path], None], type[Exception], str]] = {
         lambda f: _set_meta(f, n_frames="eight"), ValueError, r"agent\.json.*n_frames"
     ),
     "unknown algo": (lambda f: _set_meta(f, algo="dqn"), ValueError, r"agent\.json.*dqn"),
-    "unknown variant": (
-        lambda f: _set_meta(f, variant="pixels"), ValueError, r"agent\.json.*pixels"
+    "unknown env_id": (
+        lambda f: _set_meta(f, env_id="pixels"), ValueError, r"agent\.json.*env_id.*pixels"
     ),
     "agent.json a list": (
         lambda f: (f / "agent.json").write_text("[1, 2]"), CorruptFileError, r"agent\.json"

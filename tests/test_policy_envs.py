@@ -12,30 +12,32 @@ from gymnasium.utils.env_checker import check_env
 
 import rotor_gym  # noqa: F401  (registers every id)
 from agents.envs import (
+    ALIASES,
     POLICY_ENVS,
     TRAINING_RANDOMIZE,
-    VARIANTS,
-    env_key,
     policy_env,
-    split_env_key,
+    policy_env_id,
 )
 from agents.vector_envs import PolicyVectorEnv
 from rotor_gym.registration import ENV_SPECS
 
 IDS = list(POLICY_ENVS)
-DIMS = {"observer": 5, "observer-integral": 6, "state": 5, "framestack": 17}
+DIMS = {"setpoint": 5, "integral": 6, "framestack": 17}
+FRAMESTACK = "RotorFrictionFrameStack-v0"
 
 
 def test_one_vocabulary_ids_and_aliases() -> None:
-    assert set(POLICY_ENVS.values()) == set(VARIANTS)
-    for env_id, variant in POLICY_ENVS.items():
+    assert set(ALIASES.values()) == set(POLICY_ENVS)
+    for alias, env_id in ALIASES.items():
         assert env_id in ENV_SPECS and env_id in gym.registry
-        assert ENV_SPECS[env_id]["kwargs"] == {"variant": variant}
         assert isinstance(ENV_SPECS[env_id]["entry_point"], str)
-        assert env_key(variant) == env_id == env_key(env_id)
-        assert split_env_key(env_id) == split_env_key(f"RotorFriction-v0-{variant}") == variant
-    with pytest.raises(ValueError, match="unknown env key"):
-        split_env_key("RotorFrictionPixels-v0")
+        # the registry's kwargs name the policy env its entry points build
+        (name,) = ENV_SPECS[env_id]["kwargs"].values()
+        assert policy_env_id(name) == env_id
+        assert policy_env_id(alias) == env_id == policy_env_id(env_id)
+    for name in ("RotorFrictionPixels-v0", "RotorFriction-v0-state", "RotorFriction-v0"):
+        with pytest.raises(ValueError, match="unknown policy env"):
+            policy_env_id(name)
 
 
 @pytest.mark.filterwarnings("ignore:.*infinity:UserWarning")  # features are unbounded
@@ -43,11 +45,11 @@ def test_one_vocabulary_ids_and_aliases() -> None:
 @pytest.mark.parametrize("env_id", IDS)
 def test_registered_id_passes_the_env_checker(env_id: str) -> None:
     env = gym.make(env_id, horizon=0.5)
-    variant = POLICY_ENVS[env_id]
-    n = 16 if variant == "framestack" else 8
-    env = gym.make(env_id, horizon=0.5, n_frames=n) if variant == "framestack" else env
-    assert env.observation_space.shape == ((2 * n + 1,) if variant == "framestack" else
-                                           (DIMS[variant],))  # fmt: skip
+    features = POLICY_ENVS[env_id].features
+    n = 16 if env_id == FRAMESTACK else 8
+    env = gym.make(env_id, horizon=0.5, n_frames=n) if env_id == FRAMESTACK else env
+    assert env.observation_space.shape == ((2 * n + 1,) if env_id == FRAMESTACK else
+                                           (DIMS[features],))  # fmt: skip
     check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=3)
     w = float(env.unwrapped.omega_ref)
@@ -101,19 +103,24 @@ def test_bad_kwargs_name_the_argument(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         policy_env("state", **kwargs)
     with pytest.raises(ValueError, match=match):
-        PolicyVectorEnv(2, variant="state", **kwargs)
+        PolicyVectorEnv(2, env_id="state", **kwargs)
 
 
 def test_vector_bad_arguments() -> None:
     with pytest.raises(ValueError, match="num_envs"):
-        PolicyVectorEnv(0, variant="state")
-    with pytest.raises(ValueError, match="unknown env key"):
-        PolicyVectorEnv(2, variant="pixels")
+        PolicyVectorEnv(0, env_id="state")
+    with pytest.raises(ValueError, match="unknown policy env"):
+        PolicyVectorEnv(2, env_id="pixels")
+    with pytest.raises(ValueError, match="one of them"):
+        PolicyVectorEnv(2)
+    with pytest.raises(ValueError, match="one of them"):
+        policy_env("state", variant="state")
     with pytest.raises(ValueError, match="SameStep"):
-        PolicyVectorEnv(2, variant="state", autoreset_mode="SameStep")
+        PolicyVectorEnv(2, env_id="state", autoreset_mode="SameStep")
     with pytest.raises(ValueError, match="n_frames"):
-        PolicyVectorEnv(2, variant="framestack", n_frames=0)
-    v = PolicyVectorEnv(2, variant="state")
+        PolicyVectorEnv(2, env_id=FRAMESTACK, n_frames=0)
+    v = PolicyVectorEnv(2, variant="state")  # the keyword of the registry's kwargs
+    assert v.env_id == "RotorFrictionState-v0"
     with pytest.raises(ValueError, match="reset_mask"):
         v.reset(options={"reset_mask": np.array([1, 0])})
     with pytest.raises(ValueError, match="seed"):
@@ -149,7 +156,7 @@ def test_batched_equals_single_envs(env_id: str) -> None:
 
 
 def test_batched_masked_reset_and_options() -> None:
-    venv = PolicyVectorEnv(3, variant="observer", horizon=1.0)
+    venv = PolicyVectorEnv(3, env_id="RotorFrictionObservedTracking-v0", horizon=1.0)
     _, info = venv.reset(seed=0, options={"omega_ref": [2.0, 3.0, 4.0], "x0_hat": [0, 0, 0]})
     assert np.array_equal(venv.omega_ref, [2.0, 3.0, 4.0])
     assert np.array_equal(info["x_hat"][:, :2], np.zeros((3, 2)))
@@ -200,7 +207,7 @@ def test_estimator_option_errors() -> None:
     with pytest.raises(ValueError, match="has no options"):
         policy_env("observer", observer_kwargs={"estimator": "ekf",
                                                 "estimator_options": {"gain": 1.0}})  # fmt: skip
-    with pytest.raises(ValueError, match="needs an observer variant"):
-        PolicyVectorEnv(2, variant="state", observer_kwargs={"estimator": "ekf"})
+    with pytest.raises(ValueError, match="needs a policy env that observes x_hat"):
+        PolicyVectorEnv(2, env_id="state", observer_kwargs={"estimator": "ekf"})
     with pytest.raises(ValueError, match="without an estimator"):
         policy_env("observer", observer_kwargs={"estimator_options": {"epsilon": 0.1}})

@@ -33,7 +33,7 @@ def test_every_entry_is_a_registered_id_with_valid_kwargs(algo: str) -> None:
     """Keys are the registered ids; env_kwargs build the env; the rest builds the model."""
     from stable_baselines3 import PPO, SAC
 
-    from agents.safe_load import resolve_policy_kwargs
+    from agents.zoo import resolve_policy_kwargs
 
     data = yaml.safe_load(_file(algo).read_text())
     assert set(data) == {*POLICY_ENVS, TRAINER_SECTION}
@@ -75,7 +75,7 @@ def test_policy_kwargs_string_is_parsed_without_eval() -> None:
 def test_loader_errors_name_the_problem(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="unknown algorithm"):
         load_hyperparams("dqn", "observer")
-    with pytest.raises(ValueError, match="unknown env key"):
+    with pytest.raises(ValueError, match="unknown policy env"):
         load_hyperparams("ppo", "RotorFriction-v0-pixels")
     f = tmp_path / "h.yml"
     f.write_text("RotorFrictionState-v0: {n_timesteps: 10}\nagents.training: {seed: 1}\n")
@@ -85,7 +85,7 @@ def test_loader_errors_name_the_problem(tmp_path: Path) -> None:
         load_hyperparams("ppo", "observer", f)
     with pytest.raises(ValueError, match="not a file"):
         load_hyperparams("ppo", "state", tmp_path / "missing.yml")
-    hp = load_hyperparams("ppo", "RotorFriction-v0-framestack")  # former key: an alias
+    hp = load_hyperparams("ppo", "framestack")  # an alias of RotorFrictionFrameStack-v0
     assert hp["env_kwargs"]["n_frames"] == 16 and hp["eval_suite"] == "smoke-v1"
 
 

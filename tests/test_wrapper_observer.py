@@ -171,3 +171,53 @@ def test_observed_env_id_passes_checkers_with_zero_warnings() -> None:
     np.testing.assert_array_equal(o1, o2)
     np.testing.assert_array_equal(i1["estimation_error"], i2["estimation_error"])
     assert r1 == r2
+
+
+def test_observer_wrapper_is_the_estimator_wrapper_with_the_spr_estimator() -> None:
+    """ObserverWrapper specialises EstimatorObservation: the same SPR estimate through
+    either, and only the saturation flags added to info."""
+    from observers import EstimatorObservation, SPREstimator
+
+    spr = _make(substeps=4)
+    assert isinstance(spr, EstimatorObservation) and isinstance(spr.estimator, SPREstimator)
+    assert spr.observer is spr.estimator.observer and spr.design is spr.estimator.design
+    plain = EstimatorObservation(
+        gym.make("RotorFriction-v0", dt=0.01), SPREstimator(spr.nominal_params, 0.01, substeps=4)
+    )
+    (o1, i1), (o2, i2) = spr.reset(seed=5), plain.reset(seed=5)
+    for _ in range(50):
+        np.testing.assert_array_equal(o1, o2)
+        assert set(i1) - set(i2) == {"y_saturated", "y_saturated_steps"}
+        assert all(np.array_equal(i1[k], i2[k]) for k in i2)
+        o1, _, _, _, i1 = spr.step(PAPER_ACTION)
+        o2, _, _, _, i2 = plain.step(PAPER_ACTION)
+
+
+def test_one_estimator_factory() -> None:
+    """The table of estimator types is observers.rotor.factory's; the ablation and the
+    policy envs use it (agents.envs without importing agents.ablation)."""
+    import subprocess
+    import sys
+
+    import agents.ablation.estimators as ablation
+    import agents.envs
+    from observers.rotor import factory
+
+    assert ablation.OBSERVERS is factory.ESTIMATORS
+    assert ablation.build_estimator is factory.build_estimator is agents.envs.build_estimator
+    est = factory.build_estimator("numdiff", {"cutoff_hz": 10.0}, RotorParams(), 0.01)
+    assert est.measurement == "encoders"
+    with pytest.raises(ValueError, match="unknown estimator"):
+        factory.build_estimator("kalmanish", None, RotorParams(), 0.01)
+    with pytest.raises(ValueError, match="has no options"):
+        factory.build_estimator("ekf", {"gain": 1.0}, RotorParams(), 0.01)
+    code = (
+        "import sys, gymnasium as gym, rotor_gym, agents.envs, agents.vector_envs\n"
+        "assert 'observers' not in sys.modules  # imported on first use\n"
+        "for i in agents.envs.POLICY_ENVS:\n"
+        "    gym.make(i, horizon=0.1, observer_kwargs=None if 'Obs' not in i else\n"
+        "             {'estimator': 'luenberger'}).reset(seed=0)\n"
+        "bad = [m for m in sys.modules if m.startswith(('agents.ablation', 'torch'))]\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)

@@ -51,7 +51,7 @@ CELL_SOURCES: dict[str, tuple[str, ...]] = {
         "__init__.py",
         "ablation/*.py",
         "baselines.py",
-        "envs.py",
+        "envs/*.py",
         "evaluation.py",
         "io.py",
         "metrics.py",

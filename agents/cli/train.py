@@ -15,7 +15,7 @@ from typing import Any
 
 from agents.cli._common import CommandError, describe, positive_int
 
-#: agents.training.ALGOS, repeated so that --help works without torch (a test keeps them equal)
+#: agents.zoo.ALGOS, repeated so that loading this module imports nothing (a test keeps them equal)
 ALGOS = ("ppo", "sac", "td3", "a2c")
 HELP = "train an SB3 agent (PPO, SAC, ...) from the shipped hyperparameter files"
 DESCRIPTION = describe(__doc__)
@@ -58,13 +58,13 @@ def add_override_argument(parser: argparse.ArgumentParser, help: str) -> None:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``train``."""
-    from agents.envs import VARIANTS, env_key
+    from agents.envs import POLICY_ENVS
 
     p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
     p.add_argument(
         "--env",
-        default=env_key("observer"),
-        help=f"env key of the hyperparameter file, one of {[env_key(v) for v in VARIANTS]}",
+        default="RotorFrictionObservedTracking-v0",
+        help=f"policy env id (its entry of the hyperparameter file), one of {list(POLICY_ENVS)}",
     )
     p.add_argument("--out", type=Path, required=True, help="run folder")
     p.add_argument(

@@ -1,0 +1,272 @@
+"""The factories of the envs a controller sees: base envs and policy envs.
+
+:func:`make_base_env` is ``RotorFriction-v0`` with a base observation of
+:data:`agents.policies.OBSERVATIONS` (``"x_hat"``: an estimator in the loop, ``"y"``,
+``"state"``), what the model-based controllers (:mod:`agents.baselines`) consume.
+:func:`make_policy_env` puts the policy features (:mod:`agents.envs.features`) of a
+policy env id (:mod:`agents.envs.ids`) on top, and :func:`policy_env` is the entry point
+of the registered ids (flat keyword arguments, as ``gym.make`` and RL-Zoo give them).
+
+What is in the loop for ``"x_hat"``: the SPR observer
+(:class:`observers.ObserverWrapper`) by default, or any estimator of
+:data:`observers.rotor.factory.ESTIMATORS` named by ``observer_kwargs["estimator"]``
+(:func:`split_observer_kwargs`), through :class:`observers.EstimatorObservation`.
+``observers`` is imported on first use, so this module (and ``import agents.envs``)
+imports only the plant; neither torch nor stable-baselines3.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+
+import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
+from agents.envs.features import (
+    FrameStackFeatures,
+    IntegralErrorFeature,
+    SetpointFeatures,
+    TrackingShaping,
+    TrueStateObservation,
+    _base,
+)
+from agents.envs.ids import BASE_ENV_ID, policy_env_id, policy_env_spec
+from agents.envs.setpoints import TRAINING_RANDOMIZE, SetpointRandomizer, randomize_tuple
+from rotor_gym import RotorParams
+
+__all__ = [
+    "make_base_env",
+    "make_policy_env",
+    "observer_wrapper_class",
+    "policy_env",
+    "split_observer_kwargs",
+]
+
+
+def observer_wrapper_class() -> type[gym.Wrapper]:
+    """The SPR observer wrapper (:class:`observers.ObserverWrapper`), imported lazily."""
+    try:
+        from observers.wrapper import ObserverWrapper
+    except ImportError as exc:  # pragma: no cover - depends on the observers package
+        raise ValueError(
+            f"the x_hat observation needs observers.wrapper.ObserverWrapper: {exc}"
+        ) from None
+    return ObserverWrapper
+
+
+def split_observer_kwargs(
+    observer_kwargs: Mapping[str, Any] | None,
+) -> tuple[str | None, dict[str, Any], dict[str, Any]]:
+    """``(estimator name or None, its options, the rest)`` of an ``observer_kwargs``.
+
+    ``observer_kwargs["estimator"]`` names an estimator type of
+    :data:`observers.rotor.factory.ESTIMATORS` (``None`` or absent: the SPR
+    :class:`observers.ObserverWrapper`), ``"estimator_options"`` its options; the rest
+    (``x0_hat``, or the ``ObserverWrapper``'s own) stays.
+
+    Raises
+    ------
+    ValueError
+        On options without an estimator, a name that is not a string, or keys other than
+        ``x0_hat`` beside an estimator.
+    """
+    rest = dict(observer_kwargs or {})
+    name = rest.pop("estimator", None)
+    options = dict(rest.pop("estimator_options", None) or {})
+    if name is None and options:
+        raise ValueError("observer_kwargs: estimator_options without an estimator")
+    if name is not None and not isinstance(name, str):
+        raise ValueError(f"observer_kwargs['estimator'] must be a name, got {name!r}")
+    if name is not None and set(rest) - {"x0_hat"}:
+        raise ValueError(
+            f"observer_kwargs for estimator {name!r} may hold only x0_hat besides "
+            f"estimator/estimator_options, got {sorted(rest)}"
+        )
+    return name, options, rest
+
+
+def make_base_env(
+    observation: str,
+    *,
+    env_kwargs: dict[str, Any] | None = None,
+    nominal_params: RotorParams | None = None,
+    observer_kwargs: dict[str, Any] | None = None,
+    randomize: tuple[float, float, float] | None = None,
+) -> gym.Env[Any, Any]:
+    """``RotorFriction-v0`` with the base observation ``"x_hat"``, ``"y"`` or ``"state"``.
+
+    Parameters
+    ----------
+    observation : str
+        ``"x_hat"``: wrapped in the SPR observer (designed on ``nominal_params``);
+        ``"y"``: the raw measurement; ``"state"``: the true state.
+    env_kwargs : dict, optional
+        Passed to ``gym.make`` (``params`` is the *plant*).
+    nominal_params : RotorParams, optional
+        The model the observer is built on (default: the plant's parameters).
+    observer_kwargs : dict, optional
+        Extra arguments of ``ObserverWrapper`` (e.g. ``x0_hat``); with ``"estimator"``
+        (and ``"estimator_options"``), that estimator of
+        :data:`observers.rotor.factory.ESTIMATORS` instead of the SPR observer
+        (:class:`observers.EstimatorObservation`, :func:`split_observer_kwargs`).
+    randomize : (low, high, p_rest), optional
+        Wrap in :class:`~agents.envs.setpoints.SetpointRandomizer` (training).
+    """
+    if observation not in ("x_hat", "y", "state"):
+        raise ValueError(f"observation must be 'x_hat', 'y' or 'state', got {observation!r}")
+    kwargs = dict(env_kwargs or {})
+    name, est_options, okw = split_observer_kwargs(observer_kwargs)
+    if observation != "x_hat" and name is not None:
+        raise ValueError(
+            f"observer_kwargs['estimator'] needs the x_hat observation, not {observation!r}"
+        )
+    estimator: Any = None
+    if name is not None:
+        from observers.rotor.factory import build_estimator
+
+        probe: Any = gym.make(BASE_ENV_ID, **kwargs).unwrapped
+        nominal = nominal_params if nominal_params is not None else probe.params
+        estimator = build_estimator(name, est_options, nominal, float(probe.dt))
+        probe.close()
+        if estimator.measurement == "encoders":
+            kwargs["observe_encoders"] = True
+    env: gym.Env[Any, Any] = gym.make(BASE_ENV_ID, **kwargs)
+    if randomize is not None:
+        env = SetpointRandomizer(env, *randomize)
+    if estimator is not None:
+        from observers.rotor.wrapper import EstimatorObservation
+
+        env = EstimatorObservation(env, estimator, **okw)
+    elif observation == "x_hat":
+        plant = _base(env).params
+        nominal = nominal_params if nominal_params is not None else plant
+        cls: Any = observer_wrapper_class()
+        env = cls(env, nominal_params=nominal, **okw)
+    elif observation == "state":
+        env = TrueStateObservation(env)
+    return env
+
+
+def make_policy_env(
+    env_id: str,
+    *,
+    env_kwargs: dict[str, Any] | None = None,
+    nominal_params: RotorParams | None = None,
+    observer_kwargs: dict[str, Any] | None = None,
+    randomize: tuple[float, float, float] | None = None,
+    n_frames: int = 8,
+    shaping: float = 0.0,
+) -> gym.Env[Any, Any]:
+    """The env an RL policy of the policy env ``env_id`` sees (:mod:`agents.envs.ids`).
+
+    Parameters are those of :func:`make_base_env`, plus ``n_frames`` for
+    ``RotorFrictionFrameStack-v0`` and ``shaping``, the weight of
+    :class:`~agents.envs.features.TrackingShaping` (0: the env's reward, as in
+    evaluation). The observation scales are computed from ``nominal_params`` (what the
+    designer knows).
+
+    Raises
+    ------
+    ValueError
+        If ``env_id`` names no policy env (:func:`~agents.envs.ids.policy_env_id`), or
+        on a bad argument.
+    """
+    spec = policy_env_spec(env_id)
+    if not (isinstance(shaping, (int, float)) and math.isfinite(shaping) and shaping >= 0.0):
+        raise ValueError(f"shaping must be a finite number >= 0, got {shaping!r}")
+    env = make_base_env(
+        spec.base,
+        env_kwargs=env_kwargs,
+        nominal_params=nominal_params,
+        observer_kwargs=observer_kwargs,
+        randomize=randomize,
+    )
+    nominal = nominal_params if nominal_params is not None else _base(env).params
+    if shaping > 0.0:
+        env = TrackingShaping(env, nominal, shaping)
+    if spec.features == "framestack":
+        return FrameStackFeatures(env, nominal, n_frames)
+    if spec.features == "integral":
+        return IntegralErrorFeature(SetpointFeatures(env, nominal), nominal)
+    return SetpointFeatures(env, nominal)
+
+
+def policy_env(
+    env_id: str | None = None,
+    *,
+    variant: str | None = None,
+    randomize: Mapping[str, float] | Sequence[float] | None = TRAINING_RANDOMIZE,
+    shaping: float = 0.0,
+    n_frames: int = 8,
+    observer_kwargs: dict[str, Any] | None = None,
+    nominal_params: RotorParams | None = None,
+    **env_kwargs: Any,
+) -> gym.Env[Any, Any]:
+    """Entry point of the registered ids of :data:`~agents.envs.ids.POLICY_ENVS`.
+
+    ``gym.make("RotorFrictionObservedIntegral-v0", horizon=10.0, shaping=1.0)`` is
+    :func:`make_policy_env` with the plant's keyword arguments given flat, as RL-Zoo's
+    ``env_kwargs`` are. Imports neither torch nor stable-baselines3.
+
+    Parameters
+    ----------
+    env_id : str
+        The policy env: a registered id or its alias
+        (:func:`~agents.envs.ids.policy_env_id`).
+    variant : str, optional
+        The same, under the keyword the registry's ``kwargs`` give it
+        (``rotor_gym/registration.py``); give one of the two.
+    randomize : mapping or (low, high, p_rest), optional
+        Set-point distribution (:class:`~agents.envs.setpoints.SetpointRandomizer`;
+        default :data:`~agents.envs.setpoints.TRAINING_RANDOMIZE`). ``None``: the fixed
+        ``omega_ref`` of the plant.
+    shaping : float
+        Weight of the training-only :class:`~agents.envs.features.TrackingShaping` term
+        (0: the env's reward).
+    n_frames : int
+        History length of ``RotorFrictionFrameStack-v0``.
+    observer_kwargs : dict, optional
+        Keyword arguments of the SPR observer (``x0_hat``, ``substeps``, ...), or an
+        estimator by name (:func:`split_observer_kwargs`).
+    nominal_params : RotorParams, optional
+        The model the observer and the scales are built on (default: the plant's).
+    **env_kwargs
+        Keyword arguments of ``RotorFriction-v0`` (``horizon``, ``reward_width``, ...).
+    """
+    return make_policy_env(
+        _one_env_id(env_id, variant),
+        env_kwargs=env_kwargs,
+        nominal_params=nominal_params,
+        observer_kwargs=observer_kwargs,
+        randomize=randomize_tuple(randomize),
+        n_frames=n_frames,
+        shaping=shaping,
+    )
+
+
+def _one_env_id(env_id: str | None, variant: str | None) -> str:
+    """The policy env id of an entry point's ``env_id`` or ``variant`` (exactly one given).
+
+    Raises
+    ------
+    ValueError
+        If neither or both are given, or the name is no policy env.
+    """
+    if env_id is not None and variant is None:
+        return policy_env_id(env_id)
+    if variant is not None and env_id is None:
+        return policy_env_id(variant)
+    raise ValueError(
+        f"give the policy env as env_id or variant (one of them), got env_id={env_id!r}, "
+        f"variant={variant!r}"
+    )
+
+
+def _check_x0_hat(value: Any, name: str) -> Any:
+    """:func:`observers.rotor.estimator.check_x0_hat`, imported on first use (so that
+    importing the policy envs stays as light as the plant)."""
+    from observers.rotor.estimator import check_x0_hat
+
+    return check_x0_hat(value, name)

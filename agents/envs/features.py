@@ -1,0 +1,231 @@
+"""The feature wrappers: what an RL policy's observation is made of, scaled to order one.
+
+Every policy observation ends with the set-point features ``(omega_ref, s - omega_ref)``
+(``s`` = estimated/true lower-disc speed; for :class:`FrameStackFeatures` only
+``omega_ref``), and all entries are scaled to order one by :class:`ObservationScale`,
+whose scales are computed from :class:`~rotor_gym.RotorParams` (breakaway twist
+``Tsl/k_theta`` and top steady speed at ``u_max``), not hand-picked.
+:class:`TrackingShaping` is the training-only dense reward term. Which wrappers make
+which policy env: :data:`agents.envs.ids.POLICY_ENVS` and
+:func:`agents.envs.factory.make_policy_env`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+
+from rotor_gym import RotorParams, friction_torque
+
+__all__ = [
+    "FrameStackFeatures",
+    "IntegralErrorFeature",
+    "ObservationScale",
+    "SetpointFeatures",
+    "TrackingShaping",
+    "TrueStateObservation",
+]
+
+
+def _base(env: gym.Env[Any, Any]) -> Any:
+    """The unwrapped ``RotorFrictionEnv`` (typed ``Any``: its attributes are not on ``Env``)."""
+    return env.unwrapped
+
+
+class ObservationScale:
+    """Scales that make the observation entries of order one, computed from the model.
+
+    Attributes
+    ----------
+    twist : float
+        ``Tsl / k_theta`` [rad]: the string twist at which the lower disc breaks away.
+    speed : float
+        The steady slip speed at ``u = u_max`` [rad/s] (root of
+        ``km u_max = bup w + Tfl(w)``), the largest speed a constant input sustains.
+    """
+
+    def __init__(self, params: RotorParams) -> None:
+        p = params
+        self.twist = p.Tsl / p.k_theta if p.Tsl > 0.0 else 1.0
+
+        def residual(w: float) -> float:
+            return p.bup * w + float(friction_torque(w, p)) - p.km * p.u_max
+
+        hi = 1.0
+        while residual(hi) < 0.0 and hi < 1e6:
+            hi *= 2.0
+        self.speed = float(brentq(residual, 1e-9, hi)) if residual(1e-9) < 0.0 else 1.0
+
+    def state(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Scale a state-like vector ``(x1, x2, x3)``."""
+        return np.array((x[0] / self.twist, x[1] / self.speed, x[2] / self.speed))
+
+
+class TrackingShaping(gym.Wrapper[Any, Any, Any, Any]):
+    """Training-only dense reward: ``r_env - weight * |x3 - omega_ref| / speed_scale``.
+
+    The env's Gaussian tracking reward is nearly flat far from the set-point (a stuck
+    disc earns about 0 whatever the voltage), which starves exploration from rest. The
+    shaping term gives a gradient everywhere; it is zero on target, so the optimum is
+    unchanged. Evaluation always reports the env's own reward.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], params: RotorParams, weight: float) -> None:
+        super().__init__(env)
+        if not (math.isfinite(weight) and weight >= 0.0):
+            raise ValueError(f"shaping weight must be finite and >= 0, got {weight!r}")
+        self.weight = float(weight)
+        self.speed = ObservationScale(params).speed
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        err = abs(float(info["state"][2]) - float(_base(self.env).omega_ref))
+        info["env_reward"] = float(reward)
+        return obs, float(reward) - self.weight * err / self.speed, terminated, truncated, info
+
+
+class TrueStateObservation(gym.ObservationWrapper[NDArray[np.float64], Any, Any]):
+    """Observation = the true state (the upper bound ``RotorFrictionState-v0`` only)."""
+
+    def __init__(self, env: gym.Env[Any, Any]) -> None:
+        super().__init__(env)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64)
+
+    def observation(self, observation: Any) -> NDArray[np.float64]:
+        return np.asarray(_base(self.env).state, dtype=np.float64)
+
+
+class SetpointFeatures(gym.ObservationWrapper[NDArray[np.float32], Any, Any]):
+    """Scaled ``(x1, x2, x3)``-like observation plus ``(omega_ref, x3 - omega_ref)``.
+
+    The features of ``RotorFrictionObservedTracking-v0`` and ``RotorFrictionState-v0``:
+    the inner observation is a 3-vector ``(x1, x2, x3)`` (estimate or true), output is 5
+    float32 entries, all scaled by :class:`ObservationScale`.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], params: RotorParams) -> None:
+        super().__init__(env)
+        self.scale = ObservationScale(params)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(5,), dtype=np.float32)
+
+    def observation(self, observation: Any) -> NDArray[np.float32]:
+        x = np.asarray(observation, dtype=np.float64).reshape(-1)
+        w = float(_base(self.env).omega_ref)
+        s = self.scale
+        return np.concatenate((s.state(x), (w / s.speed, (x[2] - w) / s.speed))).astype(np.float32)
+
+
+class IntegralErrorFeature(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
+    """Append the scaled, clipped integral of the speed tracking error to the features.
+
+    Wraps :class:`SetpointFeatures` (whose last entry is ``(s - omega_ref)/speed``, ``s``
+    the estimated speed ``x_hat3``). Like the LQI's integrator (:mod:`agents.baselines`),
+    ``z[k+1] = z[k] + dt e[k]`` with ``e[k] = s[k] - omega_ref`` the error of the
+    observation the action was computed from, and ``z = 0`` at every reset. Anti-windup:
+    ``z`` only integrates while ``|e| <= band`` (a stuck or accelerating disc does not
+    wind it up, so the start from rest leaves ``z`` near zero), and it is clipped to
+    ``|z| <= clip * twist``. The appended entry is ``z / twist``: ``z`` is an angle
+    [rad], scaled like ``x1`` by the break-away twist ``Tsl/k_theta``
+    (:class:`ObservationScale`), so it lies in ``[-clip, clip]``.
+
+    Parameters
+    ----------
+    env : gym.Env
+        An env whose observation is the 5-vector of :class:`SetpointFeatures`.
+    params : RotorParams
+        Nominal model (the scales).
+    band : float
+        Integration band as a fraction of the speed scale (default 0.05, i.e.
+        0.45 rad/s for the default model).
+    clip : float
+        Bound of the appended (scaled) entry.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        params: RotorParams,
+        band: float = 0.05,
+        clip: float = 5.0,
+    ) -> None:
+        super().__init__(env)
+        shape = env.observation_space.shape
+        if shape != (5,):
+            raise ValueError(f"IntegralErrorFeature needs the 5 setpoint features, got {shape}")
+        for name, v in (("band", band), ("clip", clip)):
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        self.scale = ObservationScale(params)
+        self.band = float(band) * self.scale.speed
+        self.clip = float(clip)
+        self.z = 0.0
+        self._err = 0.0
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float32)
+
+    def _obs(self, obs: Any) -> NDArray[np.float32]:
+        feats = np.asarray(obs, dtype=np.float32).reshape(-1)
+        self._err = float(feats[4]) * self.scale.speed
+        return np.append(feats, np.float32(self.z / self.scale.twist))
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.z = 0.0
+        return self._obs(obs), info
+
+    def step(
+        self, action: Any
+    ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+        if abs(self._err) <= self.band:
+            lim = self.clip * self.scale.twist
+            dt = float(_base(self.env).dt)
+            self.z = float(np.clip(self.z + dt * self._err, -lim, lim))
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._obs(obs), reward, terminated, truncated, info
+
+
+class FrameStackFeatures(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
+    """Last ``n_frames`` pairs ``(y/twist, previous action)`` plus ``omega_ref/speed``.
+
+    Output: ``2 n_frames + 1`` float32 entries, oldest first; at reset the history is
+    filled with the first measurement and zero actions.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], params: RotorParams, n_frames: int = 8) -> None:
+        super().__init__(env)
+        if int(n_frames) != n_frames or n_frames < 1:
+            raise ValueError(f"n_frames must be a positive integer, got {n_frames!r}")
+        self.n_frames = int(n_frames)
+        self.scale = ObservationScale(params)
+        self._frames: deque[tuple[float, float]] = deque(maxlen=self.n_frames)
+        self.observation_space = spaces.Box(
+            -np.inf, np.inf, shape=(2 * self.n_frames + 1,), dtype=np.float32
+        )
+
+    def _obs(self) -> NDArray[np.float32]:
+        flat = [v for frame in self._frames for v in frame]
+        flat.append(float(_base(self.env).omega_ref) / self.scale.speed)
+        return np.asarray(flat, dtype=np.float32)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        y = float(np.asarray(obs).reshape(-1)[0]) / self.scale.twist
+        self._frames.clear()
+        self._frames.extend([(y, 0.0)] * self.n_frames)
+        return self._obs(), info
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+        self._frames.append((float(np.asarray(obs).reshape(-1)[0]) / self.scale.twist, a))
+        return self._obs(), reward, terminated, truncated, info

@@ -1,0 +1,109 @@
+"""The vocabulary of what an RL policy observes: the registered policy env ids.
+
+Each id of :data:`POLICY_ENVS` is registered by ``import rotor_gym`` (string entry
+points :func:`agents.envs.policy_env` and :class:`agents.vector_envs.PolicyVectorEnv`)
+and is the one name of what a policy sees: ``gym.make(id)``, RL-Zoo's ``--env id``, the
+hyperparameter files, training configs, saved agents (``agent.json``'s ``env_id``) and
+the evaluation harness (``evaluate(..., env_id=...)``) all name it. :data:`ALIASES` gives
+each id a short name, accepted wherever an id is (:func:`policy_env_id`) and used in
+display labels (:func:`alias_of`).
+
+``RotorFrictionObservedTracking-v0`` (alias ``observer``)
+    The SPR observer's estimate ``x_hat`` (:class:`observers.ObserverWrapper`), plus the
+    set-point. The realistic case: only ``y = x1`` is measured.
+``RotorFrictionObservedIntegral-v0`` (alias ``observer-integral``)
+    The same features plus the integral of the estimated speed error
+    ``z = sum dt (x_hat3 - omega_ref)`` (:class:`~agents.envs.features.IntegralErrorFeature`):
+    the same information, with the memory an integral controller has, so that a
+    memoryless policy can remove a steady offset.
+``RotorFrictionFrameStack-v0`` (alias ``framestack``)
+    The last ``n_frames`` raw measurements ``y`` and the previous actions, plus the
+    set-point: no observer; the policy must infer the speeds itself.
+``RotorFrictionState-v0`` (alias ``state``)
+    The true state from ``info["state"]`` plus the set-point: an upper bound, not
+    implementable on the hardware.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+__all__ = [
+    "ALIASES",
+    "BASE_ENV_ID",
+    "POLICY_ENVS",
+    "PolicyEnvSpec",
+    "alias_of",
+    "base_observation",
+    "policy_env_id",
+    "policy_env_spec",
+]
+
+#: The plant every policy env wraps.
+BASE_ENV_ID = "RotorFriction-v0"
+
+
+class PolicyEnvSpec(NamedTuple):
+    """What the policy env of an id is made of."""
+
+    #: Base observation (:data:`agents.policies.OBSERVATIONS`): ``"x_hat"`` (an estimator
+    #: in the loop), ``"y"`` (the raw measurement) or ``"state"`` (the true state).
+    base: str
+    #: Policy features over it: ``"setpoint"`` (:class:`~agents.envs.features.SetpointFeatures`),
+    #: ``"integral"`` (those plus :class:`~agents.envs.features.IntegralErrorFeature`) or
+    #: ``"framestack"`` (:class:`~agents.envs.features.FrameStackFeatures`).
+    features: str
+
+
+#: Registered id of every policy env -> what it observes.
+POLICY_ENVS: dict[str, PolicyEnvSpec] = {
+    "RotorFrictionObservedTracking-v0": PolicyEnvSpec("x_hat", "setpoint"),
+    "RotorFrictionObservedIntegral-v0": PolicyEnvSpec("x_hat", "integral"),
+    "RotorFrictionFrameStack-v0": PolicyEnvSpec("y", "framestack"),
+    "RotorFrictionState-v0": PolicyEnvSpec("state", "setpoint"),
+}
+
+#: Short alias -> registered id (the only other names of a policy env).
+ALIASES: dict[str, str] = {
+    "observer": "RotorFrictionObservedTracking-v0",
+    "observer-integral": "RotorFrictionObservedIntegral-v0",
+    "framestack": "RotorFrictionFrameStack-v0",
+    "state": "RotorFrictionState-v0",
+}
+_ALIAS_OF = {env_id: alias for alias, env_id in ALIASES.items()}
+
+
+def policy_env_id(name: str) -> str:
+    """The registered id of a policy env named by its id or its alias.
+
+    ``"observer"`` -> ``"RotorFrictionObservedTracking-v0"``; an id is returned as is.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is neither.
+    """
+    if isinstance(name, str):
+        if name in POLICY_ENVS:
+            return name
+        if name in ALIASES:
+            return ALIASES[name]
+    raise ValueError(
+        f"unknown policy env {name!r}; expected one of {list(POLICY_ENVS)} "
+        f"(or an alias {list(ALIASES)})"
+    )
+
+
+def policy_env_spec(name: str) -> PolicyEnvSpec:
+    """:class:`PolicyEnvSpec` of a policy env (id or alias, :func:`policy_env_id`)."""
+    return POLICY_ENVS[policy_env_id(name)]
+
+
+def base_observation(name: str) -> str:
+    """What the base env of a policy env observes: ``"x_hat"``, ``"y"`` or ``"state"``."""
+    return policy_env_spec(name).base
+
+
+def alias_of(name: str) -> str:
+    """The short alias of a policy env (id or alias), e.g. for display labels."""
+    return _ALIAS_OF[policy_env_id(name)]
