@@ -105,11 +105,14 @@ def _validated_meta(meta_path: Path) -> tuple[dict[str, Any], str, str, int, dic
     algo = meta.get("algo")
     if not isinstance(algo, str) or algo.lower() not in ALGOS:
         raise ValueError(f"{meta_path}: algo {algo!r} is not one of {ALGOS}")
+    raw_id = meta.get("env_id")
     try:
-        env_id = policy_env_id(meta.get("env_id"))
+        if not isinstance(raw_id, str):
+            raise ValueError(raw_id)
+        env_id = policy_env_id(raw_id)
     except ValueError:
         raise ValueError(
-            f"{meta_path}: env_id {meta.get('env_id')!r} is not one of {list(POLICY_ENVS)}"
+            f"{meta_path}: env_id {raw_id!r} is not one of {list(POLICY_ENVS)}"
         ) from None
     n_frames = meta.get("n_frames", 8)
     if type(n_frames) is not int or n_frames < 1:
