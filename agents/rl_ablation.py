@@ -41,7 +41,8 @@ __all__ = ["RL_ESTIMATORS", "RLAblationResult", "rl_estimator_spec", "run_one", 
 
 _OBSERVED = "RotorFrictionObservedTracking-v0"
 
-#: Estimator label -> (policy env id, ablation estimator name or None for the env's own).
+#: Estimator label -> (policy env id, estimator type of observers.rotor.factory.ESTIMATORS,
+#: or None for the policy env's own).
 RL_ESTIMATORS: dict[str, tuple[str, str | None]] = {
     "spr": (_OBSERVED, None),  # the SPR observer of the policy env (ObserverWrapper)
     "luenberger": (_OBSERVED, "luenberger"),
