@@ -11,9 +11,10 @@ System with Discontinuous Friction*, in two layers:
   discretisation (10) (:mod:`observers.discrete`) and the observer with several outputs
   and constant-disturbance states (:mod:`observers.disturbance`);
 * the rotor of the paper, :mod:`observers.rotor`: the rotor instance and the paper's
-  gains, the :class:`Estimator` protocol with the SPR and comparison estimators, and the
-  Gymnasium wrapper. Its names are re-exported here and imported on first use, e.g.
-  ``from observers import rotor_lure_system, ObserverWrapper``.
+  gains, the :class:`Estimator` protocol with the SPR and comparison estimators, the
+  table of estimator types (``ESTIMATORS``, ``build_estimator``) and the Gymnasium
+  wrappers that put an estimator in the loop. Its names are re-exported here and
+  imported on first use, e.g. ``from observers import rotor_lure_system, ObserverWrapper``.
 
 Environment ids (``RotorFrictionObserved-v0`` included) are registered by
 ``import rotor_gym``, not here.
@@ -41,6 +42,7 @@ from observers.spr import SPRReport, verify_spr
 
 if TYPE_CHECKING:  # for type checkers; at run time __getattr__ imports them
     from observers.rotor import (
+        ESTIMATORS,
         MEASUREMENTS,
         PAPER_K,
         PAPER_L,
@@ -49,6 +51,7 @@ if TYPE_CHECKING:  # for type checkers; at run time __getattr__ imports them
         PAPER_Q,
         EncoderObserver,
         Estimator,
+        EstimatorObservation,
         LuenbergerObserver,
         NumDiffEstimator,
         ObservedRotorEnv,
@@ -58,6 +61,7 @@ if TYPE_CHECKING:  # for type checkers; at run time __getattr__ imports them
         RotorFriction,
         SmoothedFrictionEKF,
         SPREstimator,
+        build_estimator,
         encoder_design,
         measurement_width,
         paper_consistency,
@@ -70,6 +74,7 @@ if TYPE_CHECKING:  # for type checkers; at run time __getattr__ imports them
 #: The names of :mod:`observers.rotor` (its ``__all__`` is this tuple), re-exported here and
 #: imported on first use.
 _ROTOR_NAMES: tuple[str, ...] = (
+    "ESTIMATORS",
     "MEASUREMENTS",
     "PAPER_K",
     "PAPER_L",
@@ -78,6 +83,7 @@ _ROTOR_NAMES: tuple[str, ...] = (
     "PAPER_Q",
     "EncoderObserver",
     "Estimator",
+    "EstimatorObservation",
     "LuenbergerObserver",
     "NumDiffEstimator",
     "ObservedRotorEnv",
@@ -87,6 +93,7 @@ _ROTOR_NAMES: tuple[str, ...] = (
     "RotorFriction",
     "SPREstimator",
     "SmoothedFrictionEKF",
+    "build_estimator",
     "encoder_design",
     "measurement_width",
     "paper_consistency",

@@ -101,7 +101,7 @@ def _make(num_envs: int, mode: str) -> gym.vector.VectorEnv:
 #: ``num_envs -> VectorEnv`` (stepped with ``(N, 1)`` actions in ``[-1, 1]``).
 IMPLEMENTATIONS: dict[str, Any] = {
     "native vector env": lambda n: _make(n, "vector_entry_point"),
-    # N plants + N SPR observers (10 sub-steps, compiled kernel; issue 9: >= 30x at N = 1024),
+    # N plants + N SPR observers (10 sub-steps, compiled kernel; goal: ratio >= 30 at N = 1024),
     # with the default observer_threads (blocks of >= 2048 on worker threads), then with
     # the observers split over every CPU whatever N
     "observed vector env": lambda n: gym.make_vec(
