@@ -37,9 +37,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from agents.envs.factory import _check_x0_hat, _one_env_id, split_observer_kwargs
+from agents.envs.factory import _check_x0_hat, split_observer_kwargs
 from agents.envs.features import ObservationScale
-from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS
+from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS, policy_env_id
 from agents.envs.setpoints import (
     TRAINING_RANDOMIZE,
     check_randomize,
@@ -63,10 +63,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         Number of sub-envs ``N``.
     env_id : str
         The policy env: a registered id or its alias
-        (:func:`agents.envs.ids.policy_env_id`).
-    variant : str, optional
-        The same, under the keyword the registry's ``kwargs`` give it
-        (``rotor_gym/registration.py``); give one of the two.
+        (:func:`agents.envs.ids.policy_env_id`); the registry's ``kwargs`` give it.
     randomize, shaping, n_frames, observer_kwargs, nominal_params
         As :func:`agents.envs.policy_env`.
     autoreset_mode : AutoresetMode or str
@@ -95,7 +92,6 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         num_envs: int = 1,
         *,
         env_id: str | None = None,
-        variant: str | None = None,
         randomize: Mapping[str, float] | Sequence[float] | None = TRAINING_RANDOMIZE,
         shaping: float = 0.0,
         n_frames: int = 8,
@@ -110,7 +106,9 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             or num_envs < 1
         ):
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        self.env_id = _one_env_id(env_id, variant)
+        if env_id is None:
+            raise ValueError("env_id is required: the policy env's registered id or alias")
+        self.env_id = policy_env_id(env_id)
         spec = self._spec = POLICY_ENVS[self.env_id]
         try:
             mode = AutoresetMode(autoreset_mode)

@@ -34,22 +34,22 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
     "RotorFrictionObservedTracking-v0": {
         "entry_point": "agents.envs:policy_env",
         "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
-        "kwargs": {"variant": "observer"},
+        "kwargs": {"env_id": "RotorFrictionObservedTracking-v0"},
     },
     "RotorFrictionObservedIntegral-v0": {
         "entry_point": "agents.envs:policy_env",
         "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
-        "kwargs": {"variant": "observer-integral"},
+        "kwargs": {"env_id": "RotorFrictionObservedIntegral-v0"},
     },
     "RotorFrictionFrameStack-v0": {
         "entry_point": "agents.envs:policy_env",
         "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
-        "kwargs": {"variant": "framestack"},
+        "kwargs": {"env_id": "RotorFrictionFrameStack-v0"},
     },
     "RotorFrictionState-v0": {
         "entry_point": "agents.envs:policy_env",
         "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
-        "kwargs": {"variant": "state"},
+        "kwargs": {"env_id": "RotorFrictionState-v0"},
     },
 }
 

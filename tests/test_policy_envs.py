@@ -111,15 +111,13 @@ def test_vector_bad_arguments() -> None:
         PolicyVectorEnv(0, env_id="state")
     with pytest.raises(ValueError, match="unknown policy env"):
         PolicyVectorEnv(2, env_id="pixels")
-    with pytest.raises(ValueError, match="one of them"):
+    with pytest.raises(ValueError, match="env_id is required"):
         PolicyVectorEnv(2)
-    with pytest.raises(ValueError, match="one of them"):
-        policy_env("state", variant="state")
     with pytest.raises(ValueError, match="SameStep"):
         PolicyVectorEnv(2, env_id="state", autoreset_mode="SameStep")
     with pytest.raises(ValueError, match="n_frames"):
         PolicyVectorEnv(2, env_id=FRAMESTACK, n_frames=0)
-    v = PolicyVectorEnv(2, variant="state")  # the keyword of the registry's kwargs
+    v = PolicyVectorEnv(2, env_id="state")  # an alias is accepted
     assert v.env_id == "RotorFrictionState-v0"
     with pytest.raises(ValueError, match="reset_mask"):
         v.reset(options={"reset_mask": np.array([1, 0])})

@@ -194,9 +194,8 @@ def make_policy_env(
 
 
 def policy_env(
-    env_id: str | None = None,
+    env_id: str,
     *,
-    variant: str | None = None,
     randomize: Mapping[str, float] | Sequence[float] | None = TRAINING_RANDOMIZE,
     shaping: float = 0.0,
     n_frames: int = 8,
@@ -214,10 +213,7 @@ def policy_env(
     ----------
     env_id : str
         The policy env: a registered id or its alias
-        (:func:`~agents.envs.ids.policy_env_id`).
-    variant : str, optional
-        The same, under the keyword the registry's ``kwargs`` give it
-        (``rotor_gym/registration.py``); give one of the two.
+        (:func:`~agents.envs.ids.policy_env_id`); the registry's ``kwargs`` give it.
     randomize : mapping or (low, high, p_rest), optional
         Set-point distribution (:class:`~agents.envs.setpoints.SetpointRandomizer`;
         default :data:`~agents.envs.setpoints.TRAINING_RANDOMIZE`). ``None``: the fixed
@@ -236,31 +232,13 @@ def policy_env(
         Keyword arguments of ``RotorFriction-v0`` (``horizon``, ``reward_width``, ...).
     """
     return make_policy_env(
-        _one_env_id(env_id, variant),
+        policy_env_id(env_id),
         env_kwargs=env_kwargs,
         nominal_params=nominal_params,
         observer_kwargs=observer_kwargs,
         randomize=randomize_tuple(randomize),
         n_frames=n_frames,
         shaping=shaping,
-    )
-
-
-def _one_env_id(env_id: str | None, variant: str | None) -> str:
-    """The policy env id of an entry point's ``env_id`` or ``variant`` (exactly one given).
-
-    Raises
-    ------
-    ValueError
-        If neither or both are given, or the name is no policy env.
-    """
-    if env_id is not None and variant is None:
-        return policy_env_id(env_id)
-    if variant is not None and env_id is None:
-        return policy_env_id(variant)
-    raise ValueError(
-        f"give the policy env as env_id or variant (one of them), got env_id={env_id!r}, "
-        f"variant={variant!r}"
     )
 
 
