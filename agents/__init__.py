@@ -66,7 +66,7 @@ _EXPORTS: dict[str, str] = {
     "SB3VecEnv": "agents.vec_env",
 }
 
-# Every name of _EXPORTS (tests/test_packaging.py checks they agree).
+# Every name of _EXPORTS (tests/project/test_packaging.py checks they agree).
 __all__ = [
     "Agent",
     "Controller",

@@ -13,7 +13,7 @@ mode:
   step never spends an env-step on a reset.
 
 Over the same seeds it yields the observations, rewards, dones and terminal observations
-of SB3's ``DummyVecEnv`` over the single envs (``tests/test_sb3_adapter.py``)::
+of SB3's ``DummyVecEnv`` over the single envs (``tests/agents/test_sb3_adapter.py``)::
 
     envs = gym.make_vec("RotorFrictionObservedIntegral-v0", num_envs=8,
                         vectorization_mode="vector_entry_point")

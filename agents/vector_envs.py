@@ -9,7 +9,7 @@
 Sub-env ``i`` is the single policy env of the same id (:func:`agents.envs.policy_env`)
 reset with seed ``s + i``: the same set-point draws (:func:`agents.envs.setpoint_rng`),
 starts, observer estimates, features and rewards, step for step
-(``tests/test_sb3_adapter.py`` compares them through the SB3 adapter). The rotors, and
+(``tests/agents/test_sb3_adapter.py`` compares them through the SB3 adapter). The rotors, and
 the SPR observers where the policy env has one, are stepped by a native vector env:
 ``RotorFriction-v0``'s, or ``RotorFrictionObserved-v0``'s (plants and observers together);
 an estimator of :data:`observers.rotor.factory.ESTIMATORS`

@@ -285,7 +285,7 @@ class SPRObserver:
     When ``rho`` has a Stribeck form (:func:`observers.implicit_kernel.stribeck_form`: the
     rotor's friction, dry friction, linear maps) and ``p = 1``, every update is one call of
     the compiled kernel :mod:`observers.implicit_kernel` (numba; the same estimates as
-    the numpy path to <= 1e-12, ``tests/test_observer_fast.py``); otherwise, or without
+    the numpy path to <= 1e-12, ``tests/observers/test_implicit_kernel.py``); otherwise, or without
     numba, the numpy path runs. :attr:`uses_kernel` tells which.
 
     Parameters

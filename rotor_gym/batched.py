@@ -12,20 +12,12 @@ slip/stick cases, the full algorithm for the rest); in plain Python
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rotor_gym.params import DEFAULT_PARAMS, RotorParams, check_params
-from rotor_gym.plant_kernel import kernel
-from rotor_gym.stepper import (
-    _HMAX,
-    DEFAULT_MAX_STEP,
-    MAX_EVENTS,
-    check_substeps,
-    stepper_coefficients,
-)
+from rotor_gym.params import DEFAULT_PARAMS, RotorParams
+from rotor_gym.plant_kernel import BoundStepper
+from rotor_gym.stepper import DEFAULT_MAX_STEP, MAX_EVENTS, check_substeps
 from rotor_gym.validation import real_array, real_number
 
 __all__ = ["BatchedRotorStepper", "batched_transition"]
@@ -33,7 +25,7 @@ __all__ = ["BatchedRotorStepper", "batched_transition"]
 F64 = NDArray[np.float64]
 
 
-class BatchedRotorStepper:
+class BatchedRotorStepper(BoundStepper):
     """Exact event-driven stepper for N rotors sharing one parameter set.
 
     Parameters
@@ -72,19 +64,9 @@ class BatchedRotorStepper:
         max_step: float = DEFAULT_MAX_STEP,
         jit: bool | None = None,
     ) -> None:
-        coef = stepper_coefficients(params, max_step)  # validates
-        self.params = check_params(params)
-        self.max_step = real_number("max_step", max_step, positive=True)
-        self.h_max = float(coef[_HMAX])
-        self._jit = jit
-        k = self.kernel = kernel(jit)
-        self._c = k.coefficients(coef)
+        super().__init__(params, max_step, jit)
         self._flag = np.zeros(0)
         self.fast_pass = True
-
-    def __reduce__(self) -> tuple[type[BatchedRotorStepper], tuple[Any, ...]]:
-        """Pickled as its arguments (the executor's compiled functions do not pickle)."""
-        return BatchedRotorStepper, (self.params, self.max_step, self._jit)
 
     def advance(self, X: F64, u: F64, dt: float) -> None:
         """Advance all rotors in place by the control period ``dt`` with ``u`` [V] held.

@@ -28,8 +28,10 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from rotor_gym import stepper
+from rotor_gym.params import DEFAULT_PARAMS, RotorParams, check_params
+from rotor_gym.validation import real_number
 
-__all__ = ["Kernel", "jit_enabled", "kernel"]
+__all__ = ["BoundStepper", "Kernel", "jit_enabled", "kernel"]
 
 #: The stepper's functions in the compiled namespace; the ``_INLINE`` ones are inlined
 #: into their callers.
@@ -137,3 +139,38 @@ def jit_enabled() -> bool:
     """Whether the stepper runs compiled by default (numba importable, ``ROTOR_GYM_JIT``
     not 0)."""
     return kernel().compiled
+
+
+class BoundStepper:
+    """The stepper for one parameter set on one executor: what the one-rotor and the
+    N-rotor shells (:class:`~rotor_gym.simulation.RotorStepper`,
+    :class:`~rotor_gym.batched.BatchedRotorStepper`) share.
+
+    Attributes
+    ----------
+    params : RotorParams
+    max_step : float
+        The requested largest sub-step [s].
+    h_max : float
+        The largest sub-step used: ``max_step``, or less for a stiff parameter set.
+    kernel : Kernel
+        The executor (:func:`kernel`).
+    """
+
+    def __init__(
+        self,
+        params: RotorParams = DEFAULT_PARAMS,
+        max_step: float = stepper.DEFAULT_MAX_STEP,
+        jit: bool | None = None,
+    ) -> None:
+        coef = stepper.stepper_coefficients(params, max_step)  # validates
+        self.params = check_params(params)
+        self.max_step = real_number("max_step", max_step, positive=True)
+        self.h_max = float(coef[stepper._HMAX])
+        self._jit = jit
+        self.kernel = kernel(jit)
+        self._c = self.kernel.coefficients(coef)
+
+    def __reduce__(self) -> tuple[type[BoundStepper], tuple[Any, ...]]:
+        """Pickled as its arguments (the executor's compiled functions do not pickle)."""
+        return type(self), (self.params, self.max_step, self._jit)

@@ -19,16 +19,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams, check_params
-from rotor_gym.plant_kernel import kernel
+from rotor_gym.plant_kernel import BoundStepper
 from rotor_gym.reference import reference_step, simulate_reference
 from rotor_gym.stepper import (
-    _HMAX,
     DEFAULT_MAX_STEP,
     MAX_EVENTS,
     STEEP_TOL,
     STIFFNESS_STEP,
     check_substeps,
-    stepper_coefficients,
 )
 from rotor_gym.validation import real_array, real_number
 
@@ -55,7 +53,7 @@ def stiffness(params: RotorParams = DEFAULT_PARAMS) -> float:
     return params.stiffness
 
 
-class RotorStepper:
+class RotorStepper(BoundStepper):
     """The exact event-driven stepper for one rotor and one ``RotorParams``.
 
     Parameters
@@ -83,19 +81,8 @@ class RotorStepper:
         max_step: float = DEFAULT_MAX_STEP,
         jit: bool | None = None,
     ) -> None:
-        coef = stepper_coefficients(params, max_step)  # validates
-        self.params = check_params(params)
-        self.max_step = real_number("max_step", max_step, positive=True)
-        #: largest sub-step actually used: max_step, or less for a stiff parameter set
-        self.h_max = float(coef[_HMAX])
-        self._jit = jit
-        k = self.kernel = kernel(jit)
-        self._step = k.step
-        self._c = k.coefficients(coef)
-
-    def __reduce__(self) -> tuple[type[RotorStepper], tuple[RotorParams, float, bool | None]]:
-        """Pickled as its arguments (the executor's compiled functions do not pickle)."""
-        return RotorStepper, (self.params, self.max_step, self._jit)
+        super().__init__(params, max_step, jit)
+        self._step = self.kernel.step
 
     def step(
         self, x1: float, x2: float, x3: float, u: float, dt: float

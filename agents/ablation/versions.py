@@ -43,7 +43,7 @@ SCHEMA_VERSION = 2
 #: The plant of every cell.
 ENV_ID = "RotorFriction-v0"
 #: Package -> source globs (relative to the package folder) that a cell's numbers depend
-#: on; ``tests/test_ablation.py`` checks that every module a cell imports is covered.
+#: on; ``tests/agents/test_ablation.py`` checks that every module a cell imports is covered.
 CELL_SOURCES: dict[str, tuple[str, ...]] = {
     "rotor_gym": ("**/*.py",),
     "observers": ("**/*.py",),

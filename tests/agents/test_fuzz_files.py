@@ -1,9 +1,9 @@
-"""Fuzzing the files the package reads back (issue 10, "Done when": files).
+"""Fuzzing the files the package reads back.
 
 Damaged or edited ``model.zip``, ``agent.json`` and checkpoint state: loading either
 succeeds with a working agent or raises a ``ValueError`` (``CorruptFileError``) or
 ``FileNotFoundError``; never another exception. The ``slow`` variants run many more
-examples (``pytest -m slow tests/test_fuzz_files.py``).
+examples (``pytest -m slow tests/agents/test_fuzz_files.py``).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from agents.checkpoints import rng_state, set_rng_state
 from agents.training import load_agent
 
-SHIPPED = Path(__file__).resolve().parents[1] / "agents" / "pretrained" / "ppo-observer"
+SHIPPED = Path(__file__).resolve().parents[2] / "agents" / "pretrained" / "ppo-observer"
 ZIP = (SHIPPED / "model.zip").read_bytes()
 META = json.loads((SHIPPED / "agent.json").read_text())
 with zipfile.ZipFile(io.BytesIO(ZIP)) as _zf:

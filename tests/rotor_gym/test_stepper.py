@@ -1,7 +1,7 @@
 """The one stepper (rotor_gym.stepper) on its two executors (rotor_gym.plant_kernel).
 
 Its physics is checked against an independent DOP853 reference in
-``tests/test_simulation.py``; here: the parts of the algorithm that have a closed-form
+``tests/rotor_gym/test_simulation.py``; here: the parts of the algorithm that have a closed-form
 answer (``fast_tanh``, the extremum test), that the compiled and the plain-Python executor
 give the same numbers bit for bit, that the vectorised fast pass changes no result, and
 the failure paths.

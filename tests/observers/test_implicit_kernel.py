@@ -1,9 +1,8 @@
-"""The compiled SPR observer kernel (observers.implicit_kernel) against the pre-kernel
-algorithm.
+"""The compiled SPR observer kernel (observers.implicit_kernel) against an independent
+reference.
 
-``_ReferenceObserver`` below is the numpy implementation of ``SPRObserver.update`` as it
-was before the kernel (tag ``baseline-stop6``, ``observers/discrete.py``), copied here as an
-independent reference: per sub-step ``x_theta = S (x + theta h v) - theta h S G w`` with
+``_ReferenceObserver`` below is a plain numpy implementation of ``SPRObserver.update``,
+written here as the reference: per sub-step ``x_theta = S (x + theta h v) - theta h S G w`` with
 the resolvent of ``rho`` (``rotor_gym.friction.friction_resolvent`` for the rotor), the
 transition damping and the stiff output.
 """

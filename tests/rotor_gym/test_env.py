@@ -259,7 +259,7 @@ def test_package_arrows_point_one_way(module: str, forbidden: tuple[str, ...]) -
     assert out.returncode == 0, out.stderr
 
 
-# --------------------------------------------------------------- issue 10.2 / 10.6 hardening
+# ------------------------------------------------- stiff parameters, atomic rejection
 def test_rejected_reset_changes_nothing() -> None:
     """A bad option rejects the whole reset: the set-point, state and RNG stay."""
     env = RotorFrictionEnv()
@@ -335,8 +335,8 @@ def test_env_raises_instead_of_observing_a_non_finite_state(
 
 
 def test_stiff_params_stay_finite_in_the_env() -> None:
-    """Issue 10.2 repro: Ju = 0.007 with random actions went non-finite at step 1533 while
-    the observation read -50. Now the states stay finite (shorter sub-steps)."""
+    """Ju = 0.007 with random actions: a fixed 10 ms step goes non-finite (at step 1533,
+    the observation reading -50); the shorter sub-steps keep the states finite."""
     env = RotorFrictionEnv(params=RotorParams(Ju=0.007))
     env.reset(seed=0)
     env.action_space.seed(0)

@@ -130,13 +130,13 @@ def test_perturbed_params_match_reference() -> None:
     assert np.abs(X - R).max() <= 1e-5
 
 
-# ------------------------------------------------------------- issue 10.3: exact everywhere
+# ------------------------------------------------------------------- exact everywhere
 _X1, _V = 50.0, 30.0  # |x1| <= 50 rad, |x2|, |x3| <= 30 rad/s
 
 
 @st.composite
 def _start_and_inputs(draw: st.DrawFn, max_segments: int, max_len: int) -> tuple:
-    """A start in the box of issue 10.3 (sometimes stuck) and piecewise-constant inputs."""
+    """A start in the guaranteed box (sometimes stuck) and piecewise-constant inputs."""
     x1 = draw(st.floats(-_X1, _X1))
     x2 = draw(st.floats(-_V, _V))
     x3 = draw(st.one_of(st.just(0.0), st.floats(-_V, _V)))

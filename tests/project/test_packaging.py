@@ -1,5 +1,5 @@
 """Packaging: extras and their error messages, the lazy ``agents`` namespace, LICENSE and
-``py.typed`` (the fresh-venv check of the core install is tests/test_core_install.py)."""
+``py.typed`` (the fresh-venv check of the core install is tests/project/test_core_install.py)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import tomllib
 import agents
 from rotor_gym.extras import EXTRAS, MissingExtraError, require, requires_extra
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 
 

@@ -373,7 +373,7 @@ def test_bad_actions_raise_and_leave_state_unchanged() -> None:
 
 
 def test_rejected_reset_changes_nothing_and_coercion_policy() -> None:
-    """Issue 10.6 for the vector env: a bad option rejects the whole reset (states, seeds
+    """For the vector env too: a bad option rejects the whole reset (states, seeds
     and noise streams stay), constructor arguments follow the one coercion policy."""
     env = _vector(3, noise_std=0.01)
     env.reset(seed=4)

@@ -336,7 +336,7 @@ _F = ("Tsl", "T1", "T2")
     ],
 )
 def test_lqi_on_encoder_observer_under_mismatch(name, scale, quantization):
-    """Issue 12, item 4, on scenarios that are not in default-v1: 0 % stuck and tracking
+    """On scenarios that are not in default-v1: 0 % stuck and tracking
     RMS <= 1e-3 rad/s over t >= 10 s (measured: 1e-5..1e-4 without, 2e-4 with encoders
     quantized; LQI on the SPR estimate: 0.07..0.27)."""
     from agents.baselines import LQIController

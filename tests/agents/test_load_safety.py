@@ -1,5 +1,5 @@
 """Loading a shipped, trained or checkpointed artifact runs no code from the file, and a
-damaged or mislabelled one gives a clear error naming the file (issue 10, items 1 and 6).
+damaged or mislabelled one gives a clear error naming the file.
 """
 
 from __future__ import annotations
@@ -24,13 +24,13 @@ from agents.envs import policy_env_id
 from agents.io import CorruptFileError
 from agents.training import load_agent, train
 
-PRETRAINED = Path(__file__).resolve().parents[1] / "agents" / "pretrained"
+PRETRAINED = Path(__file__).resolve().parents[2] / "agents" / "pretrained"
 TINY = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1, "checkpoint_freq": 128,
         "eval_freq": 10**9, "env_kwargs": {"horizon": 1.0}}  # fmt: skip
 
 
 class _Payload:
-    """Unpickling it runs ``command`` in a shell (the attack of issue 10, item 1)."""
+    """Unpickling it runs ``command`` in a shell (the attack a safe loader must refuse)."""
 
     def __init__(self, command: str) -> None:
         self.command = command

@@ -1,4 +1,4 @@
-"""Fuzzing of everything a user passes in (issue 10): hypothesis draws parameters over wide
+"""Fuzzing of everything a user passes in: hypothesis draws parameters over wide
 log-ranges, actions and reset options of every kind. The rule under test: a value is
 either accepted and gives finite results, or refused with a ``ValueError`` that names the
 argument, and a refused call changes nothing."""

@@ -26,7 +26,7 @@ from observers.rotor.wrapper import ObservedRotorEnv
 
 ENV_ID = "RotorFrictionObserved-v0"
 ATOL_X_HAT = 1e-10
-ATOL_PLANT = 1e-10  # the plant vector env against single plants, as tests/test_vector_env.py
+ATOL_PLANT = 1e-10  # the plant vector env against single plants (tests/rotor_gym)
 
 
 def _vector(n: int, **kw: Any) -> Any:

@@ -23,7 +23,7 @@ import pytest
 
 pytestmark = pytest.mark.install
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 OPTIONAL = ("torch", "stable_baselines3", "tensorboard", "matplotlib", "pygame", "ray", "yaml")
 
 CHECK = textwrap.dedent(

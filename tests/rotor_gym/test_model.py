@@ -175,7 +175,7 @@ def test_friction_exports_write_the_law_once() -> None:
         slip_branch(P, 0.0)
 
 
-# ------------------------------------------------------ issue 10.4: the exact minimum slope
+# ------------------------------------------------------------- the exact minimum slope
 def test_min_slope_steep_stribeck_is_exact() -> None:
     """w2 = 1e3 gave -109.8 and w2 = 1e4 gave -131 (coarse grid); the infimum is the limit
     at 0+, T1 w1/2 + T2 w2/2 + bl."""
@@ -220,7 +220,7 @@ def test_min_slope_matches_dense_grid(
 
 
 def test_params_refuse_only_what_cannot_be_finite() -> None:
-    """Issue 10.2: stiff parameter sets are integrated with shorter steps; only beyond the
+    """Stiff parameter sets are integrated with shorter steps; only beyond the
     stiffness bound (or absurd magnitudes) the constructor refuses, naming the fields."""
     from rotor_gym.params import STIFFNESS_MAX
 

@@ -13,7 +13,7 @@ import pytest
 
 from agents.cli import COMMANDS, build_parser, main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SUBCOMMANDS = [name.split() for name in COMMANDS]
 
 

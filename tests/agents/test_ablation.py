@@ -36,7 +36,7 @@ from agents.ablation import (
 from agents.ablation import versions as versions_module
 from agents.io import CorruptFileError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: A tiny grid: short runs, cheap observers, every condition kind, closed loop on.
 TINY = {
