@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams, check_params
 from rotor_gym.rewards import stick_slip_reward
-from rotor_gym.simulation import DEFAULT_MAX_STEP
+from rotor_gym.stepper import DEFAULT_MAX_STEP, STIFFNESS_STEP, check_substeps
 from rotor_gym.validation import flag, real_array, real_number
 
 __all__ = [
@@ -124,6 +124,8 @@ class RotorTask:
         put(self, "reward_width", real_number("reward_width", self.reward_width, positive=True))
         put(self, "effort_weight", real_number("effort_weight", self.effort_weight, nonneg=True))
         put(self, "max_step", real_number("max_step", self.max_step, positive=True))
+        # bounded work per step: refuse a period of too many sub-steps here, not in step()
+        check_substeps(self.dt, min(self.max_step, STIFFNESS_STEP / self.params.stiffness))
         put(self, "observe_encoders", flag("observe_encoders", self.observe_encoders))
         put(self, "max_steps", max(1, round(self.horizon / self.dt)))
         plain = not (self.observe_encoders or self.noise_std > 0.0 or self.quantization > 0.0)

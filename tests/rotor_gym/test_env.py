@@ -343,3 +343,27 @@ def test_stiff_params_stay_finite_in_the_env() -> None:
     for _ in range(1600):
         _, r, _, _, info = env.step(env.action_space.sample())
         assert np.all(np.isfinite(info["state"])) and np.isfinite(r)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"dt": 1e4}, r"dt = 10000\.0 s needs 1e\+06 sub-steps"),
+        ({"max_step": 1e-12}, r"sub-steps of at most 1e-12 s"),
+        ({"max_step": 1e-300}, r"at most 100000 per control period"),
+    ],
+)
+def test_too_many_substeps_are_refused_at_construction(kwargs: dict, match: str) -> None:
+    """Bounded work per step: both envs refuse a period of more than 100,000 sub-steps,
+    naming dt and max_step, before anything is built."""
+    with pytest.raises(ValueError, match=match):
+        gym.make("RotorFriction-v0", **kwargs)
+    with pytest.raises(ValueError, match=match):
+        gym.make_vec("RotorFriction-v0", 2, vectorization_mode="vector_entry_point", **kwargs)
+
+
+def test_tiny_dt_steps() -> None:
+    env = gym.make("RotorFriction-v0", dt=1e-70)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([1.0], dtype=np.float32))
+    assert np.isfinite(info["state"]).all()

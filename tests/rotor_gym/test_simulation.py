@@ -156,8 +156,8 @@ def _max_error(x0: np.ndarray, u: np.ndarray) -> float:
 
 
 def test_steep_stribeck_crossing_is_exact() -> None:
-    """The start of the issue: x0 = (40, 0, -30) crossed the Stribeck region with a local
-    error of ~8e-5 per 10 ms step (total 1.5e-4); the steepness rule splits those steps."""
+    """x0 = (40, 0, -30) crosses the Stribeck region fast: a plain 10 ms RK4 step has a
+    local error of ~8e-5 there (total 1.5e-4); the steepness rule splits those steps."""
     assert _max_error(np.array([40.0, 0.0, -30.0]), np.zeros(300)) <= 1e-6
 
 
