@@ -881,8 +881,9 @@ def kernels() -> Callable[..., int] | None:
     """The compiled update ``update(c, buf, phase) -> int`` (see :func:`_update`), or
     ``None`` without numba or with ``OBSERVERS_JIT=0``.
 
-    Compilation is lazy (the first update) and cached on disk by numba (``cache=True``).
-    A missing numba is reported once with a ``RuntimeWarning``.
+    Compilation is lazy (the first update) and cached on disk by numba (``cache=True``);
+    where no cache directory is writable it compiles uncached, with one warning. A
+    missing numba is reported once with a ``RuntimeWarning``.
     """
     global _KERNEL, _JIT
     if _JIT is not None:
@@ -907,6 +908,18 @@ def kernels() -> Callable[..., int] | None:
         _slip_two_steps, _step_all, _step_one, _interpolate, _y_end, _parts, _advance, _commit,
     ):  # fmt: skip
         register_jitable(helper)  # callable from compiled code; still plain Python here
-    _KERNEL = numba.njit(cache=True, nogil=True, error_model="numpy")(_update)
+    try:
+        _KERNEL = numba.njit(cache=True, nogil=True, error_model="numpy")(_update)
+    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+        if "cannot cache" not in str(exc):
+            raise
+        warnings.warn(
+            "no writable cache directory for the compiled SPR observer (read-only install; "
+            "set NUMBA_CACHE_DIR to a writable folder to keep the compiled code): it "
+            f"compiles in every process ({exc})",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        _KERNEL = numba.njit(cache=False, nogil=True, error_model="numpy")(_update)
     _JIT = True
     return _KERNEL

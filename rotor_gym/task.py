@@ -36,9 +36,11 @@ from rotor_gym.validation import flag, real_array, real_number
 
 __all__ = [
     "DEFAULT_TASK",
+    "MAX_EPISODE_STEPS",
     "OMEGA_REF_DEFAULT",
     "RESET_HIGH",
     "RESET_LOW",
+    "STATE_MAX",
     "THETA_MAX",
     "Y_MAX",
     "ResetRequest",
@@ -62,6 +64,12 @@ Y_MAX = 50.0
 THETA_MAX = 1.0e5
 #: Default set-point [rad/s]: the open loop stick-slips for 1.3 <~ omega <~ 8 rad/s.
 OMEGA_REF_DEFAULT = 3.5
+#: Largest magnitude of a start state given to ``reset(options={"state": ...})`` [rad,
+#: rad/s]: far beyond anything the rotor reaches (|x1| ~ 21 rad, speeds ~ 30 rad/s at the
+#: 5 V limit), small enough that every step stays finite.
+STATE_MAX = 1.0e4
+#: Largest episode length in steps, ``horizon / dt``.
+MAX_EPISODE_STEPS = 10**12
 #: Start-state box of ``(x1, x2)``: ``x1 ~ U(-1, 1)`` rad, ``x2 ~ U(-0.5, 0.5)`` rad/s.
 RESET_LOW = np.array((-1.0, -0.5))
 RESET_HIGH = np.array((1.0, 0.5))
@@ -127,7 +135,13 @@ class RotorTask:
         # bounded work per step: refuse a period of too many sub-steps here, not in step()
         check_substeps(self.dt, min(self.max_step, STIFFNESS_STEP / self.params.stiffness))
         put(self, "observe_encoders", flag("observe_encoders", self.observe_encoders))
-        put(self, "max_steps", max(1, round(self.horizon / self.dt)))
+        steps = self.horizon / self.dt
+        if not steps <= MAX_EPISODE_STEPS:
+            raise ValueError(
+                f"horizon / dt = {self.horizon!r} / {self.dt!r} = {steps:.3g} steps; at most "
+                f"{MAX_EPISODE_STEPS:.0e} per episode are allowed"
+            )
+        put(self, "max_steps", max(1, round(steps)))
         plain = not (self.observe_encoders or self.noise_std > 0.0 or self.quantization > 0.0)
         put(self, "plain_y", plain)
 
@@ -389,6 +403,11 @@ def reset_options(
                     f"options['state'] must be a finite array of shape ({num_envs}, 3) or "
                     f"(3,), got shape {state.shape}"
                 )
+        if not np.all(np.abs(state) <= STATE_MAX):
+            raise ValueError(
+                f"options['state'] must lie within +-{STATE_MAX:g} (rad, rad/s), got "
+                f"largest magnitude {float(np.max(np.abs(state))):.3g}"
+            )
     return ResetRequest(new, state)
 
 

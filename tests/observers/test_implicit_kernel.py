@@ -567,3 +567,22 @@ def test_threaded_observer_works_in_a_forked_child(system, design):
     os.close(write)
     _, status = os.waitpid(pid, 0)
     assert os.read(read, 1) == b"1" and status == 0
+
+
+def test_no_cache_locator_compiles_without_the_cache(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A read-only install without a writable ``NUMBA_CACHE_DIR`` (no cache locator): the
+    kernel is decorated uncached with one warning instead of raising."""
+    pytest.importorskip("numba")
+    from numba.core import caching
+
+    from observers import implicit_kernel as ik
+
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # type: ignore[attr-defined]
+    monkeypatch.setattr(impl, "_locator_classes", [])
+    monkeypatch.setattr(ik, "_JIT", None)
+    monkeypatch.setattr(ik, "_KERNEL", None)
+    monkeypatch.delenv("OBSERVERS_JIT", raising=False)
+    with pytest.warns(RuntimeWarning, match="no writable cache directory") as rec:
+        kernel = ik.kernels()
+    assert kernel is not None and type(kernel._cache).__name__ == "NullCache"  # type: ignore[attr-defined]
+    assert sum("no writable cache" in str(w.message) for w in rec) == 1

@@ -367,3 +367,45 @@ def test_tiny_dt_steps() -> None:
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([1.0], dtype=np.float32))
     assert np.isfinite(info["state"]).all()
+
+
+@pytest.mark.parametrize("state", [[1e78, 0.0, 0.0], [0.0, 0.0, 1e300], [0.0, -1.0001e4, 0.0]])
+def test_states_beyond_the_physical_range_are_refused_by_both_envs(state: list) -> None:
+    """One behaviour for single and vector env: a start state beyond +-1e4 is refused at
+    reset (nothing changes), a state within it steps to a finite state."""
+    env = gym.make("RotorFriction-v0")
+    env.reset(seed=0)
+    before = env.unwrapped.state
+    with pytest.raises(ValueError, match=r"options\['state'\] must lie within"):
+        env.reset(options={"state": state})
+    np.testing.assert_array_equal(env.unwrapped.state, before)
+    vec = gym.make_vec("RotorFriction-v0", 2, vectorization_mode="vector_entry_point")
+    with pytest.raises(ValueError, match=r"options\['state'\] must lie within"):
+        vec.reset(options={"state": state})
+    edge = np.clip(state, -1e4, 1e4)
+    for e in (env, vec):
+        e.reset(options={"state": edge})
+        obs = e.step(np.zeros(e.action_space.shape, dtype=np.float32))[0]
+        assert np.isfinite(obs).all()
+
+
+def test_episode_length_is_bounded() -> None:
+    with pytest.raises(ValueError, match=r"horizon / dt = 1e\+300 / 1e-10"):
+        gym.make("RotorFriction-v0", horizon=1e300, dt=1e-10)
+
+
+def test_the_shells_take_a_task_or_its_arguments() -> None:
+    from rotor_gym.task import RotorTask
+
+    task = RotorTask(dt=0.02, omega_ref=2.0)
+    env = gym.make("RotorFriction-v0", task=task)
+    assert env.unwrapped.task is task and env.unwrapped.dt == 0.02
+    vec = gym.make_vec("RotorFriction-v0", 2, vectorization_mode="vector_entry_point", task=task)
+    assert vec.unwrapped.task is task
+    assert gym.make("RotorFriction-v0", dt=0.02, omega_ref=2.0).unwrapped.task == task
+    with pytest.raises(ValueError, match="not both"):
+        gym.make("RotorFriction-v0", task=task, dt=0.01)
+    with pytest.raises(ValueError, match="task must be a RotorTask"):
+        gym.make("RotorFriction-v0", task={"dt": 0.01})
+    with pytest.raises(TypeError, match=r"unexpected argument\(s\) \['dtt'\]"):
+        gym.make("RotorFriction-v0", dtt=0.01)

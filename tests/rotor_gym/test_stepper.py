@@ -271,10 +271,13 @@ def test_no_cache_locator_decorates_without_the_cache(monkeypatch: pytest.Monkey
 @pytest.mark.slow
 def test_no_writable_cache_compiles_without_it(tmp_path: Path) -> None:
     """No cache locator (a read-only install without a writable ``NUMBA_CACHE_DIR``): the
-    envs still build and step, compiled, with one warning."""
+    envs, observed ones included, still build and step, compiled, with one warning per
+    compiled module."""
     pkg = tmp_path / "site"
     ignore = shutil.ignore_patterns("__pycache__")
-    shutil.copytree(Path(pk.__file__).parent, pkg / "rotor_gym", ignore=ignore)
+    root = Path(pk.__file__).parent.parent
+    for name in ("rotor_gym", "observers"):
+        shutil.copytree(root / name, pkg / name, ignore=ignore)
     code = (
         "import warnings\n"
         "warnings.simplefilter('always')\n"
@@ -282,8 +285,12 @@ def test_no_writable_cache_compiles_without_it(tmp_path: Path) -> None:
         "impl = getattr(caching, 'CacheImpl', None) or caching._CacheImpl\n"
         "impl._locator_classes = []  # what a read-only install without a cache dir leaves\n"
         + _STEP_BOTH
+        + "o = gym.make('RotorFrictionObserved-v0'); o.reset(seed=0)\n"
+        "print('observed', o.step(np.full(1, 0.4, dtype=np.float32))[0].shape)\n"
     )
     env = {k: v for k, v in os.environ.items() if k not in ("HOME", "NUMBA_CACHE_DIR")}
     env["PYTHONPATH"] = str(pkg)
     out = _run(code, env, cwd=tmp_path)
-    assert "True" in out.split() and out.count("no writable cache directory") == 1
+    assert "True" in out.split() and "observed (3,)" in out
+    assert out.count("no writable cache directory for the compiled rotor stepper") == 1
+    assert out.count("no writable cache directory for the compiled SPR observer") == 1
