@@ -19,7 +19,14 @@ from typing import Any
 
 from rotor_gym.validation import real_number
 
-__all__ = ["DEFAULT_PARAMS", "MAGNITUDE_MAX", "STIFFNESS_MAX", "RotorParams", "check_params"]
+__all__ = [
+    "DEFAULT_PARAMS",
+    "MAGNITUDE_MAX",
+    "STIFFNESS_MAX",
+    "TWIST_MAX",
+    "RotorParams",
+    "check_params",
+]
 
 #: Largest magnitude of any field: keeps every product of the model finite in float64.
 MAGNITUDE_MAX = 1.0e6
@@ -27,6 +34,11 @@ MAGNITUDE_MAX = 1.0e6
 #: 10 us): the steppers' step rule (``h <= 0.1/stiffness``) then needs at most ~1e4
 #: sub-steps per 10 ms control period.
 STIFFNESS_MAX = 1.0e5
+#: Largest static twist at full voltage, ``km u_max / k_theta`` [rad] (Table I: 275 rad).
+#: The closed-form stick solution is formed around it, so its rounding error grows like
+#: ~1e-14 times it (measured against the DOP853 reference: 2e-8 at 2e6 rad, 4e-6 at
+#: 2e8 rad); at most 1e6 rad keeps the states within ~1e-8 of the reference.
+TWIST_MAX = 1.0e6
 
 # Field name -> (lower bound, strict).  ``None`` means any finite value is allowed.
 _CONSTRAINTS: dict[str, tuple[float, bool] | None] = {
@@ -77,7 +89,8 @@ class RotorParams:
     ValueError
         If a field is not a real number (bools and strings are refused), non-finite,
         violates its sign constraint or exceeds ``MAGNITUDE_MAX`` in magnitude, or if the
-        parameters are stiffer than ``STIFFNESS_MAX`` (see :attr:`stiffness`); the
+        parameters are stiffer than ``STIFFNESS_MAX`` (see :attr:`stiffness`), or the
+        static twist at full voltage ``km u_max / k_theta`` exceeds ``TWIST_MAX``; the
         message names the field(s) and the bound. Every parameter set that passes gives
         finite states for any input sequence: the steppers shorten their sub-steps to
         the stiffness.
@@ -122,6 +135,13 @@ class RotorParams:
             raise ValueError(
                 f"RotorParams too stiff: {fields} = {lower:.4g} 1/s exceeds the bound "
                 f"{STIFFNESS_MAX:g} 1/s (raise Ju/Jl or lower the damping/stiffness terms)"
+            )
+        twist = self.km * self.u_max / self.k_theta
+        if twist > TWIST_MAX:
+            raise ValueError(
+                f"RotorParams.k_theta too small for km and u_max: km*u_max/k_theta = "
+                f"{twist:.4g} rad (the static twist at full voltage) exceeds the bound "
+                f"{TWIST_MAX:g} rad, beyond which the stick solution loses accuracy"
             )
 
     @property

@@ -216,3 +216,30 @@ def test_hermite_root_is_a_root_of_the_cubic(
     value = h00 * p0 + h10 * m0 + (1 - h00) * p1 + (t**3 - t**2) * m1
     assert 0.0 <= t <= 1.0
     assert abs(value) <= 1e-9 * (abs(p0) + abs(p1) + abs(m0) + abs(m1))
+
+
+def test_soft_strings_beyond_the_twist_bound_are_refused() -> None:
+    with pytest.raises(ValueError, match=r"k_theta too small.*= 1\.998e\+10 rad"):
+        RotorParams(k_theta=1e-9)
+    with pytest.raises(ValueError, match=r"exceeds the bound 1e\+06 rad"):
+        RotorParams(km=1e5, k_theta=0.1)
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    twist=st.floats(1e3, 1e6),  # km u_max / k_theta: from Table I's 275 rad to the bound
+    km=st.floats(0.1, 40.0),
+    u=st.floats(-5.0, 5.0),
+)
+def test_soft_strings_within_the_bound_match_the_reference(
+    twist: float, km: float, u: float
+) -> None:
+    """Across the accepted range of the static twist, 1 s of stick and slip at a constant
+    voltage matches the DOP853 reference to 1e-6."""
+    from reference import TABLE_I
+
+    p = P.replace(km=km, k_theta=km * P.u_max / twist)
+    us = np.full(100, u)
+    X = simulate(np.zeros(3), us, 0.01, p)
+    R = reference_run(np.zeros(3), us, 0.01, dict(TABLE_I, km=km, k_theta=p.k_theta))
+    assert np.abs(X - R).max() <= 1e-6
