@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.io import atomic_write_json, read_json
+from agents.locks import folder_lock
 
 __all__ = ["RL_ESTIMATORS", "RLAblationResult", "rl_estimator_spec", "run_one", "run_rl_ablation"]
 
@@ -254,6 +255,9 @@ def run_rl_ablation(
     ------
     ValueError
         Bad arguments (nothing run).
+    agents.locks.FolderInUseError
+        Another process writes into ``out_dir`` (nothing run). Each run's ``train``
+        folder has its own lock (:func:`agents.train`).
     """
     if backend not in ("local", "ray"):
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
@@ -269,6 +273,19 @@ def run_rl_ablation(
         for s in seeds
     ]
     out = Path(out_dir)
+    with folder_lock(out):  # one writer per output folder (FolderInUseError)
+        return _run_locked(specs, out, backend, jobs, ray_options, progress)
+
+
+def _run_locked(
+    specs: list[dict[str, Any]],
+    out: Path,
+    backend: str,
+    jobs: int,
+    ray_options: Any,
+    progress: Any,
+) -> RLAblationResult:
+    """The work of :func:`run_rl_ablation` (validated arguments, ``out`` locked)."""
     done: list[dict[str, Any]] = []
     todo: list[tuple[dict[str, Any], str]] = []
     for spec in specs:

@@ -2,6 +2,7 @@
 
 Layout of a run folder ``out_dir``::
 
+    .lock                       held while a process writes here (agents.locks)
     config.json                 algorithm, policy env id, seed, resolved hyperparameters
     tb/                         TensorBoard logs (SB3 logger + eval/* scalars)
     checkpoints/latest.json     pointer to the newest complete checkpoint (written last)
@@ -30,6 +31,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import shutil
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -49,6 +51,7 @@ from agents.checkpoints import (
 )
 from agents.envs import make_policy_env, policy_env_id
 from agents.io import atomic_write_json, read_json, remove_stale_temporaries
+from agents.locks import folder_lock
 from agents.safe_load import load_sb3_model
 from agents.zoo import ALGOS, algo_class, resolve_policy_kwargs
 from rotor_gym.extras import require, requires_extra
@@ -428,13 +431,14 @@ def train(
         already holds a run and ``resume`` is false.
     CorruptFileError
         If checkpoints exist but none can be resumed from.
+    agents.locks.FolderInUseError
+        If another process writes into ``out_dir`` (each run folder has one writer).
     KeyboardInterrupt
         Re-raised after saving a checkpoint at the interruption.
+
+    A call that fails before training starts removes the folder if it created it.
     """
     import torch
-    from stable_baselines3.common.callbacks import CallbackList
-
-    from agents.callbacks import RunClock
 
     torch.set_num_threads(1)
     # setup
@@ -447,21 +451,50 @@ def train(
         hyperparams_path=hyperparams_path,
     )
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    checkpointer = Checkpointer(out, config.algo in _OFF_POLICY)
-    # env creation
-    vec_env = make_training_env(config)
-    resuming = _check_run_folder(out, config, resume)
-    for folder in (out, checkpointer.dir, out / "evals", out / "best", out / "final"):
-        remove_stale_temporaries(folder)  # left by a kill during a write
-    # model
-    tb = str(out / "tb") if tensorboard else None
-    model, ckpt = setup_model(
-        config, vec_env, checkpointer, resume=resuming, tensorboard_log=tb, verbose=verbose
-    )
-    atomic_write_json(
-        out / "config.json", {"config": config.as_dict(), "fingerprint": config.fingerprint()}
-    )
+    with folder_lock(out) as lock:  # one writer per run folder (FolderInUseError)
+        try:
+            checkpointer = Checkpointer(out, config.algo in _OFF_POLICY)
+            resuming = _check_run_folder(out, config, resume)
+            # env creation
+            vec_env = make_training_env(config)
+            for folder in (out, checkpointer.dir, out / "evals", out / "best", out / "final"):
+                remove_stale_temporaries(folder)  # left by a kill during a write
+            # model
+            tb = str(out / "tb") if tensorboard else None
+            model, ckpt = setup_model(
+                config, vec_env, checkpointer, resume=resuming, tensorboard_log=tb,
+                verbose=verbose,
+            )  # fmt: skip
+            atomic_write_json(
+                out / "config.json",
+                {"config": config.as_dict(), "fingerprint": config.fingerprint()},
+            )
+        except BaseException:
+            if lock.created:  # nothing of a run is in it yet: leave no empty folder behind
+                shutil.rmtree(out, ignore_errors=True)
+            raise
+        return _learn(
+            config, out, model, vec_env, checkpointer, ckpt,
+            progress_bar=progress_bar, evaluate_during_training=evaluate_during_training,
+        )  # fmt: skip
+
+
+def _learn(
+    config: TrainConfig,
+    out: Path,
+    model: Any,
+    vec_env: Any,
+    checkpointer: Checkpointer,
+    ckpt: Checkpoint | None,
+    *,
+    progress_bar: bool,
+    evaluate_during_training: bool,
+) -> TrainResult:
+    """The callbacks and ``model.learn`` of :func:`train`, then the final agent."""
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from agents.callbacks import RunClock
+
     # callbacks
     history = _read_history(out / "evals" / "history.json")
     clock = RunClock(ckpt.elapsed if ckpt is not None else 0.0)

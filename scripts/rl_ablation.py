@@ -33,6 +33,7 @@ from agents.cli.train import add_override_argument
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
+    from agents.locks import FolderInUseError
     from agents.rl_ablation import RL_ESTIMATORS, run_rl_ablation
 
     parser = argparse.ArgumentParser(
@@ -117,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
             n_timesteps=args.n_timesteps, suite=args.suite, overrides=dict(args.param),
             backend=args.backend, jobs=args.jobs, ray_options=ray_options, progress=progress,
         )  # fmt: skip
-    except ValueError as exc:
+    except (ValueError, FolderInUseError) as exc:
         parser.error(str(exc))
     print(result.markdown())
     return 0

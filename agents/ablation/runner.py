@@ -16,6 +16,7 @@ from agents.ablation.records import load_record, store_record
 from agents.ablation.results import COLUMNS, SEED_COLUMNS, AblationResult, markdown_report, to_csv
 from agents.ablation.versions import SCHEMA_VERSION
 from agents.io import atomic_write_json, atomic_write_text
+from agents.locks import folder_lock
 from rotor_gym.extras import requires_extra
 
 __all__ = ["run_ablation"]
@@ -90,6 +91,8 @@ def run_ablation(
         ``backend="ray"`` without ray installed.
     ConnectionError
         The Ray cluster at ``ray_address`` cannot be reached within the connect timeout.
+    agents.locks.FolderInUseError
+        Another process writes into ``out_dir`` (nothing is run).
     """
     g = load_grid(grid)
     if observers is not None or conditions is not None:
@@ -116,8 +119,23 @@ def run_ablation(
         ray_module()  # fail early, before any work
     if jobs is None and not (ray_opts is not None and ray_opts.address is not None):
         jobs = _local_cpus()
-    start = time.perf_counter()
     out = Path(out_dir)
+    with folder_lock(out):  # one writer per output folder (FolderInUseError)
+        return _run_locked(g, out, jobs, backend, ray_opts, force, progress, plots)
+
+
+def _run_locked(
+    g: AblationGrid,
+    out: Path,
+    jobs: int | None,
+    backend: str,
+    ray_opts: RayOptions | None,
+    force: bool,
+    progress: bool,
+    plots: bool,
+) -> AblationResult:
+    """The work of :func:`run_ablation` (validated arguments, ``out`` locked)."""
+    start = time.perf_counter()
     cell_dir = out / "cells"
     cell_dir.mkdir(parents=True, exist_ok=True)
     cells = g.cells()

@@ -102,14 +102,19 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``rotor-gym`` with ``argv`` (default: the command line); returns the exit status.
 
-    User errors (bad values, a missing extra, missing files) print ``error: ...`` on
-    stderr and give status 2; Ctrl-C gives 130.
+    User errors (bad values, a missing extra, missing files, an output folder another
+    process writes into) print ``error: ...`` on stderr and give status 2; Ctrl-C gives
+    130.
     """
+    from agents.locks import FolderInUseError
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         status: int = args._run(args)
-    except (CommandError, MissingExtraError, ValueError, FileNotFoundError) as exc:
+    except (
+        CommandError, MissingExtraError, ValueError, FileNotFoundError, FolderInUseError,
+    ) as exc:  # fmt: skip
         print(f"rotor-gym {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -2,8 +2,9 @@
 
 Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (keyed by env id); ``-p``
 overrides single entries. Ctrl-C saves a checkpoint and exits with status 130; ``--resume``
-continues the run. The final agent (``<out>/final``) loads with ``rotor-gym evaluate
---load <out>`` or ``agents.load_agent``. Needs the [agents] extra.
+continues the run. One process at a time writes into a run folder: a second one exits at
+once with status 2, naming the holder's pid. The final agent (``<out>/final``) loads with
+``rotor-gym evaluate --load <out>`` or ``agents.load_agent``. Needs the [agents] extra.
 """
 
 from __future__ import annotations
@@ -90,6 +91,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``train``; returns the exit status."""
+    from agents.locks import check_free
+
+    check_free(args.out)  # another process trains there: say so, not "use --resume"
     if (args.out / "config.json").exists() and not args.resume:
         raise CommandError(
             f"{args.out} already holds a run (config.json): continue it with --resume, "

@@ -216,3 +216,56 @@ def test_scripts_are_thin_wrappers() -> None:
         )  # fmt: skip
         assert proc.returncode == 0, (script, proc.stderr)
         assert proc.stdout.startswith(f"usage: rotor-gym {command}"), script
+
+
+_TINY_TRAIN = [
+    "--algo", "ppo", "--env", "RotorFrictionState-v0", "--no-eval", "--no-tensorboard",
+    "--no-progress", "-p", "n_envs:2", "-p", "n_steps:64", "-p", "batch_size:64",
+    "-p", "n_epochs:1", "-p", "checkpoint_freq:128", "-p", "env_kwargs:{horizon: 1.0}",
+]  # fmt: skip
+
+
+def test_one_writer_per_run_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A second ``train`` (new run or ``--resume``) on a folder another process trains in
+    exits 2 at once, naming the folder and the holder's pid; after ``kill -9`` of the
+    holder the run resumes."""
+    import signal
+    import time
+
+    pytest.importorskip("torch")
+    run = tmp_path / "run"
+    pythonpath = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)
+    env = {**os.environ, "PYTHONPATH": pythonpath}
+    cli = [sys.executable, "-m", "agents.cli", "train", "--out", str(run), *_TINY_TRAIN]
+    first = subprocess.Popen(
+        [*cli, "--seed", "0", "-n", "100000000"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 240
+        while not (run / "config.json").is_file():  # it holds the lock and trains
+            assert first.poll() is None, first.communicate()[1]
+            assert time.monotonic() < deadline, "the first run did not start"
+            time.sleep(0.1)
+        # the second writer: this process (a new run with another seed, or a resume)
+        for extra in (["--seed", "1", "-n", "256"], ["--seed", "0", "-n", "256", "--resume"]):
+            start = time.perf_counter()
+            assert main(["train", "--out", str(run), *_TINY_TRAIN, *extra]) == 2
+            assert time.perf_counter() - start < 30.0  # at once, not after the first run
+            lines = capsys.readouterr().err.strip().splitlines()
+            assert len(lines) == 1, lines
+            assert lines[0].startswith("rotor-gym train: error: ")
+            assert str(run) in lines[0] and f"pid {first.pid}" in lines[0], lines[0]
+        assert first.poll() is None  # the first run is undisturbed
+    finally:
+        first.send_signal(signal.SIGKILL)
+        first.wait(timeout=60)
+    assert first.returncode == -signal.SIGKILL
+    # the killed run's lock is stale: it does not block the resume
+    assert (run / ".lock").is_file()
+    assert main(["train", "--out", str(run), *_TINY_TRAIN, "-n", "256", "--resume"]) == 0
+    capsys.readouterr()
+    agent = json.loads((run / "final" / "agent.json").read_text())
+    config = json.loads((run / "config.json").read_text())
+    assert agent["seed"] == config["config"]["seed"] == 0
+    assert not (run / ".lock").exists()
