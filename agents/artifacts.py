@@ -8,6 +8,7 @@ model goes through :func:`agents.safe_load.load_sb3_model` (no unpickling; weigh
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -150,9 +151,16 @@ def load_agent(path: str | Path, device: str = "cpu") -> Agent:
         If the zip or the JSON is damaged, the zip holds another algorithm than
         ``agent.json`` says, or it could only be loaded by running code.
     ValueError
-        If ``agent.json`` names an unknown algorithm or policy env (``env_id``), or a bad
+        If ``path`` is neither a path nor a name, ``device`` is not a string, or
+        ``agent.json`` names an unknown algorithm or policy env (``env_id``), or a bad
         ``n_frames``.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise ValueError(
+            f"load_agent: path must be a path or the name of a shipped agent, got {path!r}"
+        )
+    if not isinstance(device, str):
+        raise ValueError(f"load_agent: device must be a string such as 'cpu', got {device!r}")
     p = Path(path)
     if not p.exists() and len(p.parts) == 1 and p.name in list_pretrained():
         p = pretrained_path(p.name)

@@ -30,6 +30,8 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
+import numbers
 import os
 import shutil
 import warnings
@@ -50,9 +52,11 @@ from agents.checkpoints import (
     set_rng_state,
 )
 from agents.envs import make_policy_env, policy_env_id
+from agents.envs.setpoints import check_randomize
 from agents.io import atomic_write_json, read_json, remove_stale_temporaries
 from agents.locks import folder_lock
 from agents.safe_load import load_sb3_model
+from agents.scenarios import load_suite
 from agents.zoo import ALGOS, algo_class, resolve_policy_kwargs
 from rotor_gym.extras import require, requires_extra
 
@@ -63,6 +67,7 @@ require("agents.training (training and loading SB3 agents)", "torch", "stable_ba
 
 __all__ = [
     "ALGOS",
+    "MAX_N_ENVS",
     "Agent",
     "TrainConfig",
     "TrainResult",
@@ -116,10 +121,30 @@ class TrainConfig:
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _positive_int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or int(value) != value or int(value) < 1:
+#: Most sub-envs of one run (the largest batch docs/vector.md measures); more would take
+#: the memory of the machine before the first step.
+MAX_N_ENVS = 8192
+
+
+def _real(value: Any) -> bool:
+    """Whether ``value`` is a real number (Python or numpy; not a bool)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _positive_int(name: str, value: Any, most: int | None = None) -> int:
+    if not _real(value) or not math.isfinite(value) or int(value) != value or int(value) < 1:
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    if most is not None and value > most:
+        raise ValueError(f"{name} must be at most {most}, got {value!r}")
     return int(value)
+
+
+def _mapping(name: str, value: Any) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{name} must be a mapping, got {value!r}")
+    return dict(value)
 
 
 def make_config(
@@ -135,43 +160,78 @@ def make_config(
 
     ``env_id`` is a registered policy env id (or its alias, :func:`agents.envs.policy_env_id`);
     the hyperparameters are its entry of ``agents/hyperparams/<algo>.yml``
-    (:func:`agents.zoo.load_hyperparams`) or of ``hyperparams_path``.
+    (:func:`agents.zoo.load_hyperparams`) or of ``hyperparams_path``. A
+    ``policy_kwargs`` override may be RL-Zoo's string ``"dict(net_arch=[8])"``.
+
+    Everything is checked here, before a run folder exists: the trainer's keys (positive
+    integers, ``n_envs <= MAX_N_ENVS``, mappings, the set-point distribution) and the
+    algorithm's arguments against its SB3 constructor
+    (:func:`agents.zoo.check_algo_kwargs`: names, types, ranges, ``policy_kwargs``).
+
+    Raises
+    ------
+    ValueError
+        Naming the first bad argument.
     """
     hp = zoo.load_hyperparams(algo, env_id, hyperparams_path)
-    for k, v in dict(overrides or {}).items():
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise ValueError(f"overrides must be a mapping, got {overrides!r}")
+    overrides = dict(overrides or {})
+    for k, v in overrides.items():
+        if not isinstance(k, str):
+            raise ValueError(f"override names must be strings, got {k!r}")
+        if k == "policy_kwargs" and isinstance(v, str):  # RL-Zoo's "dict(net_arch=[8])"
+            v = zoo.parse_policy_kwargs(v)
         if isinstance(v, Mapping) and isinstance(hp.get(k), Mapping):
             hp[k] = {**hp[k], **v}
         else:
             hp[k] = v
-    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     # the policy env's own keyword arguments (agents.envs.policy_env) live in env_kwargs
-    ekw = dict(hp.get("env_kwargs") or {})
+    ekw = _mapping("env_kwargs", hp.get("env_kwargs"))
     for k in ("randomize", "n_frames", "shaping", "observer_kwargs"):
         if k in ekw:
-            hp[k] = ekw.pop(k)
+            value = ekw.pop(k)
+            if k not in overrides:  # a top-level override wins over the file's env_kwargs
+                hp[k] = value
     hp["env_kwargs"] = ekw
-    rnd = dict(hp.get("randomize") or {"low": 1.5, "high": 6.5, "p_rest": 0.5})
+    rnd = _mapping("randomize", hp.get("randomize") or {"low": 1.5, "high": 6.5, "p_rest": 0.5})
     unknown = set(rnd) - {"low", "high", "p_rest"}
     if unknown:
         raise ValueError(f"randomize has unknown keys {sorted(unknown)}")
+    try:
+        check_randomize(rnd.get("low", 1.5), rnd.get("high", 6.5), rnd.get("p_rest", 0.5))
+    except ValueError as exc:
+        raise ValueError(f"randomize {rnd}: {exc}") from None
+    shaping = hp.get("shaping", 0.0)
+    if not _real(shaping) or not (math.isfinite(shaping) and shaping >= 0.0):
+        raise ValueError(f"shaping must be a finite number >= 0, got {shaping!r}")
+    eval_suite = hp.get("eval_suite", "smoke-v1")
+    if not isinstance(eval_suite, str):
+        raise ValueError(f"eval_suite must be a suite name or JSON path, got {eval_suite!r}")
     steps = n_timesteps if n_timesteps is not None else hp.get("n_timesteps", 100_000)
+    n_envs = _positive_int("n_envs", hp.get("n_envs", 1), MAX_N_ENVS)
+    policy = hp.get("policy", "MlpPolicy")
+    algo_kwargs = {k: v for k, v in hp.items() if k not in _OWN_KEYS}
+    # the algorithm's arguments against its constructor: names, types, ranges
+    zoo.check_algo_kwargs(algo.lower(), policy, algo_kwargs, n_envs=n_envs, trainer_keys=_OWN_KEYS)
     return TrainConfig(
         algo=algo.lower(),
         env_id=policy_env_id(env_id),
         seed=int(seed),
         n_timesteps=_positive_int("n_timesteps", steps),
-        n_envs=_positive_int("n_envs", hp.get("n_envs", 1)),
-        policy=str(hp.get("policy", "MlpPolicy")),
-        algo_kwargs={k: v for k, v in hp.items() if k not in _OWN_KEYS},
-        env_kwargs=dict(hp.get("env_kwargs") or {}),
+        n_envs=n_envs,
+        policy=policy,
+        algo_kwargs=algo_kwargs,
+        env_kwargs=ekw,
         randomize={k: float(v) for k, v in rnd.items()},
         n_frames=_positive_int("n_frames", hp.get("n_frames", 8)),
         eval_freq=_positive_int("eval_freq", hp.get("eval_freq", 50_000)),
         checkpoint_freq=_positive_int("checkpoint_freq", hp.get("checkpoint_freq", 20_000)),
-        eval_suite=str(hp.get("eval_suite", "smoke-v1")),
-        shaping=float(hp.get("shaping", 0.0)),
-        observer_kwargs=dict(hp.get("observer_kwargs") or {}),
+        eval_suite=eval_suite,
+        shaping=float(shaping),
+        observer_kwargs=_mapping("observer_kwargs", hp.get("observer_kwargs")),
     )
 
 
@@ -287,15 +347,22 @@ def setup_model(
         return model, ckpt
     kwargs = dict(config.algo_kwargs)
     kwargs["policy_kwargs"] = resolve_policy_kwargs(kwargs.get("policy_kwargs"))
-    model = algo_class(config.algo)(
-        config.policy,
-        vec_env,
-        seed=config.seed,
-        device="cpu",
-        verbose=verbose,
-        tensorboard_log=tensorboard_log,
-        **kwargs,
-    )
+    try:
+        model = algo_class(config.algo)(
+            config.policy,
+            vec_env,
+            seed=config.seed,
+            device="cpu",
+            verbose=verbose,
+            tensorboard_log=tensorboard_log,
+            **kwargs,
+        )
+    except (AssertionError, TypeError, ValueError) as exc:
+        # what make_config's checks do not foresee: SB3's own message, on one line
+        message = " ".join(str(exc).split())
+        raise ValueError(
+            f"{config.algo.upper()} rejects the hyperparameters {kwargs}: {message}"
+        ) from exc
     return model, None
 
 
@@ -450,6 +517,8 @@ def train(
         overrides=overrides,
         hyperparams_path=hyperparams_path,
     )
+    if evaluate_during_training:
+        load_suite(config.eval_suite)  # an unknown suite fails now, not at the first evaluation
     out = Path(out_dir)
     with folder_lock(out) as lock:  # one writer per run folder (FolderInUseError)
         try:

@@ -19,14 +19,22 @@ trains from them, and :mod:`agents.training` reads the same files through
 
 The names of the files resolve to classes here too: an algorithm name (:data:`ALGOS`,
 the file names) to its SB3 class (:func:`algo_class`), a ``policy_kwargs`` activation
-name to its ``torch.nn`` class (:func:`resolve_policy_kwargs`). Both import SB3/torch on
-first use; importing this module imports neither.
+name to its ``torch.nn`` class (:func:`resolve_policy_kwargs`). The algorithm's arguments
+are checked against its constructor (:func:`check_algo_kwargs`: names, types, ranges)
+before anything is built. These import SB3/torch on first use; importing this module
+imports neither.
 """
 
 from __future__ import annotations
 
 import ast
+import collections.abc
 import copy
+import difflib
+import inspect
+import math
+import types
+import typing
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -40,6 +48,7 @@ __all__ = [
     "TRAINER_SECTION",
     "ZOO_KEYS",
     "algo_class",
+    "check_algo_kwargs",
     "load_hyperparams",
     "parse_policy_kwargs",
     "read_hyperparams_file",
@@ -274,3 +283,262 @@ def resolve_policy_kwargs(raw: Mapping[str, Any] | None) -> dict[str, Any]:
             raise ValueError(f"policy_kwargs.activation_fn {act!r} is not a torch.nn module")
         kw["activation_fn"] = cls
     return kw
+
+
+# ------------------------------------------------------------------ argument checks
+#: Constructor arguments the trainer sets itself (never hyperparameters), with the
+#: option that controls them.
+TRAINER_SET = {
+    "env": "the policy env, --env / env_id",
+    "seed": "--seed / seed=",
+    "device": "the trainer runs on the CPU",
+    "verbose": "-v / verbose=",
+    "tensorboard_log": "--no-tensorboard / tensorboard=",
+    "_init_setup_model": "the trainer builds the model",
+}
+#: Ranges of numeric arguments: name -> (low, low included, high, high included); None:
+#: unbounded. ``_SPECIAL`` values are allowed besides (SB3's "-1 = as many as collected").
+_BOUNDS: dict[str, tuple[float | None, bool, float | None, bool]] = {
+    "learning_rate": (0.0, False, None, False),
+    "n_steps": (1, True, None, False),
+    "batch_size": (1, True, None, False),
+    "n_epochs": (1, True, None, False),
+    "gamma": (0.0, True, 1.0, True),
+    "gae_lambda": (0.0, True, 1.0, True),
+    "clip_range": (0.0, False, None, False),
+    "clip_range_vf": (0.0, False, None, False),
+    "max_grad_norm": (0.0, False, None, False),
+    "target_kl": (0.0, False, None, False),
+    "rms_prop_eps": (0.0, False, None, False),
+    "buffer_size": (1, True, None, False),
+    "learning_starts": (0, True, None, False),
+    "tau": (0.0, True, 1.0, True),
+    "train_freq": (1, True, None, False),
+    "gradient_steps": (1, True, None, False),
+    "target_update_interval": (1, True, None, False),
+    "policy_delay": (1, True, None, False),
+    "target_policy_noise": (0.0, True, None, False),
+    "target_noise_clip": (0.0, True, None, False),
+    "stats_window_size": (1, True, None, False),
+    "n_critics": (1, True, None, False),
+}
+_SPECIAL: dict[str, tuple[float, ...]] = {"gradient_steps": (-1,)}
+
+
+def _accepts(value: Any, ann: Any) -> bool:
+    """Whether a value read from YAML can be an argument annotated ``ann``."""
+    if ann is inspect.Parameter.empty or ann is Any or isinstance(ann, (str, typing.ForwardRef)):
+        return True
+    if ann is None or ann is type(None):
+        return value is None
+    origin, args = typing.get_origin(ann), typing.get_args(ann)
+    if origin is typing.Union or origin is types.UnionType:
+        return any(_accepts(value, a) for a in args)
+    if ann is bool:
+        return isinstance(value, bool)
+    if ann is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if ann is float:
+        return (
+            isinstance(value, (int, float))
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+        )
+    if ann is str:
+        return isinstance(value, str)
+    if ann is type or origin is type or ann is collections.abc.Callable:
+        return False  # a class or a function: no value of a hyperparameter file is one
+    if origin is collections.abc.Callable:
+        return False
+    if ann is dict or origin in (dict, collections.abc.Mapping):
+        if not isinstance(value, Mapping):
+            return False
+        return len(args) != 2 or all(
+            _accepts(k, args[0]) and _accepts(v, args[1]) for k, v in value.items()
+        )
+    if ann is list or origin in (list, collections.abc.Sequence):
+        if not isinstance(value, (list, tuple)):
+            return False
+        return not args or all(_accepts(v, args[0]) for v in value)
+    if ann is tuple or origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_accepts(v, args[0]) for v in value)
+        return not args or (
+            len(value) == len(args)
+            and all(_accepts(v, a) for v, a in zip(value, args, strict=True))
+        )
+    if isinstance(ann, type):
+        return isinstance(value, ann)
+    return True  # an annotation form not known here: the constructor decides
+
+
+def _describe(ann: Any) -> str | None:
+    """What a value of annotation ``ann`` is, in words (None: no hyperparameter can be)."""
+    origin, args = typing.get_origin(ann), typing.get_args(ann)
+    if origin is typing.Union or origin is types.UnionType:
+        parts = [d for d in (_describe(a) for a in args) if d is not None]
+        return " or ".join(dict.fromkeys(parts)) if parts else None
+    if ann is None or ann is type(None):
+        return "null"
+    words = {bool: "true or false", int: "an integer", float: "a finite number", str: "a string"}
+    if ann in words:
+        return words[ann]
+    if ann is dict or origin in (dict, collections.abc.Mapping):
+        return "a mapping"
+    if ann is list or origin in (list, collections.abc.Sequence):
+        inner = _describe(args[0]) if args else None
+        return f"a list of {inner.removeprefix('an ').removeprefix('a ')}s" if inner else "a list"
+    if ann is tuple or origin is tuple:
+        items = [(_describe(a) or "?").removeprefix("an ").removeprefix("a ") for a in args]
+        return f"a list [{', '.join(items)}]"
+    return None
+
+
+def _check_value(where: str, key: str, value: Any, ann: Any) -> None:
+    if not _accepts(value, ann):
+        what = _describe(ann)
+        if what is None:
+            raise ValueError(f"{where} {key} cannot be set from a hyperparameter (it takes {ann})")
+        raise ValueError(f"{where} {key} must be {what}, got {value!r}")
+    numbers = [value] if isinstance(value, (int, float)) else []
+    if key == "train_freq" and isinstance(value, (list, tuple)):
+        numbers = [value[0]]
+        if value[1] not in ("step", "episode"):
+            raise ValueError(
+                f"{where} {key}: the unit must be 'step' or 'episode', got {value[1]!r}"
+            )
+    for v in numbers:
+        if isinstance(v, bool) or key not in _BOUNDS or v in _SPECIAL.get(key, ()):
+            continue
+        lo, lo_in, hi, hi_in = _BOUNDS[key]
+        if (lo is not None and (v < lo or (v == lo and not lo_in))) or (
+            hi is not None and (v > hi or (v == hi and not hi_in))
+        ):
+            bounds = []
+            if lo is not None:
+                bounds.append(f"{'>=' if lo_in else '>'} {lo:g}")
+            if hi is not None:
+                bounds.append(f"{'<=' if hi_in else '<'} {hi:g}")
+            special = "".join(f" (or {s:g})" for s in _SPECIAL.get(key, ()))
+            raise ValueError(f"{where} {key} must be {' and '.join(bounds)}{special}, got {v!r}")
+
+
+def _unknown(where: str, key: str, allowed: list[str], extra: str = "") -> ValueError:
+    close = difflib.get_close_matches(key, allowed, n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return ValueError(f"unknown {where} {key!r}{hint}; allowed: {', '.join(allowed)}{extra}")
+
+
+def _check_policy_kwargs(algo: str, policy_cls: type[Any], raw: Any) -> None:
+    where = f"{algo.upper()} policy_kwargs"
+    if raw is None:
+        return
+    if not isinstance(raw, Mapping):
+        raise ValueError(f"{where} must be a mapping or a dict(...) string, got {raw!r}")
+    params = {
+        k: p
+        for k, p in inspect.signature(policy_cls.__init__).parameters.items()
+        if k not in ("self", "observation_space", "action_space", "lr_schedule")
+        and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+    }
+    for key, value in raw.items():
+        if key not in params:
+            raise _unknown(f"{where} key", str(key), sorted(params))
+        if key == "activation_fn":
+            if not isinstance(value, str):
+                raise ValueError(
+                    f"{where} activation_fn must name a torch.nn module, got {value!r}"
+                )
+            resolve_policy_kwargs({"activation_fn": value})  # ValueError naming it
+        elif key == "net_arch":
+            _check_value(where, key, value, params[key].annotation)
+            layers = (
+                list(value)
+                if isinstance(value, (list, tuple))
+                else [n for sizes in (value or {}).values() for n in sizes]
+            )
+            if any(n < 1 for n in layers):
+                raise ValueError(f"{where} net_arch needs layer sizes >= 1, got {value!r}")
+        else:
+            _check_value(where, key, value, params[key].annotation)
+
+
+def check_algo_kwargs(
+    algo: str,
+    policy: Any,
+    kwargs: Mapping[str, Any],
+    *,
+    n_envs: int = 1,
+    trainer_keys: typing.Iterable[str] = (),
+) -> None:
+    """Check the algorithm's arguments of a run against its SB3 constructor, before
+    anything is built.
+
+    Every key must be an argument of ``algo``'s constructor that the trainer does not set
+    itself (:data:`TRAINER_SET`), of the type its annotation says (numbers finite, no
+    bools for numbers; a class or a function cannot come from a hyperparameter), in
+    range; ``policy`` must be one of the algorithm's policy names; ``policy_kwargs``
+    (a mapping, as :func:`parse_policy_kwargs` gives it) may only hold arguments of that
+    policy. ``trainer_keys`` are named in the message of an unknown key.
+
+    Raises
+    ------
+    ValueError
+        Naming the first bad argument (one line).
+    """
+    cls = algo_class(algo)
+    name = algo.upper()
+    if not isinstance(policy, str) or policy not in cls.policy_aliases:
+        raise ValueError(
+            f"{name} policy must be one of {sorted(cls.policy_aliases)}, got {policy!r}"
+        )
+    params = {
+        k: p
+        for k, p in inspect.signature(cls.__init__).parameters.items()
+        if k not in ("self", "policy") and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+    }
+    allowed = sorted(k for k in params if k not in TRAINER_SET)
+    where = f"{name} hyperparameter"
+    for key, value in kwargs.items():
+        if key in TRAINER_SET:
+            raise ValueError(
+                f"{key} is set by the trainer, not a hyperparameter ({TRAINER_SET[key]})"
+            )
+        if key in ZOO_KEYS:
+            raise ValueError(f"{key!r} is an RL-Zoo setting the trainer does not support")
+        if key not in params:
+            own = sorted(trainer_keys)
+            raise _unknown(
+                where, str(key), allowed, f"; and the trainer's: {', '.join(own)}" if own else ""
+            )
+        if key == "policy_kwargs":
+            _check_policy_kwargs(algo, cls.policy_aliases[policy], value)
+        else:
+            _check_value(where, key, value, params[key].annotation)
+            if key in ("ent_coef", "target_entropy") and isinstance(value, str):
+                _check_auto(where, key, value)  # SAC's "auto" forms
+    if algo == "ppo":
+        merged = {k: p.default for k, p in params.items()} | dict(kwargs)
+        if merged["normalize_advantage"] and merged["batch_size"] < 2:
+            raise ValueError(f"{where} batch_size must be >= 2 with normalize_advantage")
+        if merged["normalize_advantage"] and merged["n_steps"] * n_envs < 2:
+            raise ValueError(
+                f"{where} n_steps times n_envs must be >= 2, got {merged['n_steps']} x {n_envs}"
+            )
+
+
+def _check_auto(where: str, key: str, value: str) -> None:
+    """SAC's string forms: ``"auto"``, and for ``ent_coef`` ``"auto_<initial value > 0>"``."""
+    if value == "auto":
+        return
+    if key == "ent_coef" and value.startswith("auto_"):
+        try:
+            init = float(value[len("auto_") :])
+        except ValueError:
+            init = math.nan
+        if math.isfinite(init) and init > 0.0:
+            return
+        raise ValueError(f"{where} {key} {value!r}: 'auto_<x>' needs a number x > 0")
+    raise ValueError(f"{where} {key} must be a number or 'auto', got {value!r}")

@@ -269,3 +269,50 @@ def test_one_writer_per_run_folder(tmp_path: Path, capsys: pytest.CaptureFixture
     config = json.loads((run / "config.json").read_text())
     assert agent["seed"] == config["config"]["seed"] == 0
     assert not (run / ".lock").exists()
+
+
+@pytest.mark.parametrize(
+    ("override", "fragment"),
+    [
+        ("n_steps:-1", "PPO hyperparameter n_steps must be >= 1, got -1"),
+        ("learning_rate:abc", "PPO hyperparameter learning_rate must be a finite number"),
+        ("n_stepz:128", "unknown PPO hyperparameter 'n_stepz' (did you mean 'n_steps'?)"),
+        ("n_envs:1000000", "n_envs must be at most 8192, got 1000000"),
+        ("policy_kwargs:dict(net_arch=[0])", "policy_kwargs net_arch needs layer sizes >= 1"),
+        ("policy_kwargs:{net_arch: [8], actvation_fn: Tanh}", "'actvation_fn'"),
+        ("gamma:true", "gamma must be a finite number, got True"),
+        ("seed:3", "seed is set by the trainer"),
+        ("n_envs:abc", "n_envs must be a positive integer, got 'abc'"),
+        ("shaping:-1", "shaping must be a finite number >= 0, got -1"),
+        ("env_kwargs:{horizon: -1}", "horizon must be > 0, got -1"),  # found by the env
+    ],
+)
+@pytest.mark.parametrize("folder", ["new", "existing"])
+def test_bad_overrides_exit_2_in_one_line_leaving_nothing(
+    override: str, fragment: str, folder: str, tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    pytest.importorskip("torch")
+    run = tmp_path / "run"
+    if folder == "existing":
+        run.mkdir()
+    argv = ["train", "--out", str(run), "-n", "64", "--no-eval", "--no-progress", "-p", override]
+    assert main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rotor-gym train: error: "), lines
+    assert fragment in lines[0]
+    if folder == "new":
+        assert not run.exists()
+    else:
+        assert sorted(run.iterdir()) == []
+
+
+def test_policy_kwargs_override_in_rl_zoo_form(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    run = tmp_path / "run"
+    argv = ["train", "--out", str(run), *_TINY_TRAIN, "-n", "128"]
+    assert main([*argv, "-p", "policy_kwargs:dict(net_arch=[8])"]) == 0
+    config = json.loads((run / "config.json").read_text())["config"]
+    # merged into the file's policy_kwargs, as a mapping override is
+    assert config["algo_kwargs"]["policy_kwargs"]["net_arch"] == [8]
+    assert config["algo_kwargs"]["policy_kwargs"]["activation_fn"] == "Tanh"

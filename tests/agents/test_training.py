@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -173,3 +174,47 @@ def test_resume_survives_repeated_kill_9(tmp_path: Path) -> None:
     assert res.resumed_from is not None and res.resumed_from >= reached
     assert not [p for p in (out / "checkpoints").iterdir() if p.name.endswith(".tmp")]
     assert load_agent(out).meta["num_timesteps"] == res.num_timesteps
+
+
+def test_algorithm_arguments_are_checked_against_the_constructor() -> None:
+    from agents.zoo import check_algo_kwargs
+
+    ok = {"train_freq": [4, "step"], "gradient_steps": -1, "ent_coef": "auto_0.1",
+          "target_entropy": "auto",
+          "policy_kwargs": {"net_arch": {"pi": [8], "qf": [8]}}}  # fmt: skip
+    check_algo_kwargs("sac", "MlpPolicy", ok)
+    for bad, fragment in [
+        ({"train_freq": [4, "steps"]}, "unit must be 'step' or 'episode'"),
+        ({"ent_coef": "autox"}, "ent_coef must be a number or 'auto'"),
+        ({"ent_coef": "auto_0"}, "'auto_<x>' needs a number x > 0"),
+        ({"tau": 1.5}, "tau must be >= 0 and <= 1, got 1.5"),
+        ({"gradient_steps": 0}, "gradient_steps must be >= 1 (or -1), got 0"),
+        ({"action_noise": "normal"}, "action_noise must be null"),
+        ({"policy_kwargs": {"optimizer_class": "Adam"}}, "optimizer_class cannot be set"),
+        ({"replay_buffer_kwargs": [1]}, "replay_buffer_kwargs must be a mapping or null"),
+        ({"device": "cuda"}, "device is set by the trainer"),
+    ]:
+        with pytest.raises(ValueError, match="^" + ".*" + re.escape(fragment)):
+            check_algo_kwargs("sac", "MlpPolicy", bad)
+    with pytest.raises(ValueError, match=r"n_steps times n_envs must be >= 2, got 1 x 1"):
+        check_algo_kwargs("ppo", "MlpPolicy", {"n_steps": 1, "batch_size": 2}, n_envs=1)
+
+
+def test_overrides_win_and_are_validated_before_the_folder() -> None:
+    assert make_config("ppo", "observer").shaping == 1.0  # the file's env_kwargs
+    assert make_config("ppo", "observer", overrides={"shaping": 0.5}).shaping == 0.5
+    cfg = make_config("ppo", "observer", overrides={"policy_kwargs": "dict(net_arch=[8])"})
+    assert cfg.algo_kwargs["policy_kwargs"] == {
+        "net_arch": [8], "log_std_init": -0.5, "activation_fn": "Tanh"
+    }  # fmt: skip
+    with pytest.raises(ValueError, match=r"^randomize .*need 0 < low <= high"):
+        make_config("ppo", "observer", overrides={"randomize": {"low": 3.0, "high": 2.0}})
+    with pytest.raises(ValueError, match=r"^overrides must be a mapping"):
+        make_config("ppo", "observer", overrides=[("gamma", 0.5)])  # type: ignore[arg-type]
+
+
+def test_load_agent_names_a_bad_path() -> None:
+    with pytest.raises(ValueError, match=r"^load_agent: path must be a path or the name"):
+        load_agent(123)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^load_agent: device must be a string"):
+        load_agent("ppo-observer", device=0)  # type: ignore[arg-type]
