@@ -47,6 +47,7 @@ from agents.envs.setpoints import (
     setpoint_rng,
 )
 from rotor_gym.rewards import stick_slip_reward
+from rotor_gym.task import check_option_keys, option_keys
 
 __all__ = ["OBSERVED_ENV_ID", "PolicyVectorEnv"]
 
@@ -198,6 +199,11 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 BASE_ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
                 autoreset_mode=mode, **env_kwargs,
             )  # fmt: skip
+        inner_keys = option_keys(self.inner) or ()
+        own = ("omega_ref", "state", "reset_mask") + (("x0_hat",) if self._estimators else ())
+        #: The names ``reset(options=...)`` accepts: the set-point, the inner vector env's
+        #: (``x0_hat`` with an observer in the loop).
+        self.reset_option_keys: tuple[str, ...] = tuple(dict.fromkeys(own + inner_keys))
         dim = {"setpoint": 5, "integral": 6}.get(spec.features, 2 * self.n_frames + 1)
         self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
@@ -225,10 +231,11 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         ``seed``: ``s`` seeds sub-env ``i`` with ``s + i``, or one seed per sub-env.
         ``options``: ``"omega_ref"`` (scalar or ``(N,)``) instead of the drawn
         set-points, ``"state"`` (initial state, no start at rest), ``"reset_mask"``, and
-        whatever the inner vector env accepts (``"x0_hat"`` for the observed ones).
+        whatever the inner vector env accepts (``"x0_hat"`` for the observed ones): the
+        names of :attr:`reset_option_keys`; any other raises ``ValueError``, nothing reset.
         """
         n = self.num_envs
-        opts = dict(options or {})
+        opts = check_option_keys(options, self.reset_option_keys, self.env_id)
         mask = opts.pop("reset_mask", None)
         if mask is None:
             mask = np.ones(n, dtype=np.bool_)

@@ -13,7 +13,9 @@ event-driven stepper (:mod:`rotor_gym.simulation`, batched in :mod:`rotor_gym.ba
   ``y``, sensor saturation, optional encoder angles);
 * :func:`reward`: the tracking reward;
 * :func:`action_value` / :func:`action_values`, :func:`reset_options`: the checks of what a
-  user passes to ``step`` and ``reset``, raising before anything changes.
+  user passes to ``step`` and ``reset``, raising before anything changes;
+  :func:`check_option_keys` / :func:`option_keys`: the reset option names each env layer
+  accepts (its own and those of the layers it wraps; any other name is refused).
 
 The functions take plain floats (the single env's hot path: no numpy call per scalar) or
 float64 arrays of sub-envs (the vector env) and give bit-identical results for both.
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, overload
 
@@ -46,9 +49,11 @@ __all__ = [
     "action_value",
     "action_values",
     "check_finite_state",
+    "check_option_keys",
     "initial_state",
     "make_task",
     "observation",
+    "option_keys",
     "reset_options",
     "reward",
 ]
@@ -347,6 +352,47 @@ class ResetRequest:
     state: F64 | None
 
 
+def check_option_keys(
+    options: Any, allowed: Iterable[str], owner: str = "this env"
+) -> dict[str, Any]:
+    """``reset`` options as a new dict (``{}`` for ``None``), refusing unknown names.
+
+    Every env layer of the project calls it first in ``reset`` with the names it accepts:
+    its own and those of the layers it wraps (:func:`option_keys`), so a misspelt key
+    (``"State"``) is refused before anything changes instead of being ignored.
+
+    Raises
+    ------
+    ValueError
+        If ``options`` is not a dict or ``None``, or names a key not in ``allowed`` (the
+        message names the key, ``owner`` and the allowed keys).
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+    names = tuple(allowed)
+    for key in options:
+        if key not in names:
+            raise ValueError(
+                f"options[{key!r}] is not a reset option of {owner}; allowed: "
+                + ", ".join(repr(k) for k in names)
+            )
+    return dict(options)
+
+
+def option_keys(env: Any) -> tuple[str, ...] | None:
+    """The ``reset`` option names ``env`` accepts: the ``reset_option_keys`` attribute of
+    the outermost layer that has one (looked up through Gymnasium wrappers), or ``None``
+    where no layer declares them (an env from elsewhere: its options are not checked)."""
+    try:
+        getter = getattr(env, "get_wrapper_attr", None)
+        keys = getter("reset_option_keys") if getter is not None else env.reset_option_keys
+    except AttributeError:
+        return None
+    return None if keys is None else tuple(keys)
+
+
 def reset_options(
     task: RotorTask,
     options: Any,
@@ -358,22 +404,19 @@ def reset_options(
 
     ``"omega_ref"`` (if in ``allowed``) sets the set-point from this episode on;
     ``"state"`` is the start state, ``(3,)``, or for ``num_envs=N`` ``(N, 3)`` or ``(3,)``
-    (broadcast). ``None`` values mean "not given". Other keys are left to the caller.
+    (broadcast). ``None`` values mean "not given". Any other key is refused
+    (:func:`check_option_keys`).
 
     Raises
     ------
     ValueError
-        Naming ``options[...]`` on a bad value (nothing is changed by this function).
+        Naming ``options[...]`` on a bad value or an unknown key (nothing is changed by
+        this function).
     """
-    if options is None:
-        return ResetRequest(task, None)
-    if not isinstance(options, dict):
-        raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+    options = check_option_keys(options, allowed, "RotorFriction-v0")
     new = task
     w = options.get("omega_ref")
     if w is not None:
-        if "omega_ref" not in allowed:
-            raise ValueError("options['omega_ref'] is not supported here")
         new = task.replace(omega_ref=real_number("options['omega_ref']", w))
     x = options.get("state")
     state = None

@@ -16,6 +16,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rotor_gym.task import check_option_keys, option_keys
+
 __all__ = [
     "TRAINING_RANDOMIZE",
     "SetpointRandomizer",
@@ -75,10 +77,14 @@ class SetpointRandomizer(gym.Wrapper[Any, Any, Any, Any]):
         super().__init__(env)
         self.low, self.high, self.p_rest = check_randomize(low, high, p_rest)
         self._rng: np.random.Generator | None = None
+        #: The names ``reset(options=...)`` accepts: the env's (``omega_ref``, ``state``).
+        self.reset_option_keys = option_keys(env)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
+        if self.reset_option_keys is not None:  # before a draw: a refused reset changes nothing
+            check_option_keys(options, self.reset_option_keys, type(self).__name__)
         if seed is not None or self._rng is None:
             self._rng = setpoint_rng(seed)
         opts = dict(options or {})

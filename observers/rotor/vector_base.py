@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from observers.rotor.wrapper import ESTIMATE_BOUND
 from rotor_gym.envs.rotor_friction import Y_MAX
 from rotor_gym.envs.vector import RotorFrictionVectorEnv
+from rotor_gym.task import check_option_keys
 
 __all__ = ["ObservedVectorEnvBase"]
 
@@ -43,6 +44,8 @@ class ObservedVectorEnvBase(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
 
     plant: RotorFrictionVectorEnv
     x0_hat: F64
+    #: The names ``reset(options=...)`` accepts: ``"x0_hat"`` and the plant's.
+    reset_option_keys: tuple[str, ...] = ("x0_hat", *RotorFrictionVectorEnv.reset_option_keys)
 
     def _init_shell(self) -> None:
         """Spaces, metadata and per-sub-env bookkeeping from ``plant`` and ``x0_hat``."""
@@ -128,7 +131,8 @@ class ObservedVectorEnvBase(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
             ``s`` seeds sub-env ``i`` with ``s + i``; a list gives one seed per sub-env.
         options : dict, optional
             ``"x0_hat"``: initial estimates ``(N, 3)`` or ``(3,)``; ``"state"`` and
-            ``"reset_mask"`` as :class:`~rotor_gym.envs.vector.RotorFrictionVectorEnv`.
+            ``"reset_mask"`` as :class:`~rotor_gym.envs.vector.RotorFrictionVectorEnv`;
+            no other name.
 
         Returns
         -------
@@ -139,12 +143,10 @@ class ObservedVectorEnvBase(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         Raises
         ------
         ValueError
-            On bad seeds or options (nothing is reset then).
+            On bad seeds or options, or an unknown option name (nothing is reset then).
         """
         n = self.num_envs
-        if options is not None and not isinstance(options, dict):
-            raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
-        opts = dict(options or {})
+        opts = check_option_keys(options, self.reset_option_keys, type(self).__name__)
         x0 = np.broadcast_to(self.x0_hat, (n, 3))
         if "x0_hat" in opts:
             raw = opts.pop("x0_hat")

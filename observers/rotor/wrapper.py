@@ -28,6 +28,7 @@ from observers.rotor.model import rotor_certificate, rotor_design
 from observers.rotor.spr_estimator import SPREstimator
 from rotor_gym.envs.rotor_friction import Y_MAX, RotorFrictionEnv
 from rotor_gym.params import RotorParams
+from rotor_gym.task import check_option_keys, option_keys
 
 __all__ = [
     "ENCODERS_ENV_ID",
@@ -113,6 +114,12 @@ class EstimatorObservation(gym.Wrapper[NDArray[np.float64], Any, Any, Any]):
         gym.Wrapper.__init__(self, env)
         self.estimator = estimator
         self.x0_hat = check_x0_hat(x0_hat, "x0_hat")
+        inner = option_keys(env)
+        #: The names ``reset(options=...)`` accepts: ``"x0_hat"`` and the env's (None for an
+        #: env that declares none: then its options are passed on unchecked).
+        self.reset_option_keys: tuple[str, ...] | None = (
+            None if inner is None else ("x0_hat", *(k for k in inner if k != "x0_hat"))
+        )
         if estimator.measurement == "encoders" and env.observation_space.shape != (3,):
             raise ValueError(
                 "an 'encoders' estimator needs RotorFriction-v0(observe_encoders=True)"
@@ -150,8 +157,11 @@ class EstimatorObservation(gym.Wrapper[NDArray[np.float64], Any, Any, Any]):
         """Reset the environment and restart the estimator at ``x0_hat``.
 
         ``options["x0_hat"]`` overrides the initial estimate for this episode; the other
-        options go to the environment.
+        options go to the environment. An unknown name raises ``ValueError`` before
+        anything changes (:attr:`reset_option_keys`).
         """
+        if self.reset_option_keys is not None:
+            check_option_keys(options, self.reset_option_keys, type(self).__name__)
         env_options = None if options is None else dict(options)
         x0 = self.x0_hat
         if env_options is not None and "x0_hat" in env_options:
@@ -396,6 +406,7 @@ class ObservedRotorEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     def __init__(self, observer_kwargs: dict[str, Any] | None = None, **env_kwargs: Any):
         self.plant = RotorFrictionEnv(**env_kwargs)
         self.wrapper = ObserverWrapper(self.plant, **(observer_kwargs or {}))
+        self.reset_option_keys = self.wrapper.reset_option_keys
         self.observation_space = self.wrapper.observation_space
         self.action_space = self.plant.action_space
         self.render_mode = self.plant.render_mode
@@ -403,8 +414,9 @@ class ObservedRotorEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        out = self.wrapper.reset(seed=seed, options=options)  # raises before any change
         super().reset(seed=seed)  # mirrors the seed; the plant's RNG drives noise and starts
-        return self.wrapper.reset(seed=seed, options=options)
+        return out
 
     def step(
         self, action: Any

@@ -85,7 +85,8 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
     rotor starts at rest with a random pre-twist: ``x1 ~ U(-1, 1)`` rad,
     ``x2 ~ U(-0.5, 0.5)`` rad/s, ``x3 = 0`` (stuck, as ``|k_theta x1| < Tsl``), drawn from
     the env's seeded ``np_random``. The paper's experiment is ``state = [0, 0, 0]`` with
-    ``a = 0.4`` (u = 2 V).
+    ``a = 0.4`` (u = 2 V). Any other option name raises ``ValueError`` naming it
+    (:attr:`reset_option_keys`).
 
     ## Episode End
 
@@ -134,6 +135,8 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    #: The names ``reset(options=...)`` accepts (:func:`rotor_gym.task.option_keys`).
+    reset_option_keys: tuple[str, ...] = ("omega_ref", "state")
 
     def __init__(
         self,

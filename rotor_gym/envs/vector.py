@@ -32,6 +32,7 @@ from rotor_gym.envs.accessors import TaskAccessors
 from rotor_gym.task import (
     RotorTask,
     action_values,
+    check_option_keys,
     initial_state,
     make_task,
     observation,
@@ -98,7 +99,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
       reset that leaves part of a block unused), so the stream stays identical.
     * ``reset(options=...)``: ``"state"`` an array ``(N, 3)`` or ``(3,)`` (all sub-envs);
       ``"reset_mask"`` a bool array ``(N,)`` resetting only those sub-envs (the others keep
-      their state and last observation).
+      their state and last observation); any other name raises ``ValueError``.
     * ``info`` (``reset`` and ``step``): dict of arrays ``"state"`` ``(N, 3)``, ``"stuck"``
       ``(N,)`` bool, ``"u"`` ``(N,)`` applied voltage [V], ``"time"`` ``(N,)`` [s], each with a
       Gymnasium ``"_key"`` mask (all True after ``step``; the reset sub-envs after a
@@ -108,6 +109,8 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
       :attr:`angles` give the true state for evaluation.
     """
 
+    #: The names ``reset(options=...)`` accepts (:func:`rotor_gym.task.option_keys`).
+    reset_option_keys: tuple[str, ...] = ("state", "reset_mask")
     metadata: dict[str, Any] = {
         "render_modes": ["rgb_array"],
         "render_fps": 50,
@@ -256,9 +259,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         """
         n = self.num_envs
         seeds = self._parse_seed(seed)
-        if options is not None and not isinstance(options, dict):
-            raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
-        opts = dict(options) if options is not None else {}
+        opts = check_option_keys(options, self.reset_option_keys, "RotorFriction-v0 (vector)")
         mask = opts.pop("reset_mask", None)
         if mask is not None:
             if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (n,):

@@ -209,3 +209,41 @@ def test_estimator_option_errors() -> None:
         PolicyVectorEnv(2, env_id="state", observer_kwargs={"estimator": "ekf"})
     with pytest.raises(ValueError, match="without an estimator"):
         policy_env("observer", observer_kwargs={"estimator_options": {"epsilon": 0.1}})
+
+
+@pytest.mark.parametrize("estimator", [None, "luenberger"])
+@pytest.mark.parametrize("env_id", IDS)
+def test_unknown_reset_option_names_are_refused_changing_nothing(
+    env_id: str, estimator: str | None
+) -> None:
+    """Single and batched policy envs refuse a misspelt option before any draw, and take
+    every option of the layers they wrap."""
+    observed = POLICY_ENVS[env_id].base == "x_hat"
+    if estimator is not None and not observed:
+        pytest.skip("an estimator needs an observed policy env")
+    okw = {"estimator": estimator} if estimator else None
+    for vector in (False, True):
+        if vector:
+            env, twin = (PolicyVectorEnv(2, env_id=env_id, observer_kwargs=okw) for _ in "ab")
+            a = np.full((2, 1), 0.3, dtype=np.float32)
+            good: dict[str, object] = {"reset_mask": np.array([True, False])}
+        else:
+            env, twin = (gym.make(env_id, observer_kwargs=okw) for _ in "ab")
+            a = np.array([0.3], dtype=np.float32)
+            good = {}
+        for e in (env, twin):
+            e.reset(seed=3)
+            e.step(a)
+        with pytest.raises(ValueError, match=r"options\['State'\] is not a reset option"):
+            env.reset(seed=9, options={"State": [0.0, 0.0, 0.0]})
+        with pytest.raises(ValueError, match=r"allowed: .*'omega_ref'.*'state'"):
+            env.reset(seed=9, options={"omega_ref": 3.0, "Omega_ref": 2.0})
+        np.testing.assert_array_equal(env.step(a)[0], twin.step(a)[0])
+        np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])  # same set-point draws
+        good.update({"omega_ref": 3.0, "state": [0.1, 0.0, 0.0]})
+        if observed:
+            good["x0_hat"] = [0.5, 0.5, 0.5]
+        else:
+            with pytest.raises(ValueError, match=r"options\['x0_hat'\]"):
+                env.reset(options={"x0_hat": [0.5, 0.5, 0.5]})
+        env.reset(options=good)

@@ -323,3 +323,29 @@ def test_encoder_measurement_solves_no_spr_design(monkeypatch: pytest.MonkeyPatc
     assert single.design is None and single.encoder_observer is not None
     assert single.observer is single.encoder_observer.observer
     env.close()
+
+
+@pytest.mark.parametrize("env_id", [ENV_ID, "RotorFrictionObservedEncoders-v0"])
+def test_unknown_reset_option_names_are_refused_changing_nothing(env_id: str) -> None:
+    env, twin = (
+        gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", noise_std=0.01)
+        for _ in range(2)
+    )
+    a = np.full((3, 1), 0.4, dtype=np.float32)
+    for e in (env, twin):
+        e.reset(seed=3)
+        e.step(a)
+    name = type(env).__name__
+    for bad in ({"State": np.zeros(3)}, {"x0_hat": np.zeros(3), "omega_ref": 3.0}):
+        key = next(k for k in bad if k != "x0_hat")
+        with pytest.raises(ValueError) as exc:
+            env.reset(seed=9, options=bad)
+        assert str(exc.value) == (
+            f"options[{key!r}] is not a reset option of {name}; "
+            "allowed: 'x0_hat', 'state', 'reset_mask'"
+        )
+    np.testing.assert_array_equal(env.step(a)[0], twin.step(a)[0])
+    np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])
+    mask = np.array([True, False, True])
+    env.reset(options={"x0_hat": np.ones(3), "state": np.zeros(3), "reset_mask": mask})
+    np.testing.assert_array_equal(env.states[mask], 0.0)

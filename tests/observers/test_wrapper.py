@@ -221,3 +221,60 @@ def test_one_estimator_factory() -> None:
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def _observed_pair(kind: str) -> tuple[gym.Env, gym.Env]:
+    from observers import EstimatorObservation
+    from observers.rotor.factory import build_estimator
+
+    def make() -> gym.Env:
+        if kind == "spr":
+            return gym.make("RotorFrictionObserved-v0", noise_std=0.01)
+        plant = gym.make("RotorFriction-v0", noise_std=0.01)
+        base = plant.unwrapped
+        return EstimatorObservation(plant, build_estimator(kind, None, base.params, base.dt))
+
+    return make(), make()
+
+
+@pytest.mark.parametrize("kind", ["spr", "luenberger"])
+def test_unknown_reset_option_names_are_refused_changing_nothing(kind: str) -> None:
+    env, twin = _observed_pair(kind)
+    for e in (env, twin):
+        e.reset(seed=3)
+        e.step(PAPER_ACTION)
+    allowed = "allowed: 'x0_hat', 'omega_ref', 'state'"
+    for bad in ({"State": [0.0, 0.0, 0.0]}, {"x0_hat": [1.0, 1.0, 1.0], "x0hat": [0.0] * 3}):
+        with pytest.raises(ValueError, match=r"options\['(State|x0hat)'\] is not a reset option"):
+            env.reset(seed=9, options=bad)
+        with pytest.raises(ValueError, match=allowed):
+            env.reset(seed=9, options=bad)
+    np.testing.assert_array_equal(env.step(PAPER_ACTION)[0], twin.step(PAPER_ACTION)[0])
+    np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])
+    # every key of the layers below is accepted
+    _, info = env.reset(
+        options={"x0_hat": [0.5, 0.5, 0.5], "state": [0.1, 0.0, 0.0], "omega_ref": 3.0}
+    )
+    np.testing.assert_array_equal(info["state"], [0.1, 0.0, 0.0])
+    base = env.unwrapped
+    assert getattr(base, "plant", base).omega_ref == 3.0
+
+
+def test_an_env_without_declared_option_names_gets_its_options_unchecked() -> None:
+    from observers import EstimatorObservation
+    from observers.rotor.factory import build_estimator
+    from rotor_gym.envs.rotor_friction import RotorFrictionEnv
+
+    class Foreign(RotorFrictionEnv):
+        reset_option_keys = None  # type: ignore[assignment]  # declares nothing
+
+        def reset(self, *, seed=None, options=None):  # type: ignore[no-untyped-def]
+            options = dict(options or {})
+            self.seen = options.pop("mine", None)
+            return super().reset(seed=seed, options=options)
+
+    plant = Foreign()
+    env = EstimatorObservation(plant, build_estimator("luenberger", None, plant.params, plant.dt))
+    assert env.reset_option_keys is None
+    env.reset(options={"mine": 1})
+    assert plant.seen == 1

@@ -152,7 +152,8 @@ def test_reset_options_accepted_or_refused_atomically(options: dict[str, Any]) -
     try:
         obs, _ = env.reset(seed=5, options=options)
     except ValueError as e:
-        assert "options['state']" in str(e) or "options['omega_ref']" in str(e)
+        assert any(f"options[{k!r}]" in str(e) for k in ("state", "omega_ref", "other"))
+        assert ("other" in options) == ("options['other'] is not a reset option" in str(e))
         assert np.array_equal(env.state, before[0]) and env.omega_ref == before[1]
         assert env.time == before[2]
         assert env.np_random.bit_generator.state == before[3]

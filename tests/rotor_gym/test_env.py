@@ -367,3 +367,23 @@ def test_tiny_dt_steps() -> None:
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([1.0], dtype=np.float32))
     assert np.isfinite(info["state"]).all()
+
+
+def test_unknown_reset_option_names_are_refused_changing_nothing() -> None:
+    env, twin = RotorFrictionEnv(noise_std=0.01), RotorFrictionEnv(noise_std=0.01)
+    for e in (env, twin):
+        e.reset(seed=3)
+        e.step(A_PAPER)
+    for bad in ({"State": [0.0, 0.0, 0.0]}, {"state": [0.0, 0.0, 0.0], "x0_hat": [1.0] * 3},
+                {"omega_ref": 2.0, "other": None}):  # fmt: skip
+        key = next(k for k in bad if k not in ("state", "omega_ref"))
+        with pytest.raises(ValueError) as exc:
+            env.reset(seed=9, options=bad)
+        assert str(exc.value) == (
+            f"options[{key!r}] is not a reset option of RotorFriction-v0; "
+            "allowed: 'omega_ref', 'state'"
+        )
+    assert env.reset_option_keys == ("omega_ref", "state")
+    assert env.omega_ref == twin.omega_ref and np.array_equal(env.state, twin.state)
+    np.testing.assert_array_equal(env.step(A_PAPER)[0], twin.step(A_PAPER)[0])  # same noise
+    np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])  # same RNG

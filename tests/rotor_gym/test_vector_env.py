@@ -486,3 +486,23 @@ def test_render_rgb_array_env0() -> None:
     assert env.closed
     with pytest.warns(UserWarning, match="render"):
         assert _vector(1).render() is None
+
+
+def test_unknown_reset_option_names_are_refused_changing_nothing() -> None:
+    env, twin = (RotorFrictionVectorEnv(num_envs=3, noise_std=0.01) for _ in range(2))
+    a = np.full((3, 1), 0.4, dtype=np.float32)
+    for e in (env, twin):
+        e.reset(seed=3)
+        e.step(a)
+    for bad in ({"State": np.zeros(3)}, {"omega_ref": 3.0},
+                {"reset_mask": np.array([True, False, True]), "x0_hat": np.zeros(3)}):  # fmt: skip
+        key = next(k for k in bad if k not in ("state", "reset_mask"))
+        with pytest.raises(ValueError) as exc:
+            env.reset(seed=9, options=bad)
+        assert str(exc.value) == (
+            f"options[{key!r}] is not a reset option of RotorFriction-v0 (vector); "
+            "allowed: 'state', 'reset_mask'"
+        )
+    np.testing.assert_array_equal(env.states, twin.states)
+    np.testing.assert_array_equal(env.step(a)[0], twin.step(a)[0])
+    np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])
