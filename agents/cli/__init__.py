@@ -113,7 +113,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         status: int = args._run(args)
     except (
-        CommandError, MissingExtraError, ValueError, FileNotFoundError, FolderInUseError,
+        CommandError, MissingExtraError, ValueError, FileNotFoundError, NotADirectoryError,
+        FolderInUseError,
     ) as exc:  # fmt: skip
         print(f"rotor-gym {args.command}: error: {exc}", file=sys.stderr)
         return 2

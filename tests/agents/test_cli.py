@@ -307,6 +307,13 @@ def test_bad_overrides_exit_2_in_one_line_leaving_nothing(
         assert sorted(run.iterdir()) == []
 
 
+def test_train_into_a_file_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("torch")
+    (tmp_path / "file").write_text("x")
+    assert main(["train", "--out", str(tmp_path / "file"), "-n", "64", "--no-eval"]) == 2
+    assert "exists and is not a folder" in capsys.readouterr().err
+
+
 def test_policy_kwargs_override_in_rl_zoo_form(tmp_path: Path) -> None:
     pytest.importorskip("torch")
     run = tmp_path / "run"

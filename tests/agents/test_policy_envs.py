@@ -211,16 +211,16 @@ def test_estimator_option_errors() -> None:
         policy_env("observer", observer_kwargs={"estimator_options": {"epsilon": 0.1}})
 
 
-@pytest.mark.parametrize("estimator", [None, "luenberger"])
-@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize(
+    ("env_id", "estimator"),
+    [(i, None) for i in IDS] + [(i, "luenberger") for i in IDS if POLICY_ENVS[i].base == "x_hat"],
+)
 def test_unknown_reset_option_names_are_refused_changing_nothing(
     env_id: str, estimator: str | None
 ) -> None:
     """Single and batched policy envs refuse a misspelt option before any draw, and take
     every option of the layers they wrap."""
     observed = POLICY_ENVS[env_id].base == "x_hat"
-    if estimator is not None and not observed:
-        pytest.skip("an estimator needs an observed policy env")
     okw = {"estimator": estimator} if estimator else None
     for vector in (False, True):
         if vector:
