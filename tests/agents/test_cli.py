@@ -216,3 +216,110 @@ def test_scripts_are_thin_wrappers() -> None:
         )  # fmt: skip
         assert proc.returncode == 0, (script, proc.stderr)
         assert proc.stdout.startswith(f"usage: rotor-gym {command}"), script
+
+
+_TINY_TRAIN = [
+    "--algo", "ppo", "--env", "RotorFrictionState-v0", "--no-eval", "--no-tensorboard",
+    "--no-progress", "-p", "n_envs:2", "-p", "n_steps:64", "-p", "batch_size:64",
+    "-p", "n_epochs:1", "-p", "checkpoint_freq:128", "-p", "env_kwargs:{horizon: 1.0}",
+]  # fmt: skip
+
+
+def test_one_writer_per_run_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A second ``train`` (new run or ``--resume``) on a folder another process trains in
+    exits 2 at once, naming the folder and the holder's pid; after ``kill -9`` of the
+    holder the run resumes."""
+    import signal
+    import time
+
+    pytest.importorskip("torch")
+    run = tmp_path / "run"
+    pythonpath = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)
+    env = {**os.environ, "PYTHONPATH": pythonpath}
+    cli = [sys.executable, "-m", "agents.cli", "train", "--out", str(run), *_TINY_TRAIN]
+    first = subprocess.Popen(
+        [*cli, "--seed", "0", "-n", "100000000"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 240
+        while not (run / "config.json").is_file():  # it holds the lock and trains
+            assert first.poll() is None, first.communicate()[1]
+            assert time.monotonic() < deadline, "the first run did not start"
+            time.sleep(0.1)
+        # the second writer: this process (a new run with another seed, or a resume)
+        for extra in (["--seed", "1", "-n", "256"], ["--seed", "0", "-n", "256", "--resume"]):
+            start = time.perf_counter()
+            assert main(["train", "--out", str(run), *_TINY_TRAIN, *extra]) == 2
+            assert time.perf_counter() - start < 30.0  # at once, not after the first run
+            lines = capsys.readouterr().err.strip().splitlines()
+            assert len(lines) == 1, lines
+            assert lines[0].startswith("rotor-gym train: error: ")
+            assert str(run) in lines[0] and f"pid {first.pid}" in lines[0], lines[0]
+        assert first.poll() is None  # the first run is undisturbed
+    finally:
+        first.send_signal(signal.SIGKILL)
+        first.wait(timeout=60)
+    assert first.returncode == -signal.SIGKILL
+    # the killed run's lock is stale: it does not block the resume
+    assert (run / ".lock").is_file()
+    assert main(["train", "--out", str(run), *_TINY_TRAIN, "-n", "256", "--resume"]) == 0
+    capsys.readouterr()
+    agent = json.loads((run / "final" / "agent.json").read_text())
+    config = json.loads((run / "config.json").read_text())
+    assert agent["seed"] == config["config"]["seed"] == 0
+    assert not (run / ".lock").exists()
+
+
+@pytest.mark.parametrize(
+    ("override", "fragment"),
+    [
+        ("n_steps:-1", "PPO hyperparameter n_steps must be >= 1, got -1"),
+        ("learning_rate:abc", "PPO hyperparameter learning_rate must be a finite number"),
+        ("n_stepz:128", "unknown PPO hyperparameter 'n_stepz' (did you mean 'n_steps'?)"),
+        ("n_envs:1000000", "n_envs must be at most 8192, got 1000000"),
+        ("policy_kwargs:dict(net_arch=[0])", "policy_kwargs net_arch needs layer sizes >= 1"),
+        ("policy_kwargs:{net_arch: [8], actvation_fn: Tanh}", "'actvation_fn'"),
+        ("gamma:true", "gamma must be a finite number, got True"),
+        ("seed:3", "seed is set by the trainer"),
+        ("n_envs:abc", "n_envs must be a positive integer, got 'abc'"),
+        ("shaping:-1", "shaping must be a finite number >= 0, got -1"),
+        ("env_kwargs:{horizon: -1}", "horizon must be > 0, got -1"),  # found by the env
+    ],
+)
+@pytest.mark.parametrize("folder", ["new", "existing"])
+def test_bad_overrides_exit_2_in_one_line_leaving_nothing(
+    override: str, fragment: str, folder: str, tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    pytest.importorskip("torch")
+    run = tmp_path / "run"
+    if folder == "existing":
+        run.mkdir()
+    argv = ["train", "--out", str(run), "-n", "64", "--no-eval", "--no-progress", "-p", override]
+    assert main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rotor-gym train: error: "), lines
+    assert fragment in lines[0]
+    if folder == "new":
+        assert not run.exists()
+    else:
+        assert sorted(run.iterdir()) == []
+
+
+def test_train_into_a_file_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("torch")
+    (tmp_path / "file").write_text("x")
+    assert main(["train", "--out", str(tmp_path / "file"), "-n", "64", "--no-eval"]) == 2
+    assert "exists and is not a folder" in capsys.readouterr().err
+
+
+def test_policy_kwargs_override_in_rl_zoo_form(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    run = tmp_path / "run"
+    argv = ["train", "--out", str(run), *_TINY_TRAIN, "-n", "128"]
+    assert main([*argv, "-p", "policy_kwargs:dict(net_arch=[8])"]) == 0
+    config = json.loads((run / "config.json").read_text())["config"]
+    # merged into the file's policy_kwargs, as a mapping override is
+    assert config["algo_kwargs"]["policy_kwargs"]["net_arch"] == [8]
+    assert config["algo_kwargs"]["policy_kwargs"]["activation_fn"] == "Tanh"
