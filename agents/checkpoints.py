@@ -3,7 +3,8 @@
 A checkpoint at env step ``n`` is, in ``<run>/checkpoints/``::
 
     model_<n>.zip     the SB3 model (read back by :func:`agents.safe_load.load_sb3_model`)
-    replay_<n>.npz    SAC/TD3 replay buffer: plain arrays, ``np.load(allow_pickle=False)``
+    replay_<n>.npz    SAC/TD3 replay buffer: plain arrays (``.npy`` members, each header
+                      checked against the model's buffer before its data is read)
     state_<n>.json    step, elapsed time, the python/numpy/torch RNG states and SB3's
                       episode statistics, as plain JSON
     latest.json       pointer to the newest complete checkpoint (written last)
@@ -17,6 +18,7 @@ in favour of the one before it.
 from __future__ import annotations
 
 import base64
+import math
 import random
 import re
 import warnings
@@ -32,6 +34,7 @@ from agents.io import (
     CorruptFileError,
     atomic_path,
     atomic_write_json,
+    open_zip,
     read_json,
     remove_stale_temporaries,
 )
@@ -50,6 +53,8 @@ _KEEP = 2
 _STATE_FORMAT = "rotor-gym/checkpoint-state-v1"
 _NAME = re.compile(r"model_(\d+)\.zip")
 _REPLAY_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+#: Largest ``.npy`` header accepted in a replay ``.npz`` (numpy writes 128 bytes).
+_NPY_HEADER_BYTES = 4096
 T = TypeVar("T")
 
 
@@ -144,11 +149,40 @@ def save_replay_buffer(model: Any, path: Path) -> None:
         np.savez(fh, pos=np.int64(buf.pos), full=np.bool_(buf.full), **arrays)
 
 
+def _read_npy(z: Any, name: str, shape: tuple[int, ...], dtype: np.dtype[Any]) -> Any:
+    """The array ``name`` of the checked archive ``z``; its header must give ``shape`` and
+    ``dtype`` (checked before the data is read)."""
+    where = f"{z.where}: {name}"
+    with z.open(f"{name}.npy") as fh:
+        try:
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                header = np.lib.format.read_array_header_1_0(fh, _NPY_HEADER_BYTES)
+            elif version == (2, 0):
+                header = np.lib.format.read_array_header_2_0(fh, _NPY_HEADER_BYTES)
+            else:
+                raise ValueError(f"unsupported .npy version {version}")
+        except (ValueError, EOFError, SyntaxError) as exc:
+            raise CorruptFileError(f"{where} is not a .npy array: {exc}") from None
+        got_shape, fortran, got_dtype = header
+        if got_shape != shape or got_dtype != dtype:
+            raise CorruptFileError(
+                f"{where} is {got_dtype}{list(got_shape)}, the model's buffer {dtype}{list(shape)}"
+            )
+        nbytes = math.prod(shape) * dtype.itemsize
+        raw = fh.read(nbytes + 1)
+    if len(raw) != nbytes:
+        raise CorruptFileError(f"{where} holds {len(raw)} bytes of data, not {nbytes}")
+    return np.frombuffer(raw, dtype).reshape(shape, order="F" if fortran else "C")
+
+
 def load_replay_buffer(model: Any, path: Path) -> Callable[[], None]:
     """Check ``path`` against ``model``'s replay buffer; return the function that fills it.
 
-    Nothing is changed until the returned function is called, so a damaged file leaves
-    the model as it was.
+    The archive's directory and every ``.npy`` header are checked against the model's
+    buffer (names, shapes, dtypes, sizes) before any array data is read, so a file can
+    make this read no more than the buffer holds. Nothing is changed until the returned
+    function is called, so a damaged file leaves the model as it was.
 
     Raises
     ------
@@ -160,28 +194,30 @@ def load_replay_buffer(model: Any, path: Path) -> Callable[[], None]:
     buf = model.replay_buffer
     if not path.is_file():
         raise FileNotFoundError(f"no replay buffer {path}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            loaded = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError) as exc:
-        raise CorruptFileError(f"{path} is not a readable .npz of arrays: {exc}") from None
-    want = {k for k in _REPLAY_ARRAYS if getattr(buf, k, None) is not None} | {"pos", "full"}
-    if set(loaded) != want:
-        raise CorruptFileError(f"{path} holds {sorted(loaded)}, expected {sorted(want)}")
-    for k in want - {"pos", "full"}:
-        ref = getattr(buf, k)
-        if loaded[k].shape != ref.shape or loaded[k].dtype != ref.dtype:
-            raise CorruptFileError(
-                f"{path}: {k} is {loaded[k].dtype}{list(loaded[k].shape)}, "
-                f"the model's buffer {ref.dtype}{list(ref.shape)}"
-            )
-    pos, full = loaded["pos"], loaded["full"]
-    if pos.shape or full.shape or full.dtype != np.bool_ or not 0 <= int(pos) < buf.buffer_size:
+    want: dict[str, tuple[tuple[int, ...], np.dtype[Any]]] = {
+        k: (tuple(getattr(buf, k).shape), getattr(buf, k).dtype)
+        for k in _REPLAY_ARRAYS
+        if getattr(buf, k, None) is not None
+    }
+    want["pos"] = ((), np.dtype(np.int64))
+    want["full"] = ((), np.dtype(np.bool_))
+    limits = {
+        f"{k}.npy": _NPY_HEADER_BYTES + math.prod(shape) * dtype.itemsize
+        for k, (shape, dtype) in want.items()
+    }
+    with open_zip(
+        path, limits=limits, max_member=max(limits.values()), max_total=sum(limits.values())
+    ) as z:
+        if sorted(z.names) != sorted(limits):
+            raise CorruptFileError(f"{path} holds {sorted(z.names)}, expected {sorted(limits)}")
+        loaded = {k: _read_npy(z, k, shape, dtype) for k, (shape, dtype) in want.items()}
+    pos, full = loaded.pop("pos"), loaded.pop("full")
+    if not 0 <= int(pos) < buf.buffer_size:
         raise CorruptFileError(f"{path}: pos/full {pos!r}/{full!r} are not a buffer position")
 
     def fill() -> None:
-        for k in want - {"pos", "full"}:
-            getattr(buf, k)[...] = loaded[k]
+        for k, array in loaded.items():
+            getattr(buf, k)[...] = array
         buf.pos, buf.full = int(pos), bool(full)
 
     return fill

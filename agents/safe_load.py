@@ -5,8 +5,14 @@ An SB3 zip holds ``data`` (JSON) and the torch weights (``*.pth``). Some ``data`
 ``load`` unpickles them: a crafted file runs arbitrary code. :func:`load_sb3_model`
 never unpickles. It
 
-1. reads the archive once and checks its members (``data`` and ``policy.pth`` present,
-   nothing but ``data``, ``*.pth`` and SB3's two text files);
+1. reads the archive once, through :func:`agents.io.open_zip`: the directory is checked
+   before any member is read (no encryption, stored or deflated, uncompressed sizes
+   within :data:`~agents.io.MAX_ZIP_MEMBER_BYTES` per member, ``data`` within
+   :data:`~agents.io.MAX_JSON_BYTES`, the small members within 1 MiB, all within
+   :data:`~agents.io.MAX_ZIP_TOTAL_BYTES`), then the members (``data`` and ``policy.pth``
+   present; nothing but ``data``, SB3's two text files and the ``.pth`` files SB3 saves
+   for the algorithm, :data:`STATE_DICTS`); the ``.pth`` files are torch zips whose
+   records must be stored and fit in the member;
 2. parses ``data`` as plain JSON and inspects every pickle blob in it statically
    (:mod:`pickletools` parses and never executes): a blob that names anything outside
    the data types SB3 writes there (numpy arrays and RNGs, gymnasium spaces, deques,
@@ -22,7 +28,15 @@ never unpickles. It
    are torch activations/optimizers or SB3 extractors named in the zip, ``train_freq``
    comes from the run's configuration; buffers of the last rollout are dropped
    (SB3 resets the env before training anyway); anything else is refused;
-5. hands SB3 the rebuilt entries as ``custom_objects`` (so SB3 unpickles nothing) and
+5. bounds what SB3 will build by the bytes present, before it builds anything: every
+   space has at most one element per 4 bytes of weights in ``policy.pth``, the
+   architecture (``net_arch``, ``n_critics``) needs no more float32 parameters than
+   ``policy.pth`` holds (so a width of 12,000 in a 100 kB file is refused, not built),
+   the features extractor is SB3's ``FlattenExtractor``, the rollout or replay buffer
+   stays within :data:`MAX_BUFFER_BYTES`, and ``pytorch_variables.pth`` (read with
+   ``torch.load(weights_only=True)``) holds only the variables SB3 saves for the
+   algorithm (:data:`TORCH_VARIABLES`; SB3 sets them by name with ``setattr``);
+6. hands SB3 the rebuilt entries as ``custom_objects`` (so SB3 unpickles nothing) and
    the weights, which SB3 reads with ``torch.load(weights_only=True)``.
 
 Every failure is a :class:`~agents.io.CorruptFileError` (a ``ValueError``) naming the
@@ -37,7 +51,6 @@ import binascii
 import functools
 import inspect
 import io
-import json
 import math
 import pickle  # only for its exception class: nothing is unpickled here
 import pickletools
@@ -51,19 +64,76 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agents.io import CorruptFileError, check_zip
+from agents.io import (
+    MAX_JSON_BYTES,
+    MAX_ZIP_TOTAL_BYTES,
+    CorruptFileError,
+    open_zip,
+    parse_json,
+)
 from agents.zoo import ALGOS, algo_class, resolve_policy_kwargs
 from rotor_gym.extras import require
 
 # torch and SB3 are imported where used (slow imports); check up front that they exist
 require("agents.safe_load (loading SB3 agents)", "torch", "stable_baselines3")
 
-__all__ = ["ALGOS", "algo_class", "load_sb3_model", "pickle_globals", "resolve_policy_kwargs"]
+__all__ = [
+    "ALGOS",
+    "MAX_BUFFER_BYTES",
+    "STATE_DICTS",
+    "TORCH_VARIABLES",
+    "algo_class",
+    "load_sb3_model",
+    "pickle_globals",
+    "resolve_policy_kwargs",
+]
 
 #: Policies that can be rebuilt (the observations are flat vectors).
 _POLICIES = ("MlpPolicy",)
 #: Members of an SB3 zip besides ``*.pth``.
 _TEXT_MEMBERS = ("data", "_stable_baselines3_version", "system_info.txt")
+#: The state dicts SB3 saves for each algorithm, one ``<name>.pth`` each (the first list
+#: of ``_get_torch_save_params()``; SAC's ``ent_coef_optimizer`` only with a learned
+#: entropy coefficient).
+STATE_DICTS: dict[str, tuple[str, ...]] = {
+    "ppo": ("policy", "policy.optimizer"),
+    "a2c": ("policy", "policy.optimizer"),
+    "sac": ("policy", "actor.optimizer", "critic.optimizer", "ent_coef_optimizer"),
+    "td3": ("policy", "actor.optimizer", "critic.optimizer"),
+}
+#: The variables SB3 saves in ``pytorch_variables.pth`` for each algorithm (the second
+#: list of ``_get_torch_save_params()``): SAC's entropy coefficient, ``log_ent_coef``
+#: when learned, ``ent_coef_tensor`` when fixed; none for the others. SB3 sets every
+#: name it finds there on the model with ``setattr``, so no other name is accepted.
+TORCH_VARIABLES: dict[str, tuple[str, ...]] = {
+    "ppo": (),
+    "a2c": (),
+    "sac": ("log_ent_coef", "ent_coef_tensor"),
+    "td3": (),
+}
+#: Largest uncompressed size of the small members (``pytorch_variables.pth``, SB3's
+#: text files), in bytes.
+_SMALL_MEMBER_BYTES = 2**20
+_MEMBER_LIMITS = {
+    "data": MAX_JSON_BYTES,
+    "pytorch_variables.pth": _SMALL_MEMBER_BYTES,
+    "_stable_baselines3_version": _SMALL_MEMBER_BYTES,
+    "system_info.txt": _SMALL_MEMBER_BYTES,
+}
+#: Largest rollout/replay buffer a loaded model may allocate, in bytes (SB3 allocates it
+#: on load; numpy commits the memory only as it fills). A SAC buffer of 10^6
+#: transitions of 1,000 float64 observations is 16 GiB.
+MAX_BUFFER_BYTES = 16 * 2**30
+#: Bytes of a float32 parameter: the weights bound the parameters by their bytes.
+_PARAM_BYTES = 4
+#: Longest Python literal read from ``policy_kwargs`` (``{'alpha': 0.99, ...}``).
+_MAX_LITERAL = 1000
+#: Most opcodes in one pickle blob of ``data`` (an SB3 Box is about 100, a full episode
+#: buffer about 2,000); parsing more costs seconds.
+_MAX_PICKLE_OPS = 100_000
+#: SB3's default ``net_arch`` of each algorithm's ``MlpPolicy``.
+_DEFAULT_NET_ARCH = {"ppo": [64, 64], "a2c": [64, 64], "sac": [256, 256], "td3": [400, 300]}
+_STORAGE_RECORD = re.compile(r"[^/]+/data/\d+")
 #: Entries of the last rollout: not needed to predict, and SB3 resets the env before
 #: training a loaded model (``force_reset``), so they are dropped.
 _DROPPED = (
@@ -187,7 +257,7 @@ _STRING_OPS = frozenset(
 )  # fmt: skip
 
 
-def pickle_globals(blob: bytes) -> list[str]:
+def pickle_globals(blob: bytes, max_ops: int = _MAX_PICKLE_OPS) -> list[str]:
     """Every ``module.name`` a pickle would import, found by parsing it with
     :func:`pickletools.genops` (nothing is executed). A name built at load time, which
     static parsing cannot tell, is returned as ``"?"``.
@@ -195,12 +265,14 @@ def pickle_globals(blob: bytes) -> list[str]:
     Raises
     ------
     ValueError
-        If ``blob`` is not a well-formed pickle.
+        If ``blob`` is not a well-formed pickle or has more than ``max_ops`` opcodes.
     """
     found: list[str] = []
     pushed: list[str | None] = []  # strings pushed so far (None: a non-string value)
     memo: dict[int, str | None] = {}
-    for op, arg, _ in pickletools.genops(blob):
+    for count, (op, arg, _) in enumerate(pickletools.genops(blob)):
+        if count >= max_ops:
+            raise ValueError(f"more than {max_ops} opcodes")
         name, index = op.name, arg if isinstance(arg, int) else -1
         if name in _STRING_OPS:
             pushed.append(arg if isinstance(arg, str) else None)
@@ -247,24 +319,39 @@ def _fail(where: Path, msg: str) -> CorruptFileError:
     return CorruptFileError(f"{where}: {msg}")
 
 
-def _box(where: Path, key: str, item: Mapping[str, Any]) -> spaces.Box:
+def _box(where: Path, key: str, item: Mapping[str, Any], max_elements: int) -> spaces.Box:
+    """The Box recorded in ``item``, refused before it is allocated if it has more than
+    ``max_elements`` elements."""
     if item.get(":type:") != "<class 'gymnasium.spaces.box.Box'>":
         raise _fail(where, f"{key} is a {item.get(':type:')!r}; only Box spaces can be loaded")
     recorded = item.get("_shape")
     try:
-        shape = json.loads(recorded) if isinstance(recorded, str) else recorded
+        shape = (
+            parse_json(recorded, f"{where}: {key}._shape")
+            if isinstance(recorded, str)
+            else recorded
+        )
         if not isinstance(shape, list) or not shape:
             raise ValueError
-        dims = tuple(int(d) for d in shape)
         if any(type(s) is not int or s < 1 for s in shape):
             raise ValueError
+        dims = tuple(shape)
+        if math.prod(dims) > max_elements:
+            raise _fail(
+                where,
+                f"{key} has the shape {list(dims)} ({math.prod(dims)} elements), more than "
+                f"the weights in policy.pth could use (at most {max_elements}, one per "
+                f"{_PARAM_BYTES} bytes): refused before allocating it",
+            )
         dtype = np.dtype(str(item.get("dtype")))
         if dtype not in (np.float32, np.float64):
             raise ValueError
         low, high = (_bounds(item, name, dims, dtype) for name in ("low", "high"))
         if not np.all(low <= high):
             raise ValueError
-    except (TypeError, ValueError, json.JSONDecodeError):
+    except CorruptFileError:
+        raise
+    except (TypeError, ValueError):
         raise _fail(
             where,
             f"{key} is not a Box with a float dtype and readable bounds (recorded: shape "
@@ -331,9 +418,11 @@ def _plain_value(where: Path, key: str, value: Any) -> Any:
         return cls
     if value[:1] in "{[(":
         try:
+            if len(value) > _MAX_LITERAL:
+                raise ValueError(f"longer than {_MAX_LITERAL} characters")
             return ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            raise _fail(where, f"policy_kwargs.{key} = {value!r} is not plain data") from None
+        except (ValueError, SyntaxError, TypeError, RecursionError, MemoryError):
+            raise _fail(where, f"policy_kwargs.{key} = {value[:80]!r} is not plain data") from None
     return value
 
 
@@ -350,33 +439,53 @@ def _policy_kwargs(where: Path, item: Any) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------ reader
-def _read_archive(path: Path) -> tuple[bytes, dict[str, Any]]:
-    """The archive's bytes (read once: what is checked is what is loaded) and its data."""
-    check_zip(path, members=("data", "policy.pth"))
+def _storage_bytes(where: Path, name: str, blob: bytes) -> int:
+    """Bytes of tensor data in the torch zip ``blob`` (the member ``name``): the sum of
+    its storage records, each stored (torch writes them so) within the blob's bytes."""
+    with open_zip(
+        blob, f"{where}: {name}", max_total=len(blob), methods=(zipfile.ZIP_STORED,)
+    ) as inner:
+        return sum(inner.size(n) for n in inner.names if _STORAGE_RECORD.fullmatch(n))
+
+
+def _read_archive(path: Path) -> tuple[bytes, dict[str, Any], dict[str, bytes]]:
+    """The archive's bytes (read once: what is checked is what is loaded), its data and
+    its ``.pth`` members."""
+    if not path.is_file():
+        raise FileNotFoundError(f"no such model/checkpoint file: {path}")
+    if path.stat().st_size > MAX_ZIP_TOTAL_BYTES:
+        raise _fail(
+            path, f"{path.stat().st_size} bytes is larger than any model this package loads"
+        )
     raw = path.read_bytes()
-    try:
-        with zipfile.ZipFile(io.BytesIO(raw)) as zf:
-            names = zf.namelist()
-            odd = [n for n in names if n not in _TEXT_MEMBERS and not n.endswith(".pth")]
-            if odd or any("/" in n for n in names):
-                raise _fail(path, f"unexpected members {odd or names} in an SB3 model zip")
-            text = zf.read("data").decode("utf-8")
-    except (zipfile.BadZipFile, UnicodeDecodeError, KeyError, OSError) as exc:
-        raise _fail(path, f"not a readable SB3 model zip (corrupt?): {exc}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise _fail(path, f"the member 'data' is not valid JSON (corrupt?): {exc.msg}") from None
+    with open_zip(raw, str(path), limits=_MEMBER_LIMITS) as z:
+        names = z.names
+        missing = sorted({"data", "policy.pth"} - set(names))
+        if missing:
+            raise _fail(
+                path,
+                f"corrupt or truncated: it lacks the member(s) {missing} (holds {sorted(names)})",
+            )
+        odd = [n for n in names if n not in _TEXT_MEMBERS and not n.endswith(".pth")]
+        if odd or any("/" in n for n in names):
+            raise _fail(path, f"unexpected members {odd or names} in an SB3 model zip")
+        members = {n: z.read(n) for n in names}  # every CRC checked
+    data = parse_json(members["data"], f"{path}: the member 'data'")
     if not isinstance(data, dict):
         raise _fail(path, f"the member 'data' is a JSON {type(data).__name__}, not an object")
     _check_blobs(path, data)
-    return raw, data
+    return raw, data, {n: b for n, b in members.items() if n.endswith(".pth")}
 
 
 def _custom_objects(
-    path: Path, algo: str, data: Mapping[str, Any], algo_kwargs: Mapping[str, Any]
+    path: Path,
+    algo: str,
+    data: Mapping[str, Any],
+    algo_kwargs: Mapping[str, Any],
+    max_elements: int,
 ) -> dict[str, Any]:
-    """Every pickled entry of ``data`` rebuilt from plain data (see the module docstring)."""
+    """Every pickled entry of ``data`` rebuilt from plain data (see the module docstring);
+    a space with more than ``max_elements`` elements is refused before it is built."""
     cls = algo_class(algo)
     policy = str(algo_kwargs.get("policy", "MlpPolicy"))
     if policy not in _POLICIES:
@@ -418,7 +527,7 @@ def _custom_objects(
         value = data.get(key)
         if not isinstance(value, Mapping):
             raise _fail(path, f"{key} is missing")
-        objects[key] = _box(path, key, value)
+        objects[key] = _box(path, key, value, max_elements)
     for key in _DROPPED:
         objects[key] = None
     for key, value in data.items():
@@ -446,6 +555,139 @@ def _custom_objects(
                 "(loading runs no code from files) and cannot be rebuilt from plain data",
             )
     return objects
+
+
+def _positive_int(where: Path, what: str, value: Any) -> int:
+    if type(value) is not int or value < 1:
+        raise _fail(where, f"{what} is {value!r}, not a positive integer")
+    return value
+
+
+def _chains(where: Path, algo: str, net_arch: Any) -> tuple[list[int], list[int]]:
+    """The hidden widths of the actor and of one critic/value network."""
+    arch = _DEFAULT_NET_ARCH[algo] if net_arch is None else net_arch
+    if isinstance(arch, list) and arch and isinstance(arch[0], Mapping):
+        arch = arch[0]  # the format of SB3 < 1.8, converted by SB3's load
+    critic = "vf" if algo in ("ppo", "a2c") else "qf"
+    if isinstance(arch, list):
+        actor, value = arch, arch
+    elif isinstance(arch, Mapping) and set(arch) <= {"pi", critic}:
+        actor, value = arch.get("pi", []), arch.get(critic, [])
+    else:
+        raise _fail(
+            where, f"policy_kwargs net_arch {net_arch!r} is not an SB3 {algo.upper()} net_arch"
+        )
+    if not (isinstance(actor, list) and isinstance(value, list)):
+        raise _fail(where, f"policy_kwargs net_arch {net_arch!r} is not a list of widths")
+    for w in (*actor, *value):
+        _positive_int(where, "a width in policy_kwargs net_arch", w)
+    return actor, value
+
+
+def _mlp_parameters(n_in: int, widths: list[int]) -> int:
+    """Weights and biases of the hidden layers ``n_in -> widths[0] -> ...``."""
+    total = 0
+    for w in widths:
+        total += n_in * w + w
+        n_in = w
+    return total
+
+
+def _check_build(
+    path: Path,
+    algo: str,
+    data: Mapping[str, Any],
+    objects: Mapping[str, Any],
+    weights: Mapping[str, bytes],
+    stored: int,
+) -> None:
+    """Refuse, before SB3 builds anything, what the bytes present cannot back (see the
+    module docstring, step 5)."""
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    allowed = {"pytorch_variables.pth", *(f"{n}.pth" for n in STATE_DICTS[algo])}
+    odd = sorted(set(weights) - allowed)
+    if odd:
+        raise _fail(
+            path,
+            f"unexpected members {odd}: SB3 saves only {sorted(allowed)} for {algo.upper()}",
+        )
+    n_obs = math.prod(objects["observation_space"].shape)
+    n_act = math.prod(objects["action_space"].shape)
+    kwargs = objects.get("policy_kwargs", data.get("policy_kwargs")) or {}
+    if not isinstance(kwargs, Mapping):
+        raise _fail(path, f"policy_kwargs is {type(kwargs).__name__}, not a mapping")
+    extractor = kwargs.get("features_extractor_class", FlattenExtractor)
+    if extractor is not FlattenExtractor:
+        raise _fail(
+            path,
+            f"features_extractor_class {extractor!r}: only FlattenExtractor (MlpPolicy on "
+            "flat observations) can be loaded",
+        )
+    actor, value = _chains(path, algo, kwargs.get("net_arch"))
+    if algo in ("ppo", "a2c"):
+        needed = _mlp_parameters(n_obs, actor) + _mlp_parameters(n_obs, value)
+    else:
+        critics = _positive_int(path, "policy_kwargs n_critics", kwargs.get("n_critics", 2))
+        needed = _mlp_parameters(n_obs, actor) + critics * _mlp_parameters(n_obs + n_act, value)
+    if needed * _PARAM_BYTES > stored:
+        raise _fail(
+            path,
+            f"its architecture (net_arch {kwargs.get('net_arch')!r} on {n_obs} observations) "
+            f"has at least {needed} parameters ({needed * _PARAM_BYTES} bytes), but policy.pth "
+            f"holds {stored} bytes of weights: the architecture does not match the stored "
+            "weights (refused before building the policy)",
+        )
+    if algo in ("ppo", "a2c"):
+        steps = _positive_int(path, "n_steps", data.get("n_steps"))
+        transitions, per = (
+            steps * _positive_int(path, "n_envs", data.get("n_envs")),
+            n_obs + n_act + 6,
+        )
+    else:
+        transitions, per = (
+            _positive_int(path, "buffer_size", data.get("buffer_size")),
+            2 * n_obs + n_act + 3,
+        )
+    if transitions * per * 8 > MAX_BUFFER_BYTES:
+        raise _fail(
+            path,
+            f"its {'rollout' if algo in ('ppo', 'a2c') else 'replay'} buffer of {transitions} "
+            f"transitions would take up to {transitions * per * 8} bytes, more than the "
+            f"{MAX_BUFFER_BYTES // 2**30} GiB a loaded model may allocate",
+        )
+    if "pytorch_variables.pth" in weights:
+        _check_torch_variables(path, algo, data, weights["pytorch_variables.pth"])
+
+
+def _check_torch_variables(path: Path, algo: str, data: Mapping[str, Any], blob: bytes) -> None:
+    """``pytorch_variables.pth`` must map the names SB3 saves for ``algo`` to scalars."""
+    import torch
+
+    where = f"{path}: pytorch_variables.pth"
+    _storage_bytes(path, "pytorch_variables.pth", blob)
+    try:
+        variables = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise CorruptFileError(
+            f"{where} cannot be read by torch.load(weights_only=True): {type(exc).__name__}: {exc}"
+        ) from None
+    if not isinstance(variables, dict):
+        raise CorruptFileError(f"{where} holds a {type(variables).__name__}, not a dict")
+    ent_coef = data.get("ent_coef")
+    learned = isinstance(ent_coef, str) and ent_coef.startswith("auto")
+    allowed = [v for v in TORCH_VARIABLES[algo] if (v == "log_ent_coef") == learned]
+    odd = sorted(str(k) for k in variables if k not in allowed)
+    if odd:
+        raise CorruptFileError(
+            f"{where} sets {odd} on the model; SB3 saves only {allowed} there for "
+            f"{algo.upper()}{' with this ent_coef' if algo == 'sac' else ''}"
+        )
+    for name, tensor in variables.items():
+        if tensor is not None and not (
+            isinstance(tensor, torch.Tensor) and tensor.is_floating_point() and tensor.numel() == 1
+        ):
+            raise CorruptFileError(f"{where}: {name} is not a float scalar tensor")
 
 
 def _check_against_config(
@@ -511,9 +753,11 @@ def load_sb3_model(
     p = Path(path)
     cls = algo_class(algo)
     config_kwargs = dict(algo_kwargs or {})
-    raw, data = _read_archive(p)
-    objects = _custom_objects(p, algo, data, config_kwargs)
+    raw, data, weights = _read_archive(p)
+    stored = _storage_bytes(p, "policy.pth", weights["policy.pth"])
+    objects = _custom_objects(p, algo, data, config_kwargs, stored // _PARAM_BYTES)
     _check_against_config(p, objects, data, config_kwargs)
+    _check_build(p, algo, data, objects, weights, stored)
     load: Callable[..., Any] = cls.load
     try:
         return load(io.BytesIO(raw), env=env, device=device, custom_objects=objects, **kwargs)

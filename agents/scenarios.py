@@ -32,13 +32,13 @@ settle_tol : float
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from agents.io import parse_json, read_json
 from rotor_gym import DEFAULT_PARAMS, RotorParams
 from rotor_gym.validation import real_number
 
@@ -246,18 +246,14 @@ def load_suite(suite: str | Path | Suite) -> Suite:
         path = Path(suite)
         if not path.is_file():
             raise ValueError(f"no suite file {path}")
-        text = path.read_text(encoding="utf-8")
+        data: Any = read_json(path)
         where = str(path)
     else:
         name = str(suite)
         if name not in list_suites():
             raise ValueError(f"unknown suite {name!r}; available: {list_suites()}")
-        text = (_suites_folder() / f"{name}.json").read_text("utf-8")
         where = f"suite {name!r}"
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{where} is not valid JSON: {exc}") from None
+        data = parse_json((_suites_folder() / f"{name}.json").read_bytes(), where)
     return Suite.from_dict(data, where)
 
 

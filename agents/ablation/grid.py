@@ -21,6 +21,7 @@ from typing import Any
 
 from agents.ablation.estimators import OBSERVERS
 from agents.ablation.versions import cell_versions
+from agents.io import parse_json, read_json
 from rotor_gym import DEFAULT_PARAMS, RotorParams
 from rotor_gym.validation import real_number
 
@@ -405,12 +406,12 @@ def load_grid(grid: str | Path | Mapping[str, Any] | AblationGrid) -> AblationGr
         return grid
     if isinstance(grid, Mapping):
         return AblationGrid.from_dict(grid, "grid")
-    text: str
     if isinstance(grid, Path) or str(grid).endswith(".json"):
         path = Path(grid)
         if not path.is_file():
             raise ValueError(f"no grid file {path}")
-        text, where = path.read_text(encoding="utf-8"), str(path)
+        data: Any = read_json(path)
+        where = str(path)
     else:
         names = list_grids()
         name = str(grid)
@@ -422,10 +423,6 @@ def load_grid(grid: str | Path | Mapping[str, Any] | AblationGrid) -> AblationGr
             if not versions:
                 raise ValueError(f"unknown grid {name!r}; available: {names}")
             name = versions[-1]
-        text = (_grids_folder() / f"{name}.json").read_text("utf-8")
         where = f"grid {name!r}"
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{where} is not valid JSON: {exc}") from None
+        data = parse_json((_grids_folder() / f"{name}.json").read_bytes(), where)
     return AblationGrid.from_dict(data, where)

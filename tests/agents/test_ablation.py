@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import hostile
 import numpy as np
 import pytest
 
@@ -34,7 +35,7 @@ from agents.ablation import (
     validate_record,
 )
 from agents.ablation import versions as versions_module
-from agents.io import CorruptFileError
+from agents.io import MAX_JSON_BYTES, CorruptFileError
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -434,6 +435,32 @@ def test_damaged_cell_is_recomputed_with_a_warning_naming_the_file(
     assert "12345.678" not in (out / "ablation.csv").read_text()
     # the recomputed file is intact again: the next run reuses it
     assert run_ablation(ONE, out, jobs=1, progress=False, plots=False).reused == 1
+
+
+def _deep_value(rec: dict[str, Any]) -> str:
+    rec["open_loop"]["trace"]["t"] = json.loads(hostile.deep_json(150))
+    return json.dumps(rec)
+
+
+@pytest.mark.parametrize(
+    ("damage", "reason"),
+    [
+        (lambda rec: hostile.deep_json(100_000), "nests JSON arrays/objects more than 100 deep"),
+        (_deep_value, "nests JSON arrays/objects more than 100 deep"),
+        (lambda rec: json.dumps(rec) + " " * MAX_JSON_BYTES, "more than the 8 MiB"),
+    ],
+    ids=["nested 10^5 deep", "a value nested 150 deep", "over 8 MiB"],
+)
+def test_hostile_cell_file_is_recomputed(one_cell_run, tmp_path, damage, reason):
+    result, src = one_cell_run
+    out = tmp_path / "run"
+    shutil.copytree(src, out)
+    victim = out / "cells" / result.cells[0][0].filename
+    victim.write_text(damage(json.loads(victim.read_text())))
+    with pytest.warns(RuntimeWarning, match=rf"unusable result file {victim}.*{reason}"):
+        again = run_ablation(ONE, out, jobs=1, progress=False, plots=False)
+    assert again.computed == 1 and again.reused == 0
+    assert (out / "ablation.csv").read_text() == (src / "ablation.csv").read_text()
 
 
 def test_non_finite_value_in_a_cell_file_is_rejected(one_cell_run, tmp_path):

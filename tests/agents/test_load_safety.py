@@ -9,13 +9,17 @@ import io
 import json
 import os
 import pickle
+import re
 import shutil
+import time
+import tracemalloc
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import hostile
 import numpy as np
 import pytest
 import torch
@@ -313,3 +317,334 @@ def test_stale_temporaries_removed_and_corrupt_pointer_falls_back(
     kept = sorted(p.name for p in ckpts.iterdir())
     assert kept == ["latest.json", "model_256.zip", "model_384.zip", "state_256.json",
                     "state_384.json"]  # fmt: skip
+
+
+# --------------------------------------------------- size limits and hostile structure
+def _members(path: Path) -> dict[str, hostile.Member]:
+    return {m.name: m for m in hostile.members_of(path.read_bytes())}
+
+
+def _write_members(path: Path, members: dict[str, hostile.Member]) -> None:
+    path.write_bytes(hostile.write_zip(list(members.values())))
+
+
+def _data(path: Path) -> dict[str, Any]:
+    with zipfile.ZipFile(path) as zf:
+        return json.loads(zf.read("data"))
+
+
+def _set_data(folder: Path, data: dict[str, Any]) -> None:
+    members = _members(folder / "model.zip")
+    members["data"] = hostile.Member.stored("data", json.dumps(data).encode())
+    _write_members(folder / "model.zip", members)
+
+
+def _padded_data(folder: Path) -> None:
+    """A 1 GiB ``data`` member (valid JSON, then spaces) in a zip of about 1.2 MB."""
+    members = _members(folder / "model.zip")
+    head = members["data"].payload
+    members["data"] = hostile.repeated_member("data", head, b" " * 2**20, 1024)
+    _write_members(folder / "model.zip", members)
+
+
+def _net_arch(width: int) -> Callable[[Path], None]:
+    def edit(folder: Path) -> None:
+        data = _data(folder / "model.zip")
+        data["policy_kwargs"]["net_arch"] = [width, width]
+        _set_data(folder, data)
+        meta = json.loads((folder / "agent.json").read_text())
+        meta["config"]["algo_kwargs"]["policy_kwargs"]["net_arch"] = [width, width]
+        (folder / "agent.json").write_text(json.dumps(meta))
+
+    return edit
+
+
+def _obs_shape(shape: list[int]) -> Callable[[Path], None]:
+    def edit(folder: Path) -> None:
+        data = _data(folder / "model.zip")
+        data["observation_space"].update(_shape=shape, low_repr="-inf", high_repr="inf")
+        _set_data(folder, data)
+
+    return edit
+
+
+def _data_entry(key: str, value: Any) -> Callable[[Path], None]:
+    def edit(folder: Path) -> None:
+        data = _data(folder / "model.zip")
+        data[key] = value
+        _set_data(folder, data)
+
+    return edit
+
+
+def _torch_variable(name: str) -> Callable[[Path], None]:
+    def edit(folder: Path) -> None:
+        buf = io.BytesIO()
+        torch.save({name: torch.zeros(3)}, buf)
+        members = _members(folder / "model.zip")
+        members["pytorch_variables.pth"] = hostile.Member.stored(
+            "pytorch_variables.pth", buf.getvalue()
+        )
+        _write_members(folder / "model.zip", members)
+
+    return edit
+
+
+def _deep_data(folder: Path) -> None:
+    members = _members(folder / "model.zip")
+    members["data"] = hostile.Member.stored("data", hostile.deep_json(100_000).encode())
+    _write_members(folder / "model.zip", members)
+
+
+def _patched(member: str, **fields: int) -> Callable[[Path], None]:
+    def edit(folder: Path) -> None:
+        z = folder / "model.zip"
+        z.write_bytes(hostile.patch_member(z.read_bytes(), member, **fields))
+
+    return edit
+
+
+def _extra_state_dict(folder: Path) -> None:
+    members = _members(folder / "model.zip")
+    members["policy.__class__.pth"] = hostile.Member(
+        "policy.__class__.pth", *[getattr(members["policy.pth"], f) for f in ("payload", "crc")],
+        members["policy.pth"].file_size,
+    )  # fmt: skip
+    _write_members(folder / "model.zip", members)
+
+
+HOSTILE: dict[str, tuple[Callable[[Path], None], str]] = {
+    "data padded to 1 GiB": (_padded_data, r"member 'data' is 1073\d+ bytes uncompressed"),
+    "net_arch 12000x12000": (_net_arch(12000), "does not match the stored weights"),
+    "net_arch 1000x1000": (_net_arch(1000), "does not match the stored weights"),
+    "observations 10^6 x 10^6": (_obs_shape([10**6, 10**6]), "refused before allocating"),
+    "observations 200 x 200": (_obs_shape([200, 200]), "refused before allocating"),
+    "rollout of 10^11 steps": (_data_entry("n_steps", 10**11), "rollout buffer of"),
+    "variable policy.__class__": (_torch_variable("policy.__class__"), r"sets \['policy\.__c"),
+    "variable policy.log_std": (_torch_variable("policy.log_std"), r"sets \['policy\.log_std"),
+    "state dict policy.__class__": (_extra_state_dict, r"unexpected members \['policy\.__cl"),
+    "data nested 10^5 deep": (_deep_data, "member 'data' nests JSON .* more than 100 deep"),
+    "agent.json nested 10^5 deep": (
+        lambda f: (f / "agent.json").write_text(hostile.deep_json(100_000)),
+        r"agent\.json nests JSON",
+    ),
+    "data encrypted": (_patched("data", flags=0x1), "member 'data' is encrypted"),
+    "policy.pth encrypted": (_patched("policy.pth", flags=0x1), "'policy.pth' is encrypted"),
+    "data method 99": (_patched("data", method=99), "'data' uses compression method 99"),
+    "policy.pth method 99": (_patched("policy.pth", method=99), "compression method 99"),
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def warm() -> None:
+    """Import everything loading needs (SB3, torch): the timings below are of the load."""
+    load_agent(PRETRAINED / "ppo-observer")
+
+
+def _refused_at_once(load: Callable[[], Any], match: str, seconds: float = 1.0) -> None:
+    """``load()`` raises CorruptFileError matching ``match`` within ``seconds``, having
+    allocated less than 32 MB (Python and numpy allocations, by tracemalloc)."""
+    tracemalloc.start()
+    try:
+        start = time.perf_counter()
+        with pytest.raises(CorruptFileError, match=match):
+            load()
+        elapsed = time.perf_counter() - start
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert elapsed < seconds, f"refused after {elapsed:.2f} s"
+    assert peak < 32 * 2**20, f"{peak / 2**20:.0f} MiB allocated before refusing"
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE))
+def test_hostile_model_files_are_refused_at_once(warm: None, tmp_path: Path, case: str) -> None:
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    folder = _agent_copy(tmp_path)
+    edit, match = HOSTILE[case]
+    edit(folder)
+    _refused_at_once(lambda: load_agent(folder), rf"{folder}.*{match}")
+    assert "data" not in vars(ActorCriticPolicy)  # nothing was set on SB3's classes
+
+
+def test_sb3_saves_only_the_allowed_members_and_they_load(tmp_path: Path) -> None:
+    """:data:`STATE_DICTS` and :data:`TORCH_VARIABLES` are what SB3 saves (every algorithm;
+    SAC with a learned and a fixed entropy coefficient), and such files load."""
+    from stable_baselines3 import A2C, PPO, SAC, TD3
+
+    from agents.safe_load import STATE_DICTS, TORCH_VARIABLES, load_sb3_model
+
+    class _Env(gym.Env[Any, Any]):
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    small = {"n_steps": 4, "batch_size": 4}
+    models = {
+        "ppo": PPO("MlpPolicy", _Env(), device="cpu", **small),
+        "a2c": A2C("MlpPolicy", _Env(), device="cpu", n_steps=4),
+        "sac": SAC("MlpPolicy", _Env(), device="cpu", buffer_size=1),
+        "sac-fixed": SAC("MlpPolicy", _Env(), device="cpu", buffer_size=1, ent_coef=0.2),
+        "td3": TD3("MlpPolicy", _Env(), device="cpu", buffer_size=1),
+    }
+    obs = np.random.default_rng(1).normal(size=(5, 3)).astype(np.float32)
+    for name, model in models.items():
+        algo = name.split("-")[0]
+        dicts, variables = model._get_torch_save_params()
+        assert set(dicts) <= set(STATE_DICTS[algo]) and set(variables) <= set(
+            TORCH_VARIABLES[algo]
+        )
+        model.save(tmp_path / f"{name}.zip")
+        loaded = load_sb3_model(tmp_path / f"{name}.zip", algo)
+        for v in variables:
+            assert torch.equal(getattr(loaded, v), getattr(model, v))
+        expected = model.predict(obs, deterministic=True)[0]
+        assert np.array_equal(loaded.predict(obs, deterministic=True)[0], expected)
+
+
+def _sac_buffer_model(buffer_size: int = 8) -> Any:
+    from stable_baselines3 import SAC
+
+    class _Env(gym.Env[Any, Any]):
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    return SAC("MlpPolicy", _Env(), buffer_size=buffer_size, device="cpu")
+
+
+def _npy(shape: tuple[int, ...], dtype: str = "<f4") -> bytes:
+    out = io.BytesIO()
+    header = {"descr": dtype, "fortran_order": False, "shape": shape}
+    np.lib.format.write_array_header_1_0(out, header)
+    return out.getvalue()
+
+
+def _replay_bomb(good: Path, evil: Path) -> None:
+    """``observations`` declaring 1.1 GB of float32 zeros, in a file of about 1 MB."""
+    members = _members(good)
+    members["observations.npy"] = hostile.repeated_member(
+        "observations.npy", _npy((2**28 + 2**25, 1, 1)), bytes(2**20), 1152
+    )
+    _write_members(evil, members)
+
+
+REPLAY: dict[str, tuple[Callable[[Path, Path], None], str]] = {
+    "1.1 GB observations": (_replay_bomb, r"observations\.npy' is 1207\d+ bytes uncompressed"),
+    "encrypted member": (
+        lambda g, e: e.write_bytes(hostile.patch_member(g.read_bytes(), "actions.npy", flags=1)),
+        "'actions.npy' is encrypted",
+    ),
+    "method 99": (
+        lambda g, e: e.write_bytes(hostile.patch_member(g.read_bytes(), "pos.npy", method=99)),
+        "'pos.npy' uses compression method 99",
+    ),
+    "header of another shape": (
+        lambda g, e: _write_members(e, {**_members(g), "rewards.npy": hostile.Member.stored(
+            "rewards.npy", _npy((9, 1)) + bytes(36))}),
+        r"rewards is float32\[9, 1\], the model's buffer float32\[8, 1\]",
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", sorted(REPLAY))
+def test_hostile_replay_buffers_are_refused_before_reading(
+    warm: None, tmp_path: Path, case: str
+) -> None:
+    from agents.checkpoints import load_replay_buffer, save_replay_buffer
+
+    model = _sac_buffer_model()
+    good, evil = tmp_path / "replay.npz", tmp_path / "evil.npz"
+    save_replay_buffer(model, good)
+    edit, match = REPLAY[case]
+    edit(good, evil)
+    _refused_at_once(lambda: load_replay_buffer(model, evil), rf"evil\.npz.*{match}")
+    load_replay_buffer(model, good)()  # the intact file still loads
+
+
+def _newest(ckpts: Path) -> int:
+    return int(json.loads((ckpts / "latest.json").read_text())["step"])
+
+
+def _deep_state(ckpts: Path) -> str:
+    n = _newest(ckpts)
+    (ckpts / f"state_{n}.json").write_text(hostile.deep_json(100_000))
+    return f"state_{n}.json"
+
+
+def _model_member(member: str, **fields: int) -> Callable[[Path], str]:
+    def edit(ckpts: Path) -> str:
+        z = ckpts / f"model_{_newest(ckpts)}.zip"
+        z.write_bytes(hostile.patch_member(z.read_bytes(), member, **fields))
+        return z.name
+
+    return edit
+
+
+def _padded_checkpoint(ckpts: Path) -> str:
+    z = ckpts / f"model_{_newest(ckpts)}.zip"
+    members = _members(z)
+    members["data"] = hostile.repeated_member("data", members["data"].payload, b" " * 2**20, 64)
+    _write_members(z, members)
+    return z.name
+
+
+RESUME: dict[str, Callable[[Path], str]] = {
+    "state nested 10^5 deep": _deep_state,
+    "model data encrypted": _model_member("data", flags=0x1),
+    "model policy.pth method 99": _model_member("policy.pth", method=99),
+    "model data padded to 64 MiB": _padded_checkpoint,
+}
+
+
+@pytest.mark.parametrize("case", sorted(RESUME))
+def test_resume_falls_back_past_a_hostile_checkpoint(
+    tiny_run: Path, tmp_path: Path, case: str
+) -> None:
+    out = _copy_run(tiny_run, tmp_path)
+    ckpts = out / "checkpoints"
+    newest = _newest(ckpts)
+    victim = RESUME[case](ckpts)
+    with pytest.warns(UserWarning, match=rf"step {newest} is unusable.*{re.escape(victim)}"):
+        res = train("ppo", "state", out, n_timesteps=newest + 128, overrides=TINY, resume=True,
+                    evaluate_during_training=False, tensorboard=False)  # fmt: skip
+    assert res.resumed_from is not None and res.resumed_from < newest
+
+
+def test_resume_reads_a_deep_latest_json_as_damaged(tiny_run: Path, tmp_path: Path) -> None:
+    out = _copy_run(tiny_run, tmp_path)
+    ckpts = out / "checkpoints"
+    newest = _newest(ckpts)
+    (ckpts / "latest.json").write_text(hostile.deep_json(100_000))
+    with pytest.warns(UserWarning, match=r"latest\.json nests JSON"):
+        res = train("ppo", "state", out, n_timesteps=newest + 128, overrides=TINY, resume=True,
+                    evaluate_during_training=False, tensorboard=False)  # fmt: skip
+    assert res.resumed_from == newest  # the newest model_<n>.zip, found without the pointer
+
+
+SAC_TINY = {"learning_starts": 64, "batch_size": 32, "train_freq": 4, "gradient_steps": 1,
+            "buffer_size": 2000, "checkpoint_freq": 128, "eval_freq": 10**9,
+            "env_kwargs": {"horizon": 1.0}}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def tiny_sac_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sac") / "sac"
+    train("sac", "state", out, n_timesteps=256, overrides=SAC_TINY,
+          evaluate_during_training=False, tensorboard=False)  # fmt: skip
+    return out
+
+
+@pytest.mark.parametrize("case", ["1.1 GB observations", "encrypted member"])
+def test_sac_resume_falls_back_past_a_hostile_replay_buffer(
+    tiny_sac_run: Path, tmp_path: Path, case: str
+) -> None:
+    out = _copy_run(tiny_sac_run, tmp_path)
+    ckpts = out / "checkpoints"
+    newest = _newest(ckpts)
+    replay = ckpts / f"replay_{newest}.npz"
+    shutil.copy(replay, tmp_path / "good.npz")
+    REPLAY[case][0](tmp_path / "good.npz", replay)
+    with pytest.warns(UserWarning, match=rf"step {newest} is unusable.*replay_{newest}\.npz"):
+        res = train("sac", "state", out, n_timesteps=newest + 64, overrides=SAC_TINY,
+                    resume=True, evaluate_during_training=False, tensorboard=False)  # fmt: skip
+    assert res.resumed_from is not None and res.resumed_from < newest
