@@ -22,13 +22,16 @@ from agents.ablation.grid import Cell, effective_seeds
 from agents.ablation.metrics import CLOSED_LOOP_METRICS, ESTIMATION_METRICS, aggregate
 from agents.ablation.open_loop import TRACE_EVERY
 from agents.ablation.versions import SCHEMA_VERSION
-from agents.io import CorruptFileError, atomic_write_json, read_json
+from agents.io import MAX_JSON_BYTES, CorruptFileError, atomic_write_json, read_json
 
 __all__ = ["load_record", "store_record", "validate_record"]
 
 _RECORD_KEYS = {"schema", "key", "spec", "open_loop", "closed_loop", "wall_time", "checksum"}
 _FRACTIONS = {"converged", "stuck_fraction", "settled"}
 _ANY_SIGN = {"episode_return"}
+#: Bytes a record may take per trace point beyond :data:`~agents.io.MAX_JSON_BYTES` (two
+#: numbers of at most 26 characters each, with indentation).
+_TRACE_POINT_BYTES = 128
 
 
 def _fail(where: str, what: str) -> CorruptFileError:
@@ -65,6 +68,10 @@ def _metric(where: str, key: str, value: Any, horizon: float, per_seed: bool) ->
         _number(where, value, None if key in _ANY_SIGN else 0.0)
 
 
+def _trace_points(run: Mapping[str, Any]) -> int:
+    return len(range(0, round(run["horizon"] / run["dt"]) + 1, TRACE_EVERY))
+
+
 def _loop(
     where: str,
     part: Any,
@@ -92,7 +99,7 @@ def _loop(
         raise _fail(f"{where}.aggregate", "differs from the aggregate of the seed records")
     if trace:
         tr = _object(f"{where}.trace", part["trace"], {"t", "error_norm"})
-        n = len(range(0, round(run["horizon"] / run["dt"]) + 1, TRACE_EVERY))
+        n = _trace_points(run)
         for k in ("t", "error_norm"):
             if not isinstance(tr[k], list) or len(tr[k]) != n:
                 raise _fail(f"{where}.trace.{k}", f"must be a list of {n} numbers")
@@ -133,11 +140,14 @@ def validate_record(data: Any, cell: Cell, where: str = "cell record") -> dict[s
 
 def load_record(path: Path, cell: Cell) -> dict[str, Any] | None:
     """The finished record of ``cell`` at ``path``; ``None`` if absent, and a
-    ``RuntimeWarning`` naming the file plus ``None`` if it is unusable."""
+    ``RuntimeWarning`` naming the file plus ``None`` if it is unusable (also if it is
+    larger than :data:`~agents.io.MAX_JSON_BYTES` plus what the cell's trace needs, or
+    nested deeper than :data:`~agents.io.MAX_JSON_DEPTH`: it is not read then)."""
     if not path.exists():
         return None
+    limit = MAX_JSON_BYTES + _TRACE_POINT_BYTES * _trace_points(cell.spec["run"])
     try:
-        return validate_record(read_json(path), cell, str(path))
+        return validate_record(read_json(path, max_bytes=limit), cell, str(path))
     except (CorruptFileError, OSError) as exc:
         warnings.warn(
             f"ablation cell {cell.observer}/{cell.condition}: unusable result file {path} "

@@ -442,12 +442,16 @@ def _deep_value(rec: dict[str, Any]) -> str:
     return json.dumps(rec)
 
 
+def _padded(rec: dict[str, Any]) -> str:
+    return json.dumps(rec) + " " * (MAX_JSON_BYTES + 2**20)
+
+
 @pytest.mark.parametrize(
     ("damage", "reason"),
     [
         (lambda rec: hostile.deep_json(100_000), "nests JSON arrays/objects more than 100 deep"),
         (_deep_value, "nests JSON arrays/objects more than 100 deep"),
-        (lambda rec: json.dumps(rec) + " " * MAX_JSON_BYTES, "more than the 8 MiB"),
+        (_padded, r"more than the 83\d{5} bytes"),
     ],
     ids=["nested 10^5 deep", "a value nested 150 deep", "over 8 MiB"],
 )

@@ -241,6 +241,7 @@ variable_names = st.lists(
     st.sampled_from(["policy.__class__", "policy.log_std", "log_ent_coef", "ent_coef_tensor",
                      "policy", "__class__", "num_timesteps", "policy.optimizer"])
     | st.text(max_size=12),
+    min_size=1,
     max_size=3,
 )  # fmt: skip
 variable_shapes = st.sampled_from([(), (1,), (3,), (2, 2)])

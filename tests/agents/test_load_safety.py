@@ -406,11 +406,14 @@ def _patched(member: str, **fields: int) -> Callable[[Path], None]:
 
 def _extra_state_dict(folder: Path) -> None:
     members = _members(folder / "model.zip")
-    members["policy.__class__.pth"] = hostile.Member(
-        "policy.__class__.pth", *[getattr(members["policy.pth"], f) for f in ("payload", "crc")],
-        members["policy.pth"].file_size,
-    )  # fmt: skip
+    policy = members["policy.pth"]
+    name = "policy.__class__.pth"
+    members[name] = hostile.Member(name, policy.payload, policy.crc, policy.file_size)
     _write_members(folder / "model.zip", members)
+
+
+def _deep_agent_json(folder: Path) -> None:
+    (folder / "agent.json").write_text(hostile.deep_json(100_000))
 
 
 HOSTILE: dict[str, tuple[Callable[[Path], None], str]] = {
@@ -424,10 +427,7 @@ HOSTILE: dict[str, tuple[Callable[[Path], None], str]] = {
     "variable policy.log_std": (_torch_variable("policy.log_std"), r"sets \['policy\.log_std"),
     "state dict policy.__class__": (_extra_state_dict, r"unexpected members \['policy\.__cl"),
     "data nested 10^5 deep": (_deep_data, "member 'data' nests JSON .* more than 100 deep"),
-    "agent.json nested 10^5 deep": (
-        lambda f: (f / "agent.json").write_text(hostile.deep_json(100_000)),
-        r"agent\.json nests JSON",
-    ),
+    "agent.json nested 10^5 deep": (_deep_agent_json, r"agent\.json nests JSON"),
     "data encrypted": (_patched("data", flags=0x1), "member 'data' is encrypted"),
     "policy.pth encrypted": (_patched("policy.pth", flags=0x1), "'policy.pth' is encrypted"),
     "data method 99": (_patched("data", method=99), "'data' uses compression method 99"),
@@ -479,9 +479,8 @@ def test_sb3_saves_only_the_allowed_members_and_they_load(tmp_path: Path) -> Non
         observation_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
         action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
 
-    small = {"n_steps": 4, "batch_size": 4}
     models = {
-        "ppo": PPO("MlpPolicy", _Env(), device="cpu", **small),
+        "ppo": PPO("MlpPolicy", _Env(), device="cpu", n_steps=4, batch_size=4),
         "a2c": A2C("MlpPolicy", _Env(), device="cpu", n_steps=4),
         "sac": SAC("MlpPolicy", _Env(), device="cpu", buffer_size=1),
         "sac-fixed": SAC("MlpPolicy", _Env(), device="cpu", buffer_size=1, ent_coef=0.2),
@@ -528,22 +527,27 @@ def _replay_bomb(good: Path, evil: Path) -> None:
     _write_members(evil, members)
 
 
+def _replay_patched(member: str, **fields: int) -> Callable[[Path, Path], None]:
+    def edit(good: Path, evil: Path) -> None:
+        evil.write_bytes(hostile.patch_member(good.read_bytes(), member, **fields))
+
+    return edit
+
+
+def _replay_other_shape(good: Path, evil: Path) -> None:
+    rewards = hostile.Member.stored("rewards.npy", _npy((9, 1)) + bytes(36))
+    _write_members(evil, {**_members(good), "rewards.npy": rewards})
+
+
 REPLAY: dict[str, tuple[Callable[[Path, Path], None], str]] = {
     "1.1 GB observations": (_replay_bomb, r"observations\.npy' is 1207\d+ bytes uncompressed"),
-    "encrypted member": (
-        lambda g, e: e.write_bytes(hostile.patch_member(g.read_bytes(), "actions.npy", flags=1)),
-        "'actions.npy' is encrypted",
-    ),
-    "method 99": (
-        lambda g, e: e.write_bytes(hostile.patch_member(g.read_bytes(), "pos.npy", method=99)),
-        "'pos.npy' uses compression method 99",
-    ),
+    "encrypted member": (_replay_patched("actions.npy", flags=1), "'actions.npy' is encrypted"),
+    "method 99": (_replay_patched("pos.npy", method=99), "'pos.npy' uses compression method 99"),
     "header of another shape": (
-        lambda g, e: _write_members(e, {**_members(g), "rewards.npy": hostile.Member.stored(
-            "rewards.npy", _npy((9, 1)) + bytes(36))}),
+        _replay_other_shape,
         r"rewards is float32\[9, 1\], the model's buffer float32\[8, 1\]",
     ),
-}  # fmt: skip
+}
 
 
 @pytest.mark.parametrize("case", sorted(REPLAY))
