@@ -665,7 +665,6 @@ def _check_torch_variables(path: Path, algo: str, data: Mapping[str, Any], blob:
     import torch
 
     where = f"{path}: pytorch_variables.pth"
-    _storage_bytes(path, "pytorch_variables.pth", blob)
     try:
         variables = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
     except Exception as exc:
@@ -754,7 +753,10 @@ def load_sb3_model(
     cls = algo_class(algo)
     config_kwargs = dict(algo_kwargs or {})
     raw, data, weights = _read_archive(p)
-    stored = _storage_bytes(p, "policy.pth", weights["policy.pth"])
+    # every .pth is a torch zip (torch inflates deflated records, to any size): its
+    # records must be stored and fit in its bytes
+    storage = {name: _storage_bytes(p, name, blob) for name, blob in weights.items()}
+    stored = storage["policy.pth"]
     objects = _custom_objects(p, algo, data, config_kwargs, stored // _PARAM_BYTES)
     _check_against_config(p, objects, data, config_kwargs)
     _check_build(p, algo, data, objects, weights, stored)

@@ -412,6 +412,18 @@ def _extra_state_dict(folder: Path) -> None:
     _write_members(folder / "model.zip", members)
 
 
+def _deflated_inside(folder: Path) -> None:
+    """``policy.optimizer.pth`` with its torch records deflated (torch inflates them to
+    whatever size they declare)."""
+    members = _members(folder / "model.zip")
+    inner = [hostile.Member.deflated(m.name, m.payload)
+             for m in hostile.members_of(members["policy.optimizer.pth"].payload)]  # fmt: skip
+    members["policy.optimizer.pth"] = hostile.Member.stored(
+        "policy.optimizer.pth", hostile.write_zip(inner)
+    )
+    _write_members(folder / "model.zip", members)
+
+
 def _deep_agent_json(folder: Path) -> None:
     (folder / "agent.json").write_text(hostile.deep_json(100_000))
 
@@ -430,6 +442,7 @@ HOSTILE: dict[str, tuple[Callable[[Path], None], str]] = {
     "agent.json nested 10^5 deep": (_deep_agent_json, r"agent\.json nests JSON"),
     "data encrypted": (_patched("data", flags=0x1), "member 'data' is encrypted"),
     "policy.pth encrypted": (_patched("policy.pth", flags=0x1), "'policy.pth' is encrypted"),
+    "optimizer records deflated": (_deflated_inside, r"optimizer\.pth: the member .* method 8"),
     "data method 99": (_patched("data", method=99), "'data' uses compression method 99"),
     "policy.pth method 99": (_patched("policy.pth", method=99), "compression method 99"),
 }  # fmt: skip
