@@ -1,8 +1,16 @@
 """Crash-safe file output: every file is written to a temporary file in the same folder,
 flushed and ``fsync``-ed, then moved over the target with :func:`os.replace` (atomic on
 POSIX and Windows). A crash or ``kill -9`` at any moment leaves either the old file or
-the new one, never a truncated mix. Readers give a clear :class:`CorruptFileError`
-(a ``ValueError``) for a damaged file instead of a cryptic parser traceback.
+the new one, never a truncated mix.
+
+Reading: every JSON file goes through :func:`read_json`/:func:`parse_json` and every zip
+(SB3 models, the torch ``.pth`` files inside them, replay ``.npz``) through
+:func:`open_zip`. Both check sizes before reading (:data:`MAX_JSON_BYTES`,
+:data:`MAX_ZIP_MEMBER_BYTES`, :data:`MAX_ZIP_TOTAL_BYTES`,
+:data:`MAX_COMPRESSION_RATIO`) and structure (:data:`MAX_JSON_DEPTH`; encrypted members
+and other compression methods than :data:`ZIP_METHODS`), and give a clear
+:class:`CorruptFileError` (a ``ValueError``) naming the file for anything damaged or
+hostile instead of a parser traceback, a ``RecursionError`` or a ``MemoryError``.
 """
 
 from __future__ import annotations
