@@ -58,15 +58,9 @@ class BatchedRotorStepper(BoundStepper):
     safe. One instance per vector environment.
     """
 
-    def __init__(
-        self,
-        params: RotorParams = DEFAULT_PARAMS,
-        max_step: float = DEFAULT_MAX_STEP,
-        jit: bool | None = None,
-    ) -> None:
-        super().__init__(params, max_step, jit)
-        self._flag = np.zeros(0)
-        self.fast_pass = True
+    #: ``True``: the compiled fast pass takes the common cases (see the class notes)
+    fast_pass = True
+    _flag = np.zeros(0)  # work buffer, replaced by a large enough one on first use
 
     def advance(self, X: F64, u: F64, dt: float) -> None:
         """Advance all rotors in place by the control period ``dt`` with ``u`` [V] held.

@@ -170,6 +170,7 @@ class BoundStepper:
         self._jit = jit
         self.kernel = kernel(jit)
         self._c = self.kernel.coefficients(coef)
+        self._kernel_step = self.kernel.step  # (one attribute load on the hot path)
 
     def __reduce__(self) -> tuple[type[BoundStepper], tuple[Any, ...]]:
         """Pickled as its arguments (the executor's compiled functions do not pickle)."""

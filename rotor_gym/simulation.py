@@ -75,15 +75,6 @@ class RotorStepper(BoundStepper):
     Use :func:`get_stepper` to share one instance per parameter set.
     """
 
-    def __init__(
-        self,
-        params: RotorParams = DEFAULT_PARAMS,
-        max_step: float = DEFAULT_MAX_STEP,
-        jit: bool | None = None,
-    ) -> None:
-        super().__init__(params, max_step, jit)
-        self._step = self.kernel.step
-
     def step(
         self, x1: float, x2: float, x3: float, u: float, dt: float
     ) -> tuple[float, float, float, float]:
@@ -99,7 +90,7 @@ class RotorStepper(BoundStepper):
             non-finite state.
         """
         # Python floats: the plain-Python executor then gives the compiled one's numbers
-        x1, x2, x3, dth, ok = self._step(
+        x1, x2, x3, dth, ok = self._kernel_step(
             self._c, float(x1), float(x2), float(x3), float(u), float(dt)
         )
         if not ok:

@@ -225,21 +225,25 @@ def test_soft_strings_beyond_the_twist_bound_are_refused() -> None:
         RotorParams(km=1e5, k_theta=0.1)
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     twist=st.floats(1e3, 1e6),  # km u_max / k_theta: from Table I's 275 rad to the bound
     km=st.floats(0.1, 40.0),
+    ju=st.floats(0.05, 5.0),
+    bup=st.floats(0.0, 10.0),
     u=st.floats(-5.0, 5.0),
 )
 def test_soft_strings_within_the_bound_match_the_reference(
-    twist: float, km: float, u: float
+    twist: float, km: float, ju: float, bup: float, u: float
 ) -> None:
-    """Across the accepted range of the static twist, 1 s of stick and slip at a constant
-    voltage matches the DOP853 reference to 1e-6."""
+    """Across the accepted range of the static twist (and of the upper disc's inertia and
+    damping, which set the stick eigenvalues), 1 s of stick and slip at a constant voltage
+    matches the DOP853 reference to 1e-6."""
     from reference import TABLE_I
 
-    p = P.replace(km=km, k_theta=km * P.u_max / twist)
+    p = P.replace(km=km, k_theta=km * P.u_max / twist, Ju=ju, bup=bup)
     us = np.full(100, u)
     X = simulate(np.zeros(3), us, 0.01, p)
-    R = reference_run(np.zeros(3), us, 0.01, dict(TABLE_I, km=km, k_theta=p.k_theta))
+    ref = dict(TABLE_I, km=km, k_theta=p.k_theta, Ju=ju, bup=bup)
+    R = reference_run(np.zeros(3), us, 0.01, ref)
     assert np.abs(X - R).max() <= 1e-6
