@@ -50,6 +50,19 @@ class Agent:
     def __name__(self) -> str:  # used by agents.policies.as_policy for labels
         return self.name
 
+    def predict(
+        self,
+        observation: NDArray[Any],
+        state: tuple[NDArray[Any], ...] | None = None,
+        episode_start: NDArray[Any] | None = None,
+        deterministic: bool = False,
+    ) -> tuple[NDArray[Any], tuple[NDArray[Any], ...] | None]:
+        """The model's action (and next hidden state), with SB3's ``predict`` signature
+        and defaults: ``action, state = agent.predict(obs, deterministic=True)``."""
+        return self.model.predict(
+            observation, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+
     def __call__(self, obs: NDArray[Any]) -> NDArray[np.float32]:
         """Deterministic action of the model."""
         action, _ = self.model.predict(obs, deterministic=True)

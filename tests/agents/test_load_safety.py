@@ -133,6 +133,10 @@ def test_shipped_agents_load_by_name_and_act_as_their_weights(name: str) -> None
     obs = np.random.default_rng(0).normal(size=(256, d)).astype(np.float32)
     ref = _policy_mean_action(PRETRAINED / name / "model.zip", obs)
     np.testing.assert_allclose(agent(obs), ref, rtol=0, atol=1e-6)
+    # SB3's predict signature on the agent itself
+    action, state = agent.predict(obs, deterministic=True)
+    assert state is None and np.array_equal(action, agent(obs))
+    assert agent.predict(obs[0], None, None, True)[0].shape == (1,)
     # same model by path, and by name given as a Path (as the command line passes it)
     for other in (load_agent(PRETRAINED / name), load_agent(Path(name))):
         assert np.array_equal(other(obs), agent(obs))
