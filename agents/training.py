@@ -53,7 +53,7 @@ from agents.checkpoints import (
 )
 from agents.envs import make_policy_env, policy_env_id
 from agents.envs.setpoints import check_randomize
-from agents.io import atomic_write_json, read_json, remove_stale_temporaries
+from agents.io import CorruptFileError, atomic_write_json, read_json, remove_stale_temporaries
 from agents.locks import folder_lock
 from agents.safe_load import load_sb3_model
 from agents.scenarios import load_suite
@@ -430,6 +430,18 @@ def _check_run_folder(out: Path, config: TrainConfig, resume: bool) -> bool:
     return True
 
 
+def _saved_budget(out: Path) -> int | None:
+    """``n_timesteps`` of the run in ``out`` (its ``config.json``), or ``None`` where there
+    is no readable one (then :func:`_check_run_folder` decides)."""
+    try:
+        saved = read_json(out / "config.json")
+    except (OSError, CorruptFileError):
+        return None
+    config = saved.get("config") if isinstance(saved, dict) else None
+    n = config.get("n_timesteps") if isinstance(config, dict) else None
+    return n if isinstance(n, int) and not isinstance(n, bool) and n > 0 else None
+
+
 def _read_history(path: Path) -> list[dict[str, Any]]:
     if not path.exists():
         return []
@@ -471,7 +483,8 @@ def train(
     seed : int
         Seed of the model, the envs and all RNGs.
     n_timesteps : int, optional
-        Total environment steps (default: the hyperparameter file's ``n_timesteps``).
+        Total environment steps (default: the hyperparameter file's ``n_timesteps``; with
+        ``resume``, the run's own budget from its ``config.json``).
     overrides : mapping, optional
         Hyperparameters replacing the file's (mappings are merged one level deep).
     hyperparams_path : path, optional
@@ -509,6 +522,8 @@ def train(
 
     torch.set_num_threads(1)
     # setup
+    if resume and n_timesteps is None:
+        n_timesteps = _saved_budget(Path(out_dir))  # a resumed run keeps its own budget
     config = make_config(
         algo,
         env_id,

@@ -73,7 +73,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--n-timesteps",
         type=positive_int,
         default=None,
-        help="total env steps (default: from the hyperparameter file)",
+        help="total env steps (default: the hyperparameter file's; with --resume, the run's)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument(
@@ -115,8 +115,9 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 130
+    resumed = "" if result.resumed_from is None else f" (resumed from step {result.resumed_from})"
     print(
-        f"trained {result.num_timesteps} steps in {result.wall_time:.1f} s "
-        f"(resumed from {result.resumed_from}); final agent: {result.final_model}"
+        f"trained {result.num_timesteps} steps in {result.wall_time:.1f} s{resumed}; "
+        f"final agent: {result.final_model}"
     )
     return 0

@@ -218,3 +218,17 @@ def test_load_agent_names_a_bad_path() -> None:
         load_agent(123)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"^load_agent: device must be a string"):
         load_agent("ppo-observer", device=0)  # type: ignore[arg-type]
+
+
+def test_resume_without_a_budget_keeps_the_runs_own(tmp_path: Path) -> None:
+    """``resume=True`` with no ``n_timesteps`` continues to the run's budget (its
+    ``config.json``), not to the hyperparameter file's, and keeps ``config.json``."""
+    out = tmp_path / "run"
+    over = {**TINY["ppo"], "checkpoint_freq": 128}
+    train("ppo", "state", out, n_timesteps=256, overrides=over, tensorboard=False,
+          evaluate_during_training=False)  # fmt: skip
+    before = (out / "config.json").read_text()
+    res = train("ppo", "state", out, overrides=over, resume=True, tensorboard=False,
+                evaluate_during_training=False)  # fmt: skip
+    assert res.resumed_from is not None and 256 <= res.num_timesteps < 1024
+    assert (out / "config.json").read_text() == before
