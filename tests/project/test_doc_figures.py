@@ -5,6 +5,10 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import gymnasium as gym
+import pytest
+
+import rotor_gym  # noqa: F401  (registers the ids)
 from agents.ablation.grid import load_grid
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -20,3 +24,20 @@ def test_default_ablation_grid_size_in_the_docs() -> None:
     readme = (ROOT / "README.md").read_text()
     sizes = re.findall(r"default ablation grid \((\d+) cells\)", readme)
     assert sizes and all(int(s) == len(grid.cells()) for s in sizes)
+
+
+@pytest.mark.parametrize(
+    "env_id",
+    [
+        "RotorFrictionObservedTracking-v0",
+        "RotorFrictionObservedIntegral-v0",
+        "RotorFrictionFrameStack-v0",
+        "RotorFrictionState-v0",
+    ],
+)
+def test_policy_observation_sizes_in_the_docs(env_id: str) -> None:
+    """docs/agents.md's table of what a policy sees states each id's observation size."""
+    table = (ROOT / "docs" / "agents.md").read_text()
+    row = next(line for line in table.splitlines() if line.startswith(f"| `{env_id}`"))
+    size = int(re.search(r"\((\d+)[;)]", row.split("|")[2]).group(1))  # type: ignore[union-attr]
+    assert gym.make(env_id).observation_space.shape == (size,)
