@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 from rotor_gym.plant_kernel import BoundStepper
-from rotor_gym.stepper import DEFAULT_MAX_STEP, MAX_EVENTS, check_substeps
+from rotor_gym.stepper import DEFAULT_MAX_STEP, check_substeps
 from rotor_gym.validation import real_array, real_number
 
 __all__ = ["BatchedRotorStepper", "batched_transition"]
@@ -94,26 +94,16 @@ class BatchedRotorStepper(BoundStepper):
             bad = k.advance(self._c, X, u, float(dt), self.fast_pass, self._flag)
             if bad >= 0:
                 X[:] = before
-                self._fail(X, bad)
+                raise self.failure(X[:3, bad], f"rotor {bad}: ")
             return
         c, step, dtf = self._c, k.step, float(dt)
         rows = X[:3].tolist()
         out = [step(c, a, b, s, v, dtf) for a, b, s, v in zip(*rows, u.tolist(), strict=True)]
         for i, r in enumerate(out):
             if not r[4]:
-                self._fail(X, i)
+                raise self.failure(X[:3, i], f"rotor {i}: ")
         if out:
             X[:] = np.array(out, dtype=np.float64).T[:4]
-
-    @staticmethod
-    def _fail(X: F64, i: int) -> None:
-        x = X[:3, i]
-        what = (
-            "a non-finite state"
-            if not np.isfinite(x).all()
-            else f"more than {MAX_EVENTS} stick/slip switches in one sub-step"
-        )
-        raise RuntimeError(f"rotor {i}: {what}, (x1, x2, x3) = {tuple(x.tolist())}")
 
 
 def batched_transition(

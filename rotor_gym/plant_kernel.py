@@ -172,6 +172,18 @@ class BoundStepper:
         self._c = self.kernel.coefficients(coef)
         self._kernel_step = self.kernel.step  # (one attribute load on the hot path)
 
+    @staticmethod
+    def failure(state: Any, where: str = "") -> RuntimeError:
+        """The error of a period that failed (``ok`` False) from ``state``: a non-finite
+        state, or more than :data:`~rotor_gym.stepper.MAX_EVENTS` switches (Zeno guard)."""
+        x = tuple(float(v) for v in state)
+        what = (
+            "a non-finite state"
+            if not all(v - v == 0.0 for v in x)
+            else f"more than {stepper.MAX_EVENTS} stick/slip switches in one sub-step"
+        )
+        return RuntimeError(f"{where}{what}, (x1, x2, x3) = {x}")
+
     def __reduce__(self) -> tuple[type[BoundStepper], tuple[Any, ...]]:
         """Pickled as its arguments (the executor's compiled functions do not pickle)."""
         return type(self), (self.params, self.max_step, self._jit)

@@ -23,7 +23,6 @@ from rotor_gym.plant_kernel import BoundStepper
 from rotor_gym.reference import reference_step, simulate_reference
 from rotor_gym.stepper import (
     DEFAULT_MAX_STEP,
-    MAX_EVENTS,
     STEEP_TOL,
     STIFFNESS_STEP,
     check_substeps,
@@ -94,10 +93,7 @@ class RotorStepper(BoundStepper):
             self._c, float(x1), float(x2), float(x3), float(u), float(dt)
         )
         if not ok:
-            raise RuntimeError(
-                f"more than {MAX_EVENTS} stick/slip switches in one step, or a non-finite "
-                f"state (x1, x2, x3) = ({x1!r}, {x2!r}, {x3!r})"
-            )
+            raise self.failure((x1, x2, x3))
         return x1, x2, x3, dth
 
 

@@ -57,6 +57,7 @@ __all__ = [
     "advance",
     "check_substeps",
     "fast_tanh",
+    "h_max",
     "hermite_root",
     "mode",
     "step",
@@ -96,6 +97,12 @@ _HMAX = 21  # largest sub-step [s]
 N_COEF = 22
 
 
+def h_max(params: RotorParams, max_step: float) -> float:
+    """The largest sub-step used [s]: ``max_step``, or ``STIFFNESS_STEP / rho`` for a stiff
+    parameter set (``rho`` = :attr:`RotorParams.stiffness`)."""
+    return min(max_step, STIFFNESS_STEP / params.stiffness)
+
+
 def stepper_coefficients(params: RotorParams, max_step: float = DEFAULT_MAX_STEP) -> NDArray[Any]:
     """The coefficient vector the stepper's functions read, for one parameter set.
 
@@ -125,7 +132,7 @@ def stepper_coefficients(params: RotorParams, max_step: float = DEFAULT_MAX_STEP
     c[[_STEEP, _W1, _W2]] = (steep, w1, w2)
     c[[_L1R, _L1I, _L2R, _L2I]] = (lam1.real, lam1.imag, lam2.real, lam2.imag)
     c[[_REP, _REAL]] = (float(repeated), float(real))
-    c[_HMAX] = min(ms, STIFFNESS_STEP / p.stiffness)
+    c[_HMAX] = h_max(p, ms)
     c.setflags(write=False)
     return c
 

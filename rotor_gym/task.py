@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams, check_params
 from rotor_gym.rewards import stick_slip_reward
-from rotor_gym.stepper import DEFAULT_MAX_STEP, STIFFNESS_STEP, check_substeps
+from rotor_gym.stepper import DEFAULT_MAX_STEP, check_substeps, h_max
 from rotor_gym.validation import flag, real_array, real_number
 
 __all__ = [
@@ -138,7 +138,7 @@ class RotorTask:
         put(self, "effort_weight", real_number("effort_weight", self.effort_weight, nonneg=True))
         put(self, "max_step", real_number("max_step", self.max_step, positive=True))
         # bounded work per step: refuse a period of too many sub-steps here, not in step()
-        check_substeps(self.dt, min(self.max_step, STIFFNESS_STEP / self.params.stiffness))
+        check_substeps(self.dt, h_max(self.params, self.max_step))
         put(self, "observe_encoders", flag("observe_encoders", self.observe_encoders))
         steps = self.horizon / self.dt
         if not steps <= MAX_EPISODE_STEPS:
