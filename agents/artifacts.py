@@ -9,6 +9,7 @@ model goes through :func:`agents.safe_load.load_sb3_model` (no unpickling; weigh
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -67,6 +68,18 @@ class Agent:
         """Deterministic action of the model."""
         action, _ = self.model.predict(obs, deterministic=True)
         return np.asarray(action, dtype=np.float32)
+
+    def actor(self) -> Callable[[NDArray[Any]], NDArray[np.float32]]:
+        """A fast ``obs -> action`` of the model's current weights (deterministic).
+
+        The numpy actor of :func:`agents.actors.numpy_actor` where the architecture has
+        one (checked against ``predict`` when built), else ``self``. Build it again after
+        training changes the weights; the harness builds one per evaluation.
+        """
+        from agents.actors import numpy_actor
+
+        fast = numpy_actor(self.model)
+        return fast if fast is not None else self
 
     def save(self, path: str | Path) -> Path:
         """Save ``model.zip`` and ``agent.json`` to the folder ``path`` (atomically)."""

@@ -18,7 +18,7 @@ from rotor_gym.extras import requires_extra
 with requires_extra("agents.callbacks (training SB3 agents)"):
     from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["CheckpointCallback", "EvalCallback", "RunClock", "score"]
+__all__ = ["CheckpointCallback", "EvalCallback", "ParityCallback", "RunClock", "score"]
 
 #: Aggregates of the periodic evaluation that go to TensorBoard as ``eval/<name>``.
 _LOGGED = (
@@ -167,3 +167,109 @@ class EvalCallback(BaseCallback):
             self.best = score(agg)
             agent.meta.update(self.meta(n, self.clock.elapsed()))
             agent.save(self.out / "best")
+
+
+class ParityCallback(BaseCallback):
+    """Stop training when the agent reaches parity with the LQI on a quick evaluation.
+
+    SB3's ``StopTrainingOnRewardThreshold`` over the project's harness: every
+    ``eval_freq`` env steps the current model is evaluated (deterministic, numpy actor)
+    on the target's suite, the result appended to ``<out>/parity.json``, and training
+    stops at the first evaluation that :meth:`agents.parity.ParityTarget.check` accepts.
+    ``reached`` then holds the step and the training wall time to parity.
+
+    Parameters
+    ----------
+    out_dir : path
+        The run folder (``parity.json`` is written there, atomically).
+    eval_freq : int
+        Interval in env steps (all envs together).
+    target : ParityTarget or callable
+        The suite and the LQI's figure to reach, or a function giving it (called at the
+        first evaluation, so a run shorter than ``eval_freq`` never evaluates the LQI).
+    env_id, n_frames : str, int
+        What the agent observes (the training config's).
+    clock : RunClock
+        Training wall time (resumed parts included).
+    observer_kwargs : mapping, optional
+        The training env's estimator (``estimator``/``estimator_options``), put in the
+        loop of the evaluation too.
+    history : list, optional
+        Earlier evaluations of a resumed run.
+    """
+
+    def __init__(
+        self,
+        out_dir: str | Path,
+        eval_freq: int,
+        target: Any,
+        env_id: str,
+        n_frames: int,
+        clock: RunClock,
+        *,
+        observer_kwargs: Mapping[str, Any] | None = None,
+        history: list[dict[str, Any]] | None = None,
+    ) -> None:
+        super().__init__(verbose=0)
+        okw = dict(observer_kwargs or {})
+        self.observer_kwargs = {
+            k: okw[k] for k in ("estimator", "estimator_options") if okw.get(k) is not None
+        }
+        self.out = Path(out_dir)
+        self.eval_freq = int(eval_freq)
+        self._target = target
+        self.env_id = env_id
+        self.n_frames = int(n_frames)
+        self.clock = clock
+        self.history: list[dict[str, Any]] = list(history or [])
+        self.reached: dict[str, Any] | None = None
+        self.last = 0
+
+    @property
+    def target(self) -> Any:
+        """The :class:`~agents.parity.ParityTarget` (measured on first use)."""
+        if callable(self._target):
+            self._target = self._target()
+        return self._target
+
+    def _init_callback(self) -> None:
+        self.last = int(self.model.num_timesteps)
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last < self.eval_freq:
+            return True
+        self.last = self.num_timesteps
+        return not self.evaluate()
+
+    def evaluate(self) -> bool:
+        """One quick evaluation; ``True`` when it is at parity."""
+        from agents.evaluation import evaluate
+
+        agent = Agent(self.model, self.env_id, self.n_frames, {})
+        res = evaluate(
+            agent, self.target.suite, observer_kwargs=self.observer_kwargs or None, record=False
+        )
+        agg = res.aggregate
+        at = self.target.check(agg)
+        n = int(self.num_timesteps)
+        elapsed = self.clock.elapsed()
+        self.logger.record("parity/tracking_rms_ratio", agg["tracking_rms"] / self.target.lqi_rms)
+        self.logger.record("parity/n_stick_slip_free", agg["n_stick_slip_free"])
+        self.history.append(
+            {
+                "step": n,
+                "elapsed": elapsed,
+                "tracking_rms": agg["tracking_rms"],
+                "n_stick_slip_free": agg["n_stick_slip_free"],
+                "n_scenarios": agg["n_scenarios"],
+                "at_parity": at,
+            }
+        )
+        if at:
+            self.reached = {"step": n, "elapsed": elapsed}
+        atomic_write_json(self.out / "parity.json", self.record())
+        return at
+
+    def record(self) -> dict[str, Any]:
+        """What ``parity.json`` holds: the target, every evaluation, and ``reached``."""
+        return {"target": self.target.as_dict(), "history": self.history, "reached": self.reached}

@@ -122,8 +122,11 @@ def as_policy(policy: Any, name: str | None = None) -> PolicyAdapter:
     Parameters
     ----------
     policy : PolicyAdapter, Controller, stable_baselines3 model or callable
-        A Stable-Baselines3 model is queried with ``predict(obs, deterministic=True)``; a
-        :class:`Controller` gets ``reset(context)``; any other callable is ``obs -> a``.
+        A Stable-Baselines3 model (or an :class:`agents.Agent`) is queried through its
+        numpy actor (:func:`agents.actors.numpy_actor`, checked against
+        ``predict(obs, deterministic=True)`` when built) or, for other architectures,
+        through ``predict`` itself; a :class:`Controller` gets ``reset(context)``; any
+        other callable is ``obs -> a``.
     name : str, optional
         Display name (default: the class or function name).
 
@@ -135,12 +138,21 @@ def as_policy(policy: Any, name: str | None = None) -> PolicyAdapter:
     if isinstance(policy, PolicyAdapter):
         return policy
     if _is_sb3(policy):
+        from agents.actors import numpy_actor
+
+        fast = numpy_actor(policy)
+        if fast is not None:
+            return PolicyAdapter(fast, None, "sb3", name or type(policy).__name__)
 
         def predict(obs: NDArray[np.float64]) -> Any:
             action, _ = policy.predict(obs, deterministic=True)
             return action
 
         return PolicyAdapter(predict, None, "sb3", name or type(policy).__name__)
+    actor = getattr(policy, "actor", None)
+    if callable(policy) and callable(actor) and hasattr(policy, "model"):  # agents.Agent
+        label = str(name or getattr(policy, "__name__", type(policy).__name__))
+        return PolicyAdapter(actor(), None, "sb3", label)
     if isinstance(policy, Controller):
         return PolicyAdapter(policy, policy.reset, "controller", name or type(policy).__name__)
     if callable(policy):

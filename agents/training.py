@@ -85,6 +85,7 @@ _OFF_POLICY = ("sac", "td3")
 _OWN_KEYS = (
     "n_timesteps", "n_envs", "policy", "env_kwargs", "randomize", "n_frames",
     "eval_freq", "checkpoint_freq", "eval_suite", "shaping", "observer_kwargs",
+    "parity_suite", "parity_ratio", "parity_freq",
 )  # fmt: skip
 
 
@@ -107,6 +108,10 @@ class TrainConfig:
     eval_suite: str
     shaping: float = 0.0
     observer_kwargs: dict[str, Any] = field(default_factory=dict)
+    #: suite of the stop-at-parity check (:mod:`agents.parity`); ``None``: train the budget
+    parity_suite: str | None = None
+    parity_ratio: float = 1.05
+    parity_freq: int = 50_000
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly dict."""
@@ -116,7 +121,7 @@ class TrainConfig:
         """Hash of everything that defines the run except its length and the frequencies
         (a resumed run must match it)."""
         d = self.as_dict()
-        for k in ("n_timesteps", "eval_freq", "checkpoint_freq"):
+        for k in ("n_timesteps", "eval_freq", "checkpoint_freq", "parity_freq"):
             d.pop(k)
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -210,6 +215,14 @@ def make_config(
     eval_suite = hp.get("eval_suite", "smoke-v1")
     if not isinstance(eval_suite, str):
         raise ValueError(f"eval_suite must be a suite name or JSON path, got {eval_suite!r}")
+    parity_suite = hp.get("parity_suite")
+    if parity_suite is not None and not isinstance(parity_suite, str):
+        raise ValueError(
+            f"parity_suite must be a suite name, a JSON path or null, got {parity_suite!r}"
+        )
+    parity_ratio = hp.get("parity_ratio", 1.05)
+    if not _real(parity_ratio) or not (math.isfinite(parity_ratio) and parity_ratio > 0.0):
+        raise ValueError(f"parity_ratio must be a finite number > 0, got {parity_ratio!r}")
     steps = n_timesteps if n_timesteps is not None else hp.get("n_timesteps", 100_000)
     n_envs = _positive_int("n_envs", hp.get("n_envs", 1), MAX_N_ENVS)
     policy = hp.get("policy", "MlpPolicy")
@@ -232,6 +245,9 @@ def make_config(
         eval_suite=eval_suite,
         shaping=float(shaping),
         observer_kwargs=_mapping("observer_kwargs", hp.get("observer_kwargs")),
+        parity_suite=parity_suite,
+        parity_ratio=float(parity_ratio),
+        parity_freq=_positive_int("parity_freq", hp.get("parity_freq", 50_000)),
     )
 
 
@@ -408,6 +424,45 @@ class TrainResult:
     wall_time: float
     resumed_from: int | None
     history: list[dict[str, Any]]
+    #: ``parity.json`` of the run (:class:`agents.callbacks.ParityCallback`), or ``None``
+    parity: dict[str, Any] | None = None
+
+    @property
+    def parity_reached(self) -> dict[str, Any] | None:
+        """``{"step", "elapsed"}`` of the evaluation that reached parity, or ``None``."""
+        return None if self.parity is None else self.parity.get("reached")
+
+
+def make_parity_callback(config: TrainConfig, out_dir: Path, clock: Any) -> Any:
+    """The stop-at-parity callback of a run (:class:`agents.callbacks.ParityCallback`), or
+    ``None`` when ``config.parity_suite`` is ``None``. The LQI's figure on the suite
+    (:func:`agents.parity.parity_target`, a second or two) is measured at the first
+    evaluation."""
+    if config.parity_suite is None:
+        return None
+    from agents.callbacks import ParityCallback
+    from agents.parity import parity_target
+
+    suite = config.parity_suite
+
+    def target() -> Any:
+        return parity_target(
+            suite, observer_kwargs=config.observer_kwargs, ratio=config.parity_ratio
+        )
+
+    saved = out_dir / "parity.json"
+    earlier: list[dict[str, Any]] = []
+    if saved.exists():
+        try:
+            record = read_json(saved)
+            if isinstance(record, dict) and isinstance(record.get("history"), list):
+                earlier = [h for h in record["history"] if isinstance(h, dict)]
+        except CorruptFileError as exc:
+            warnings.warn(f"{saved}: {exc}; starting a new parity history", stacklevel=3)
+    return ParityCallback(
+        out_dir, config.parity_freq, target, config.env_id, config.n_frames, clock,
+        observer_kwargs=config.observer_kwargs, history=earlier,
+    )  # fmt: skip
 
 
 def _check_run_folder(out: Path, config: TrainConfig, resume: bool) -> bool:
@@ -467,6 +522,7 @@ def train(
     progress_bar: bool = False,
     tensorboard: bool = True,
     evaluate_during_training: bool = True,
+    stop_at_parity: bool = True,
     verbose: int = 0,
 ) -> TrainResult:
     """Train ``algo`` on the policy env ``env_id`` and save the final agent.
@@ -497,6 +553,11 @@ def train(
         Write TensorBoard logs to ``out_dir/tb``.
     evaluate_during_training : bool
         Run the harness on ``eval_suite`` every ``eval_freq`` steps.
+    stop_at_parity : bool
+        Stop at the first quick evaluation (every ``parity_freq`` steps, on
+        ``parity_suite``) at parity with the LQI (:mod:`agents.parity`); the final agent
+        is then that model, and ``parity.json`` records the step and the wall time to
+        parity. Needs ``parity_suite`` in the configuration (``None`` disables it).
     verbose : int
         SB3 verbosity.
 
@@ -534,6 +595,8 @@ def train(
     )
     if evaluate_during_training:
         load_suite(config.eval_suite)  # an unknown suite fails now, not at the first evaluation
+    if stop_at_parity and config.parity_suite is not None:
+        load_suite(config.parity_suite)
     out = Path(out_dir)
     with folder_lock(out) as lock:  # one writer per run folder (FolderInUseError)
         try:
@@ -560,6 +623,7 @@ def train(
         return _learn(
             config, out, model, vec_env, checkpointer, ckpt,
             progress_bar=progress_bar, evaluate_during_training=evaluate_during_training,
+            stop_at_parity=stop_at_parity,
         )  # fmt: skip
 
 
@@ -573,6 +637,7 @@ def _learn(
     *,
     progress_bar: bool,
     evaluate_during_training: bool,
+    stop_at_parity: bool = True,
 ) -> TrainResult:
     """The callbacks and ``model.learn`` of :func:`train`, then the final agent."""
     from stable_baselines3.common.callbacks import CallbackList
@@ -590,6 +655,9 @@ def _learn(
         history,
         evaluate_during_training=evaluate_during_training,
     )
+    parity = make_parity_callback(config, out, clock) if stop_at_parity else None
+    if parity is not None:
+        callbacks.append(parity)
     # learning
     remaining = config.n_timesteps - int(model.num_timesteps)
     try:
@@ -606,13 +674,15 @@ def _learn(
         raise
     wall = clock.elapsed()
     checkpointer.save(model, wall)
-    agent = Agent(
-        model, config.env_id, config.n_frames, _meta(config, int(model.num_timesteps), wall)
-    )
+    meta = _meta(config, int(model.num_timesteps), wall)
+    record = parity.record() if parity is not None else None
+    if record is not None:
+        meta["parity"] = {**record["target"], "reached": record["reached"]}
+    agent = Agent(model, config.env_id, config.n_frames, meta)
     final = agent.save(out / "final")
     vec_env.close()
     resumed_from = ckpt.step if ckpt is not None else None
-    return TrainResult(out, final, int(model.num_timesteps), wall, resumed_from, history)
+    return TrainResult(out, final, int(model.num_timesteps), wall, resumed_from, history, record)
 
 
 def _meta(config: TrainConfig, steps: int, wall: float) -> dict[str, Any]:

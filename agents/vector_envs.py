@@ -37,7 +37,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from agents.envs.factory import _check_x0_hat, split_observer_kwargs
+from agents.envs.factory import _check_x0_hat, split_observer_kwargs, training_defaults
 from agents.envs.features import ObservationScale
 from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS, policy_env_id
 from agents.envs.setpoints import (
@@ -94,7 +94,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         *,
         env_id: str | None = None,
         randomize: Mapping[str, float] | Sequence[float] | None = TRAINING_RANDOMIZE,
-        shaping: float = 0.0,
+        shaping: float | None = None,
         n_frames: int = 8,
         observer_kwargs: dict[str, Any] | None = None,
         nominal_params: Any = None,
@@ -111,6 +111,8 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             raise ValueError("env_id is required: the policy env's registered id or alias")
         self.env_id = policy_env_id(env_id)
         spec = self._spec = POLICY_ENVS[self.env_id]
+        # the id's training settings under the given arguments (as the single env's)
+        shaping, env_kwargs = training_defaults(self.env_id, shaping, env_kwargs)
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:

@@ -44,6 +44,7 @@ from agents.envs import policy_env_id
 
 __all__ = [
     "ALGOS",
+    "CONFIGURED_ALGOS",
     "TRAINER_KEYS",
     "TRAINER_SECTION",
     "ZOO_KEYS",
@@ -58,14 +59,21 @@ __all__ = [
 #: Top-level section of the files read by :mod:`agents.training` only.
 TRAINER_SECTION = "agents.training"
 #: Keys of :data:`TRAINER_SECTION` (an env entry may override them).
-TRAINER_KEYS = ("eval_freq", "checkpoint_freq", "eval_suite")
+TRAINER_KEYS = (
+    "eval_freq", "checkpoint_freq", "eval_suite", "parity_suite", "parity_ratio", "parity_freq",
+)  # fmt: skip
 #: Keys of an env entry that RL-Zoo consumes itself (not algorithm arguments).
 ZOO_KEYS = (
     "n_timesteps", "n_envs", "policy", "env_kwargs", "normalize", "frame_stack",
     "env_wrapper", "vec_env_wrapper", "callback", "monitor_kwargs",
 )  # fmt: skip
-#: Algorithms with a hyperparameter file (lower case, the file names).
+#: Algorithms the project builds, trains and loads (lower case; the hyperparameter file
+#: names). A run needs an entry for its env id in ``agents/hyperparams/<algo>.yml`` or in a
+#: file of the user's (``hyperparams_path``).
 ALGOS = ("ppo", "sac", "td3", "a2c")
+#: The algorithms with a shipped configuration (``agents/hyperparams/<algo>.yml``), the
+#: ones ``rotor-gym train --algo`` offers.
+CONFIGURED_ALGOS = ("ppo", "sac")
 
 
 def read_hyperparams_file(algo: str, path: str | Path | None = None) -> tuple[dict[str, Any], str]:

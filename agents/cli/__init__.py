@@ -30,6 +30,7 @@ COMMANDS: dict[str, str] = {
     "ablation": "ablation",
     "bench env": "bench_env",
     "bench vector": "bench_vector",
+    "bench training": "bench_training",
 }
 
 _EPILOG = """examples:
@@ -85,11 +86,11 @@ def build_parser() -> argparse.ArgumentParser:
             if bench_sub is None:
                 bench = sub.add_parser(
                     "bench",
-                    help="benchmarks: single env (accuracy, steps/s) and vector env",
+                    help="benchmarks: single env (accuracy, steps/s), vector env, time to parity",
                     description="Benchmarks; each prints ratios against a peer measured in "
                     "the same run\n(absolute numbers vary with machine load).",
                     epilog="examples:\n  rotor-gym bench env --quick\n"
-                    "  rotor-gym bench vector --quick\n",
+                    "  rotor-gym bench vector --quick\n  rotor-gym bench training\n",
                     formatter_class=HelpFormatter,
                 )
                 bench_sub = bench.add_subparsers(dest="bench", metavar="BENCH", required=True)

@@ -16,13 +16,15 @@ from typing import Any
 
 from agents.cli._common import CommandError, describe, positive_int
 
-#: agents.zoo.ALGOS, repeated so that loading this module imports nothing (a test keeps them equal)
-ALGOS = ("ppo", "sac", "td3", "a2c")
+#: agents.zoo.CONFIGURED_ALGOS (the algorithms with a shipped configuration), repeated so
+#: that loading this module imports nothing (a test keeps them equal)
+ALGOS = ("ppo", "sac")
 HELP = "train an SB3 agent (PPO, SAC, ...) from the shipped hyperparameter files"
 DESCRIPTION = describe(__doc__)
 EPILOG = """examples:
+  rotor-gym train --out runs/ppo
+  rotor-gym train --out runs/ppo --resume
   rotor-gym train --algo ppo --env RotorFrictionObservedTracking-v0 --out runs/ppo-obs
-  rotor-gym train --algo ppo --env RotorFrictionObservedTracking-v0 --out runs/ppo-obs --resume
   rotor-gym train --algo sac --env RotorFrictionState-v0 -n 20000 --out runs/sac-state \\
       -p learning_rate:0.0005 -p batch_size:128
 """
@@ -61,10 +63,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``train``."""
     from agents.envs import POLICY_ENVS
 
-    p.add_argument("--algo", choices=ALGOS, default="ppo", help="SB3 algorithm")
+    p.add_argument(
+        "--algo", choices=ALGOS, default="ppo", help="SB3 algorithm (default: %(default)s)"
+    )
     p.add_argument(
         "--env",
-        default="RotorFrictionObservedTracking-v0",
+        default="RotorFrictionObservedIntegral-v0",
         help=f"policy env id (its entry of the hyperparameter file), one of {list(POLICY_ENVS)}",
     )
     p.add_argument("--out", type=Path, required=True, help="run folder")
@@ -86,6 +90,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-eval", action="store_true", help="no periodic harness evaluation")
     p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
+    p.add_argument(
+        "--no-stop",
+        action="store_true",
+        help="train the whole budget instead of stopping at parity with the LQI",
+    )
     p.add_argument("-v", "--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
 
 
@@ -107,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
             overrides=dict(args.param), hyperparams_path=args.hyperparams,
             resume=args.resume, progress_bar=not args.no_progress,
             tensorboard=not args.no_tensorboard, evaluate_during_training=not args.no_eval,
-            verbose=args.verbose,
+            stop_at_parity=not args.no_stop, verbose=args.verbose,
         )  # fmt: skip
     except KeyboardInterrupt:
         print(
@@ -120,4 +129,28 @@ def run(args: argparse.Namespace) -> int:
         f"trained {result.num_timesteps} steps in {result.wall_time:.1f} s{resumed}; "
         f"final agent: {result.final_model}"
     )
+    print(parity_summary(result.parity))
     return 0
+
+
+def parity_summary(record: dict[str, Any] | None) -> str:
+    """One line on the stop-at-parity check of a run (its ``parity.json``)."""
+    if record is None:
+        return "parity check: off (no parity_suite in the configuration, or --no-stop)"
+    target = record["target"]
+    where = f"{target['suite']} (LQI mean RMS {target['lqi_rms']:.4g} rad/s x {target['ratio']:g})"
+    reached = record.get("reached")
+    if reached is not None:
+        return (
+            f"parity with the LQI on {where} at step {reached['step']}, "
+            f"{reached['elapsed']:.1f} s of training"
+        )
+    history = record.get("history") or []
+    if not history:
+        return f"parity with the LQI on {where}: not evaluated (budget below parity_freq)"
+    best = min(history, key=lambda h: h["tracking_rms"])
+    return (
+        f"parity with the LQI on {where}: not reached in {len(history)} evaluations "
+        f"(best mean RMS {best['tracking_rms'] / target['lqi_rms']:.2f} x LQI, "
+        f"{int(best['n_stick_slip_free'])}/{int(best['n_scenarios'])} stick-slip free)"
+    )

@@ -43,6 +43,7 @@ from agents.envs.factory import (
     observer_wrapper_class,
     policy_env,
     split_observer_kwargs,
+    training_defaults,
 )
 from agents.envs.features import (
     FrameStackFeatures,
@@ -56,6 +57,7 @@ from agents.envs.ids import (
     ALIASES,
     BASE_ENV_ID,
     POLICY_ENVS,
+    TRAINING_DEFAULTS,
     PolicyEnvSpec,
     alias_of,
     base_observation,
@@ -78,6 +80,7 @@ __all__ = [
     "ALIASES",
     "BASE_ENV_ID",
     "POLICY_ENVS",
+    "TRAINING_DEFAULTS",
     "TRAINING_RANDOMIZE",
     "EstimatorObservation",
     "FrameStackFeatures",
@@ -101,6 +104,7 @@ __all__ = [
     "randomize_tuple",
     "setpoint_rng",
     "split_observer_kwargs",
+    "training_defaults",
 ]
 
 #: Names of :mod:`observers` re-exported here, imported on first use (PEP 562).

@@ -32,7 +32,7 @@ from agents.envs.features import (
     TrueStateObservation,
     _base,
 )
-from agents.envs.ids import BASE_ENV_ID, policy_env_id, policy_env_spec
+from agents.envs.ids import BASE_ENV_ID, TRAINING_DEFAULTS, policy_env_id, policy_env_spec
 from agents.envs.setpoints import TRAINING_RANDOMIZE, SetpointRandomizer, randomize_tuple
 from rotor_gym import RotorParams
 
@@ -42,6 +42,7 @@ __all__ = [
     "observer_wrapper_class",
     "policy_env",
     "split_observer_kwargs",
+    "training_defaults",
 ]
 
 
@@ -197,7 +198,7 @@ def policy_env(
     env_id: str,
     *,
     randomize: Mapping[str, float] | Sequence[float] | None = TRAINING_RANDOMIZE,
-    shaping: float = 0.0,
+    shaping: float | None = None,
     n_frames: int = 8,
     observer_kwargs: dict[str, Any] | None = None,
     nominal_params: RotorParams | None = None,
@@ -205,9 +206,12 @@ def policy_env(
 ) -> gym.Env[Any, Any]:
     """Entry point of the registered ids of :data:`~agents.envs.ids.POLICY_ENVS`.
 
-    ``gym.make("RotorFrictionObservedIntegral-v0", horizon=10.0, shaping=1.0)`` is
+    ``gym.make("RotorFrictionObservedIntegral-v0", horizon=20.0)`` is
     :func:`make_policy_env` with the plant's keyword arguments given flat, as RL-Zoo's
-    ``env_kwargs`` are. Imports neither torch nor stable-baselines3.
+    ``env_kwargs`` are, over the id's training settings
+    (:data:`~agents.envs.ids.TRAINING_DEFAULTS`: ``horizon``, ``reward_width``,
+    ``shaping``), which any argument given replaces. Imports neither torch nor
+    stable-baselines3.
 
     Parameters
     ----------
@@ -218,9 +222,9 @@ def policy_env(
         Set-point distribution (:class:`~agents.envs.setpoints.SetpointRandomizer`;
         default :data:`~agents.envs.setpoints.TRAINING_RANDOMIZE`). ``None``: the fixed
         ``omega_ref`` of the plant.
-    shaping : float
+    shaping : float, optional
         Weight of the training-only :class:`~agents.envs.features.TrackingShaping` term
-        (0: the env's reward).
+        (0: the env's reward; default: the id's training setting).
     n_frames : int
         History length of ``RotorFrictionFrameStack-v0``.
     observer_kwargs : dict, optional
@@ -231,8 +235,10 @@ def policy_env(
     **env_kwargs
         Keyword arguments of ``RotorFriction-v0`` (``horizon``, ``reward_width``, ...).
     """
+    env_id = policy_env_id(env_id)
+    shaping, env_kwargs = training_defaults(env_id, shaping, env_kwargs)
     return make_policy_env(
-        policy_env_id(env_id),
+        env_id,
         env_kwargs=env_kwargs,
         nominal_params=nominal_params,
         observer_kwargs=observer_kwargs,
@@ -240,6 +246,17 @@ def policy_env(
         n_frames=n_frames,
         shaping=shaping,
     )
+
+
+def training_defaults(
+    env_id: str, shaping: float | None, env_kwargs: Mapping[str, Any]
+) -> tuple[float, dict[str, Any]]:
+    """``(shaping, env_kwargs)`` of a registered policy id: the given ones over the id's
+    :data:`~agents.envs.ids.TRAINING_DEFAULTS` (the one place both entry points take
+    them from)."""
+    defaults = dict(TRAINING_DEFAULTS[policy_env_id(env_id)])
+    weight = defaults.pop("shaping")
+    return (weight if shaping is None else shaping), {**defaults, **env_kwargs}
 
 
 def _check_x0_hat(value: Any, name: str) -> Any:

@@ -22,6 +22,20 @@ display labels (:func:`alias_of`).
 ``RotorFrictionState-v0`` (alias ``state``)
     The true state from ``info["state"]`` plus the set-point: an upper bound, not
     implementable on the hardware.
+
+Every id is registered with the settings it trains with (:data:`TRAINING_DEFAULTS`, the
+``env_kwargs`` of the shipped hyperparameter files): 10 s episodes (1000 steps), a new
+set-point ``omega_ref ~ U(1.5, 6.5)`` at each reset, and a reward of two parts:
+
+* the **benchmark's reward** ``exp(-0.5 ((x3 - omega_ref) / reward_width)^2)`` (minus
+  the plant's effort term), returned in ``info["env_reward"]``; the evaluation harness
+  (:func:`agents.evaluate`) always scores its scenarios with the plant's own reward;
+* the **training-only shaping** ``-shaping |x3 - omega_ref| / speed``
+  (:class:`~agents.envs.features.TrackingShaping`, zero on target), which gives a
+  gradient away from the set-point, where the Gaussian is flat.
+
+``gym.make(id, shaping=0.0, horizon=20.0, reward_width=1.0)`` gives the plant's own
+reward and episode, as :func:`agents.evaluate` uses it.
 """
 
 from __future__ import annotations
@@ -32,6 +46,7 @@ __all__ = [
     "ALIASES",
     "BASE_ENV_ID",
     "POLICY_ENVS",
+    "TRAINING_DEFAULTS",
     "PolicyEnvSpec",
     "alias_of",
     "base_observation",
@@ -61,6 +76,17 @@ POLICY_ENVS: dict[str, PolicyEnvSpec] = {
     "RotorFrictionObservedIntegral-v0": PolicyEnvSpec("x_hat", "integral"),
     "RotorFrictionFrameStack-v0": PolicyEnvSpec("y", "framestack"),
     "RotorFrictionState-v0": PolicyEnvSpec("state", "setpoint"),
+}
+
+#: Registered id -> the keyword arguments it trains with, its defaults in ``gym.make`` and
+#: ``gym.make_vec`` (a test keeps them equal to the hyperparameter files' ``env_kwargs``).
+#: The integral policy's Gaussian is sharper: with reward_width 0.5 it is flat within
+#: ~0.05 rad/s of the set-point, so a small offset costs almost nothing.
+TRAINING_DEFAULTS: dict[str, dict[str, float]] = {
+    "RotorFrictionObservedTracking-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
+    "RotorFrictionObservedIntegral-v0": {"horizon": 10.0, "reward_width": 0.15, "shaping": 1.0},
+    "RotorFrictionFrameStack-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
+    "RotorFrictionState-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
 }
 
 #: Short alias -> registered id (the only other names of a policy env).

@@ -56,3 +56,8 @@ agents.training:
   eval_freq: 100000
   checkpoint_freq: 50000
   eval_suite: smoke-v1
+  # stop at the first quick evaluation at parity with the LQI (agents.parity): stick-slip
+  # free on every scenario of parity-v1 and mean RMS <= parity_ratio x the LQI's there
+  parity_suite: parity-v1
+  parity_ratio: 1.05
+  parity_freq: 50000

@@ -35,3 +35,6 @@ agents.training:
   eval_freq: 25000
   checkpoint_freq: 10000
   eval_suite: smoke-v1
+  parity_suite: parity-v1
+  parity_ratio: 1.05
+  parity_freq: 10000

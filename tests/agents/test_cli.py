@@ -60,12 +60,22 @@ def test_help_texts_name_the_current_options(capsys: pytest.CaptureFixture[str])
             assert ns._run is not None
 
 
-def test_algorithms_match_the_trainer() -> None:
+def test_train_offers_exactly_the_configured_algorithms() -> None:
     pytest.importorskip("torch")
-    from agents.cli.train import ALGOS
-    from agents.training import ALGOS as TRAINER_ALGOS
+    from importlib import resources
 
-    assert ALGOS == TRAINER_ALGOS
+    from agents.cli.train import ALGOS
+    from agents.zoo import ALGOS as BUILT
+    from agents.zoo import CONFIGURED_ALGOS
+
+    assert ALGOS == CONFIGURED_ALGOS
+    shipped = sorted(
+        f.name.removesuffix(".yml")
+        for f in (resources.files("agents") / "hyperparams").iterdir()
+        if f.name.endswith(".yml")
+    )
+    assert sorted(CONFIGURED_ALGOS) == shipped
+    assert set(CONFIGURED_ALGOS) <= set(BUILT)
 
 
 @pytest.mark.parametrize(
