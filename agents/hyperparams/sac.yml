@@ -30,6 +30,9 @@ RotorFrictionState-v0:
 
 RotorFrictionObservedIntegral-v0:
   <<: *observer
+  env_kwargs:
+    <<: *env
+    reward_width: 0.15
 
 agents.training:
   eval_freq: 25000

@@ -232,3 +232,29 @@ def test_resume_without_a_budget_keeps_the_runs_own(tmp_path: Path) -> None:
                 evaluate_during_training=False)  # fmt: skip
     assert res.resumed_from is not None and 256 <= res.num_timesteps < 1024
     assert (out / "config.json").read_text() == before
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_every_id_is_registered_with_the_settings_it_trains_with(algo: str) -> None:
+    """The shipped files' env_kwargs are the registered defaults (gym.make, make_vec)."""
+    import gymnasium as gym
+
+    from agents.envs import POLICY_ENVS, TRAINING_DEFAULTS, TRAINING_RANDOMIZE
+
+    for env_id in POLICY_ENVS:
+        cfg = make_config(algo, env_id)
+        defaults = TRAINING_DEFAULTS[env_id]
+        assert cfg.shaping == defaults["shaping"]
+        assert {k: cfg.env_kwargs[k] for k in ("horizon", "reward_width")} == {
+            k: defaults[k] for k in ("horizon", "reward_width")
+        }
+        assert cfg.randomize == TRAINING_RANDOMIZE
+    env = gym.make("RotorFrictionObservedIntegral-v0")
+    base = env.unwrapped
+    assert (base.horizon, base.reward_width) == (10.0, 0.15)
+    vec = gym.make_vec("RotorFrictionObservedIntegral-v0", num_envs=2,
+                       vectorization_mode="vector_entry_point")  # fmt: skip
+    assert (vec.shaping, vec.reward_width) == (1.0, 0.15)
+    evaluation_like = gym.make("RotorFrictionObservedIntegral-v0", shaping=0.0, horizon=20.0)
+    assert evaluation_like.unwrapped.horizon == 20.0
+    env.close(), vec.close(), evaluation_like.close()
