@@ -31,6 +31,7 @@ __all__ = [
     "RecordedTrajectory",
     "plot_overview",
     "plot_scenario",
+    "plot_stick_slip_suppression",
     "save_figure",
 ]
 
@@ -149,4 +150,68 @@ def plot_overview(result: RecordedSuite) -> Figure:
     for ax in axs[len(recs) :]:
         ax.set_visible(False)
     fig.suptitle(f"{result.policy} on {result.suite}: lower-disc speed x3 [rad/s]", fontsize=10)
+    return fig
+
+
+def plot_stick_slip_suppression(
+    open_loop: RecordedScenario, controlled: RecordedScenario, controller: str = "LQI on x̂"
+) -> Figure:
+    """The open loop's stick-slip cycle beside a controller that removes it.
+
+    Top: the lower-disc speed ``x3`` of both runs (stick phases, ``x3 == 0`` exactly,
+    shaded) and the set-point. Bottom: the observer's error ``|x - x_hat|`` in both runs
+    (log scale). Both results need their trajectories and estimates (an observer in the
+    loop, ``record=True``).
+
+    Parameters
+    ----------
+    open_loop, controlled : RecordedScenario
+        The uncontrolled run (e.g. the paper's constant 2 V) and the controlled one.
+    controller : str
+        Label of the controlled run.
+
+    Returns
+    -------
+    Figure
+
+    Raises
+    ------
+    ValueError
+        If either result has no trajectory or no estimate.
+    """
+    runs = []
+    for name, r in (("open_loop", open_loop), ("controlled", controlled)):
+        tr = r.trajectory
+        if tr is None or tr.x_hat is None:
+            raise ValueError(f"{name} has no recorded trajectory with an estimate x_hat")
+        runs.append(tr)
+    ol, cl = runs
+    fig = Figure(figsize=(7.2, 4.2), layout="constrained")
+    ax, ax_e = fig.subplots(2, 1, sharex=True, height_ratios=(1.6, 1.0))
+    u_ol = float(np.median(ol.u))
+    ax.fill_between(ol.t, 0.0, 1.0, where=ol.x[:, 2] == 0.0, color="tab:red", alpha=0.12,
+                    lw=0, transform=ax.get_xaxis_transform(),
+                    label="open loop stuck (x3 = 0 exactly)")  # fmt: skip
+    ax.plot(ol.t, ol.x[:, 2], color="tab:red", lw=1.1, label=f"open loop, u = {u_ol:.3g} V")
+    ax.plot(cl.t, cl.x[:, 2], color="tab:blue", lw=1.3, label=controller)
+    ax.axhline(controlled.scenario.omega_ref, color="k", lw=0.8, ls=":", label="set-point")
+    ax.set_ylabel("lower-disc speed x3 [rad/s]", fontsize=8)
+    ax.set_ylim(-0.4, 1.3 * max(float(ol.x[:, 2].max()), float(cl.x[:, 2].max())))
+    ax.legend(loc="upper left", fontsize=7, ncol=4, framealpha=0.9)
+    m_ol, m_cl = open_loop.metrics, controlled.metrics
+    ax.set_title(
+        f"time stuck over t >= {controlled.scenario.t_transient:g} s: open loop "
+        f"{100 * m_ol['stuck_fraction']:.1f} %, {controller} "
+        f"{100 * m_cl['stuck_fraction']:.1f} % (tracking RMS {m_cl['tracking_rms']:.2g} rad/s)",
+        fontsize=8,
+    )
+    for tr, color in ((ol, "tab:red"), (cl, "tab:blue")):
+        err = np.linalg.norm(tr.x - tr.x_hat, axis=1)  # type: ignore[operator]
+        ax_e.semilogy(tr.t, np.maximum(err, 1e-12), color=color, lw=1.0)
+    ax_e.set_ylabel("observer error |x - x̂|", fontsize=8)
+    ax_e.set_xlabel("t [s]", fontsize=8)
+    for a in (ax, ax_e):
+        a.tick_params(labelsize=7)
+        a.grid(alpha=0.3)
+    ax.set_xlim(ol.t[0], ol.t[-1])
     return fig

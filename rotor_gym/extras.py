@@ -1,7 +1,7 @@
 """Optional dependencies: which pip extra brings which module.
 
-The core install (``pip install rotor-gym``) is the env, the model and the observers:
-gymnasium, numpy, scipy, cvxpy, clarabel. The rest comes with extras (``pyproject.toml``):
+The core install (``pip install -e .`` in a clone) is the env, the model and the observers:
+gymnasium, numpy, scipy, cvxpy, clarabel, numba. The rest comes with extras (``pyproject.toml``):
 ``[agents]`` (torch, stable-baselines3, tensorboard, tqdm, rich, pyyaml), ``[render]``
 (pygame), ``[plots]`` (matplotlib), ``[ray]``, ``[all]`` and ``[dev]``.
 

@@ -150,8 +150,8 @@ def _validate_run(data: Any, where: str) -> dict[str, Any]:
 def _validate_condition(data: Any, where: str, run: Mapping[str, Any]) -> dict[str, Any]:
     if isinstance(data, Mapping) and "noise_std" in data and "encoder_noise_std" not in data:
         warnings.warn(
-            f"{where}: 'noise_std' is now 'encoder_noise_std' (noise per encoder angle; "
-            "the env's noise_std is noise on y)",
+            f"{where}: 'noise_std' is the deprecated name of 'encoder_noise_std' (noise per "
+            "encoder angle; the env's noise_std is noise on y)",
             DeprecationWarning,
             stacklevel=4,
         )

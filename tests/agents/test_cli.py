@@ -119,7 +119,7 @@ def test_bench_env_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     res = json.loads(path.read_text())
     assert res["rounds"] == 2 and res["steps"] == 2000
     assert res["ratio"] > 0
-    assert res["max_state_error_paper_run"] <= 1e-6  # README: 7.0e-8
+    assert res["max_state_error_paper_run"] <= 1e-6  # docs/benchmarks.md: 7.0e-8
 
 
 def test_evaluate_table_to_a_pipe_is_not_truncated(tmp_path: Path) -> None:
@@ -169,9 +169,10 @@ def test_demo_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     printed = capsys.readouterr().out
     assert "LQI baseline: 5/5 scenarios stick-slip free and settled." in printed
     ol = json.loads((out / "open_loop.json").read_text())
-    assert ol["stuck_fraction_after_10s"] == pytest.approx(0.156, abs=1e-3)  # README: 15.6 %
-    assert ol["stick_slip_period_s"] == pytest.approx(4.47, abs=0.01)  # README: 4.47 s
-    assert ol["max_state_error_vs_reference"] < 1e-6  # README: 7.0e-8
+    # docs/benchmarks.md: 15.6 %, 4.47 s, 7.0e-8
+    assert ol["stuck_fraction_after_10s"] == pytest.approx(0.156, abs=1e-3)
+    assert ol["stick_slip_period_s"] == pytest.approx(4.47, abs=0.01)
+    assert ol["max_state_error_vs_reference"] < 1e-6
     for name in ("open_loop.png", "summary.md", "summary.json", "baseline_overview.png"):
         assert (out / name).is_file(), name
 

@@ -90,7 +90,7 @@ def test_loader_errors_name_the_problem(tmp_path: Path) -> None:
 
 
 def test_rl_zoo_trains_from_the_file_outside_the_repo(tmp_path: Path) -> None:
-    """The command of the README, from a folder outside the repository (installed
+    """The command of docs/agents.md, from a folder outside the repository (installed
     package; the file found through importlib.resources)."""
     env_id = "RotorFrictionObservedIntegral-v0"
     cmd = [

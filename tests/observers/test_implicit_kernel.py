@@ -43,7 +43,7 @@ TABLE_I = RotorParams()
 
 # ----------------------------------------------------------------- the reference
 class _ReferenceStep:
-    """The implicit step of the pre-kernel ``ImplicitLureStep`` (numpy, any batch)."""
+    """The implicit step of ``ImplicitLureStep`` written out in numpy (any batch)."""
 
     def __init__(self, F, G, M, rho, h, theta):
         n = F.shape[0]

@@ -1,4 +1,4 @@
-"""The core install (``pip install rotor-gym``, no extras) in a fresh virtual environment.
+"""The core install (``pip install <source tree>``, no extras) in a fresh virtual environment.
 
 Builds the package from a copy of the source tree into a new venv with pip (packages come
 from the registry pip is configured for), without torch, SB3, matplotlib, pygame or ray,
@@ -131,7 +131,7 @@ def test_core_install_works_without_the_extras(core_venv: Path, tmp_path: Path) 
     assert str(core_venv) in out["rotor_gym_file"]
     assert out["x3_after_2s"] >= 0.0
     assert out["observed_obs_shape"] == [3]
-    assert out["decay_rate"] > 1.0  # README: certified rate 4.20 1/s
+    assert out["decay_rate"] > 1.0  # docs/paper.md: certified rate 4.20 1/s
     assert out["lqi_stuck"] == 0.0 and out["lqi_rms"] < 1e-2
     errors = out["errors"]
     assert "rotor-gym[agents]" in errors["load_agent"]

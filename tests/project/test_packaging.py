@@ -172,7 +172,7 @@ def test_import_agents_is_light() -> None:
 
 
 def test_which_package_was_imported() -> None:
-    """The README's one-line check: the generic names resolve to this project's packages."""
+    """docs/install.md's one-line check: the generic names resolve to this project's packages."""
     proc = _run(
         "import agents, observers, rotor_gym; "
         "print(agents.__file__, observers.__file__, rotor_gym.__file__)"

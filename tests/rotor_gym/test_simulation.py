@@ -23,7 +23,7 @@ def paper_reference() -> np.ndarray:
 def test_paper_run_matches_reference_to_1e6(paper_reference: np.ndarray) -> None:
     X = simulate(np.zeros(3), PAPER_U, 0.01, P)
     err = np.abs(X - paper_reference).max()
-    assert err <= 1e-6, err  # goal of the issue; required 1e-3
+    assert err <= 1e-6, err  # the goal; required: 1e-3
     # identical stick pattern at every control instant
     np.testing.assert_array_equal(X[:, 2] == 0.0, paper_reference[:, 2] == 0.0)
 
