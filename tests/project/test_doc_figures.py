@@ -234,8 +234,9 @@ def _section(text: str, heading: str) -> str:
 def test_default_grid_tables_have_every_observer() -> None:
     """Every table of the default grid's results has one column per observer of the grid."""
     grid = load_grid("default-v1")
-    names = [o.name for o in grid.observers]
+    names = list(grid.observers)
     sec = _section(_text(ROOT / "docs" / "ablation.md"), "## Results: default grid")
+    sec = sec[: sec.index("### What the table says")]  # the tables the runner writes
     headers = [ln for ln in sec.splitlines() if ln.startswith("| condition | ")]
     assert len(headers) >= 6
     for h in headers:

@@ -68,10 +68,12 @@ def _params() -> list[object]:
 
 
 def test_docs_have_python_blocks() -> None:
-    """The extraction finds the README's blocks (a broken regex would test nothing)."""
+    """The extraction finds the blocks (a broken regex would test nothing)."""
     readme = python_blocks(ROOT / "README.md")
-    assert len(readme) >= 3
-    assert all(b.code.strip() for b in readme)
+    assert len(readme) >= 1
+    blocks = [b for path in DOCS for b in python_blocks(path)]
+    assert len(blocks) >= 8
+    assert all(b.code.strip() for b in blocks)
 
 
 def test_marker_and_fence_parsing(tmp_path: Path) -> None:
