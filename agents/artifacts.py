@@ -41,6 +41,10 @@ class Agent:
     env_id: str
     n_frames: int = 8
     meta: dict[str, Any] = field(default_factory=dict)
+    #: whether the policy acts around the set-point's steady-state input
+    #: (:class:`agents.envs.features.SetpointFeedforward`); ``agent.json``'s
+    #: ``feedforward``, ``False`` where it has none
+    feedforward: bool = False
 
     @property
     def name(self) -> str:
@@ -89,7 +93,12 @@ class Agent:
             self.model.save(tmp)
         atomic_write_json(
             folder / "agent.json",
-            {**self.meta, "env_id": self.env_id, "n_frames": self.n_frames},
+            {
+                **self.meta,
+                "env_id": self.env_id,
+                "n_frames": self.n_frames,
+                "feedforward": self.feedforward,
+            },
         )
         return folder / "model.zip"
 
@@ -201,5 +210,8 @@ def load_agent(path: str | Path, device: str = "cpu") -> Agent:
     if not meta_path.is_file():
         raise FileNotFoundError(f"no agent.json beside {model_path}")
     meta, algo, env_id, n_frames, kwargs = _validated_meta(meta_path)
+    feedforward = meta.get("feedforward", False)
+    if not isinstance(feedforward, bool):
+        raise ValueError(f"{meta_path}: feedforward {feedforward!r} is not true or false")
     model = load_sb3_model(model_path, algo, algo_kwargs=kwargs, device=device)
-    return Agent(model, env_id, n_frames, dict(meta))
+    return Agent(model, env_id, n_frames, dict(meta), feedforward)

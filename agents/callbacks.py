@@ -152,7 +152,10 @@ class EvalCallback(BaseCallback):
         """One evaluation of the current model (see the class docstring)."""
         from agents.evaluation import evaluate
 
-        agent = Agent(self.model, self.env_id, self.n_frames, dict(self.agent_meta))
+        agent = Agent(
+            self.model, self.env_id, self.n_frames, dict(self.agent_meta),
+            bool(self.agent_meta.get("feedforward", False)),
+        )  # fmt: skip
         res = evaluate(
             agent, self.suite, observer_kwargs=self.observer_kwargs or None, record=False
         )
@@ -209,8 +212,10 @@ class ParityCallback(BaseCallback):
         *,
         observer_kwargs: Mapping[str, Any] | None = None,
         history: list[dict[str, Any]] | None = None,
+        feedforward: bool = False,
     ) -> None:
         super().__init__(verbose=0)
+        self.feedforward = bool(feedforward)
         okw = dict(observer_kwargs or {})
         self.observer_kwargs = {
             k: okw[k] for k in ("estimator", "estimator_options") if okw.get(k) is not None
@@ -245,7 +250,7 @@ class ParityCallback(BaseCallback):
         """One quick evaluation; ``True`` when it is at parity."""
         from agents.evaluation import evaluate
 
-        agent = Agent(self.model, self.env_id, self.n_frames, {})
+        agent = Agent(self.model, self.env_id, self.n_frames, {}, self.feedforward)
         res = evaluate(
             agent, self.target.suite, observer_kwargs=self.observer_kwargs or None, record=False
         )

@@ -264,6 +264,7 @@ def run_scenario(
     env_kwargs: dict[str, Any] | None = None,
     observer_kwargs: dict[str, Any] | None = None,
     n_frames: int = 8,
+    feedforward: bool = False,
     record: bool = True,
 ) -> ScenarioResult:
     """Run one episode of ``scenario`` and compute its metrics (see :func:`evaluate`)."""
@@ -281,6 +282,7 @@ def run_scenario(
             nominal_params=nominal_params,
             observer_kwargs=okw,
             n_frames=n_frames,
+            feedforward=feedforward,
         )
         has_observer = base_observation(what) == "x_hat"
     else:
@@ -422,12 +424,15 @@ def evaluate(
     kind, what = _resolve_observation(policy, env_id, observation)
     adapter = as_policy(policy, name)
     frames = n_frames if n_frames is not None else int(getattr(policy, "n_frames", 8))
+    # a policy acts around the feed-forward only if it says so (agents.Agent.feedforward)
+    feedforward = bool(getattr(policy, "feedforward", False))
     options: dict[str, Any] = {
         "env_id" if kind == "policy_env" else "observation": what,
         "nominal_params": nominal_params,
         "env_kwargs": env_kwargs,
         "observer_kwargs": observer_kwargs,
         "n_frames": frames,
+        "feedforward": feedforward,
         "record": record,
     }
     start = time.perf_counter()

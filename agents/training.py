@@ -52,6 +52,7 @@ from agents.checkpoints import (
     set_rng_state,
 )
 from agents.envs import make_policy_env, policy_env_id
+from agents.envs.factory import feedforward_of
 from agents.envs.setpoints import check_randomize
 from agents.io import CorruptFileError, atomic_write_json, read_json, remove_stale_temporaries
 from agents.locks import folder_lock
@@ -85,7 +86,7 @@ _OFF_POLICY = ("sac", "td3")
 _OWN_KEYS = (
     "n_timesteps", "n_envs", "policy", "env_kwargs", "randomize", "n_frames",
     "eval_freq", "checkpoint_freq", "eval_suite", "shaping", "observer_kwargs",
-    "parity_suite", "parity_ratio", "parity_freq",
+    "parity_suite", "parity_ratio", "parity_freq", "feedforward",
 )  # fmt: skip
 
 
@@ -112,6 +113,8 @@ class TrainConfig:
     parity_suite: str | None = None
     parity_ratio: float = 1.05
     parity_freq: int = 50_000
+    #: the policy acts around the set-point's steady-state input (agents.envs.SetpointFeedforward)
+    feedforward: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly dict."""
@@ -195,7 +198,7 @@ def make_config(
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     # the policy env's own keyword arguments (agents.envs.policy_env) live in env_kwargs
     ekw = _mapping("env_kwargs", hp.get("env_kwargs"))
-    for k in ("randomize", "n_frames", "shaping", "observer_kwargs"):
+    for k in ("randomize", "n_frames", "shaping", "observer_kwargs", "feedforward"):
         if k in ekw:
             value = ekw.pop(k)
             if k not in overrides:  # a top-level override wins over the file's env_kwargs
@@ -248,6 +251,7 @@ def make_config(
         parity_suite=parity_suite,
         parity_ratio=float(parity_ratio),
         parity_freq=_positive_int("parity_freq", hp.get("parity_freq", 50_000)),
+        feedforward=feedforward_of(env_id, hp.get("feedforward")),
     )
 
 
@@ -264,6 +268,7 @@ def _env_factory(config: TrainConfig, rank: int) -> Callable[[], gym.Env[Any, An
             n_frames=config.n_frames,
             shaping=config.shaping,
             observer_kwargs=config.observer_kwargs,
+            feedforward=config.feedforward,
         )
         return Monitor(env)
 
@@ -296,6 +301,7 @@ def make_training_env(config: TrainConfig, *, batched: bool = True) -> Any:
         shaping=config.shaping,
         n_frames=config.n_frames,
         observer_kwargs=dict(config.observer_kwargs),
+        feedforward=config.feedforward,
         **config.env_kwargs,
     )
     return VecMonitor(SB3VecEnv(vector_env))
@@ -407,7 +413,7 @@ def make_callbacks(
                 history,
                 lambda steps, wall: _meta(config, steps, wall),
                 clock,
-                {"algo": config.algo, "env_id": config.env_id},
+                {"algo": config.algo, "env_id": config.env_id, "feedforward": config.feedforward},
                 observer_kwargs=config.observer_kwargs,
             )
         )
@@ -462,6 +468,7 @@ def make_parity_callback(config: TrainConfig, out_dir: Path, clock: Any) -> Any:
     return ParityCallback(
         out_dir, config.parity_freq, target, config.env_id, config.n_frames, clock,
         observer_kwargs=config.observer_kwargs, history=earlier,
+        feedforward=config.feedforward,
     )  # fmt: skip
 
 
@@ -678,7 +685,7 @@ def _learn(
     record = parity.record() if parity is not None else None
     if record is not None:
         meta["parity"] = {**record["target"], "reached": record["reached"]}
-    agent = Agent(model, config.env_id, config.n_frames, meta)
+    agent = Agent(model, config.env_id, config.n_frames, meta, config.feedforward)
     final = agent.save(out / "final")
     vec_env.close()
     resumed_from = ckpt.step if ckpt is not None else None
@@ -693,6 +700,7 @@ def _meta(config: TrainConfig, steps: int, wall: float) -> dict[str, Any]:
         "algo": config.algo,
         "env_id": config.env_id,
         "n_frames": config.n_frames,
+        "feedforward": config.feedforward,
         "seed": config.seed,
         "num_timesteps": steps,
         "train_wall_time_s": wall,

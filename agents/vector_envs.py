@@ -37,8 +37,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from agents.envs.factory import _check_x0_hat, split_observer_kwargs, training_defaults
-from agents.envs.features import ObservationScale
+from agents.envs.factory import (
+    _check_x0_hat,
+    feedforward_of,
+    split_observer_kwargs,
+    training_defaults,
+)
+from agents.envs.features import ObservationScale, feedforward_action
 from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS, policy_env_id
 from agents.envs.setpoints import (
     TRAINING_RANDOMIZE,
@@ -98,6 +103,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         n_frames: int = 8,
         observer_kwargs: dict[str, Any] | None = None,
         nominal_params: Any = None,
+        feedforward: bool | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **env_kwargs: Any,
     ) -> None:
@@ -113,6 +119,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         spec = self._spec = POLICY_ENVS[self.env_id]
         # the id's training settings under the given arguments (as the single env's)
         shaping, env_kwargs = training_defaults(self.env_id, shaping, env_kwargs)
+        self.feedforward = feedforward_of(self.env_id, feedforward)
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
@@ -147,6 +154,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         default_w = float(probe.omega_ref)
         probe.close()
         nominal = nominal_params if nominal_params is not None else self.params
+        self.nominal = nominal
         self.scale = ObservationScale(nominal)
         self._div = np.array((self.scale.twist, self.scale.speed, self.scale.speed))
         self.shaping = float(shaping)
@@ -275,6 +283,10 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self, actions: Any
     ) -> tuple[NDArray[np.float32], F64, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         """Step all sub-envs; sub-envs that finished last step are reset (NEXT_STEP)."""
+        if self.feedforward:  # the single env's SetpointFeedforward, row by row
+            raw = np.asarray(actions, dtype=np.float64).reshape(self.num_envs)
+            ff = feedforward_action(self.nominal, self.omega_ref)
+            actions = np.clip(raw + ff, -1.0, 1.0).astype(np.float32).reshape(self.num_envs, 1)
         obs, _, terminated, truncated, info = self.inner.step(actions)
         a = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs), -1.0, 1.0)
         pend = self._pending.copy()

@@ -22,12 +22,14 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
 from agents.envs.features import (
     FrameStackFeatures,
     IntegralErrorFeature,
     SetpointFeatures,
+    SetpointFeedforward,
     TrackingShaping,
     TrueStateObservation,
     _base,
@@ -37,6 +39,7 @@ from agents.envs.setpoints import TRAINING_RANDOMIZE, SetpointRandomizer, random
 from rotor_gym import RotorParams
 
 __all__ = [
+    "feedforward_of",
     "make_base_env",
     "make_policy_env",
     "observer_wrapper_class",
@@ -159,14 +162,17 @@ def make_policy_env(
     randomize: tuple[float, float, float] | None = None,
     n_frames: int = 8,
     shaping: float = 0.0,
+    feedforward: bool | None = None,
 ) -> gym.Env[Any, Any]:
     """The env an RL policy of the policy env ``env_id`` sees (:mod:`agents.envs.ids`).
 
     Parameters are those of :func:`make_base_env`, plus ``n_frames`` for
-    ``RotorFrictionFrameStack-v0`` and ``shaping``, the weight of
+    ``RotorFrictionFrameStack-v0``, ``shaping``, the weight of
     :class:`~agents.envs.features.TrackingShaping` (0: the env's reward, as in
-    evaluation). The observation scales are computed from ``nominal_params`` (what the
-    designer knows).
+    evaluation), and ``feedforward`` (:class:`~agents.envs.features.SetpointFeedforward`;
+    ``None``: the id's default, :attr:`~agents.envs.ids.PolicyEnvSpec.feedforward`). The
+    observation scales and the feed-forward are computed from ``nominal_params`` (what
+    the designer knows).
 
     Raises
     ------
@@ -187,11 +193,22 @@ def make_policy_env(
     nominal = nominal_params if nominal_params is not None else _base(env).params
     if shaping > 0.0:
         env = TrackingShaping(env, nominal, shaping)
+    if feedforward_of(env_id, feedforward):
+        env = SetpointFeedforward(env, nominal)
     if spec.features == "framestack":
         return FrameStackFeatures(env, nominal, n_frames)
     if spec.features == "integral":
         return IntegralErrorFeature(SetpointFeatures(env, nominal), nominal)
     return SetpointFeatures(env, nominal)
+
+
+def feedforward_of(env_id: str, feedforward: Any) -> bool:
+    """``feedforward`` validated (a bool), or the id's default when ``None``."""
+    if feedforward is None:
+        return policy_env_spec(env_id).feedforward
+    if not isinstance(feedforward, (bool, np.bool_)):
+        raise ValueError(f"feedforward must be True, False or None, got {feedforward!r}")
+    return bool(feedforward)
 
 
 def policy_env(
@@ -202,6 +219,7 @@ def policy_env(
     n_frames: int = 8,
     observer_kwargs: dict[str, Any] | None = None,
     nominal_params: RotorParams | None = None,
+    feedforward: bool | None = None,
     **env_kwargs: Any,
 ) -> gym.Env[Any, Any]:
     """Entry point of the registered ids of :data:`~agents.envs.ids.POLICY_ENVS`.
@@ -232,6 +250,9 @@ def policy_env(
         estimator by name (:func:`split_observer_kwargs`).
     nominal_params : RotorParams, optional
         The model the observer and the scales are built on (default: the plant's).
+    feedforward : bool, optional
+        Act around the set-point's steady-state input (default: the id's,
+        :attr:`~agents.envs.ids.PolicyEnvSpec.feedforward`).
     **env_kwargs
         Keyword arguments of ``RotorFriction-v0`` (``horizon``, ``reward_width``, ...).
     """
@@ -245,6 +266,7 @@ def policy_env(
         randomize=randomize_tuple(randomize),
         n_frames=n_frames,
         shaping=shaping,
+        feedforward=feedforward,
     )
 
 

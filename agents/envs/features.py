@@ -29,8 +29,10 @@ __all__ = [
     "IntegralErrorFeature",
     "ObservationScale",
     "SetpointFeatures",
+    "SetpointFeedforward",
     "TrackingShaping",
     "TrueStateObservation",
+    "feedforward_action",
 ]
 
 
@@ -66,6 +68,41 @@ class ObservationScale:
     def state(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Scale a state-like vector ``(x1, x2, x3)``."""
         return np.array((x[0] / self.twist, x[1] / self.speed, x[2] / self.speed))
+
+
+def feedforward_action(params: RotorParams, omega_ref: Any) -> Any:
+    """Normalised steady-state input of the slip equilibrium at ``omega_ref``.
+
+    Both discs at ``omega_ref`` with a constant twist: ``k_theta x1 = Tfl(omega_ref)``
+    (lower disc) and ``km u = k_theta x1 + bup omega_ref`` (upper disc), so
+    ``u* = (bup omega_ref + Tfl(omega_ref)) / km``, returned as ``u* / u_max`` (the LQI's
+    feed-forward, :func:`agents.baselines.design_lqi`). Scalar or array ``omega_ref``.
+    """
+    w = np.asarray(omega_ref, dtype=np.float64)
+    u = (params.bup * w + np.asarray(friction_torque(w, params), dtype=np.float64)) / params.km
+    out = u / params.u_max
+    return float(out) if out.ndim == 0 else out
+
+
+class SetpointFeedforward(gym.ActionWrapper[Any, Any, Any]):
+    """The policy's action is a correction around the set-point's steady-state input.
+
+    The env receives ``clip(a + u*(omega_ref) / u_max, -1, 1)``
+    (:func:`feedforward_action` on the nominal model, the set-point of the running
+    episode): the action 0 holds the slip equilibrium of ``omega_ref`` in open loop (which
+    stick-slips at low set-points; the feedback is the policy's to learn), as the LQI's
+    feed-forward does. Without it a policy must first find the operating point from rest,
+    and a clipped Gaussian policy that overshoots to the bound gets no gradient back.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], params: RotorParams) -> None:
+        super().__init__(env)
+        self.params = params
+
+    def action(self, action: Any) -> Any:
+        a = np.asarray(action, dtype=np.float64)
+        ff = feedforward_action(self.params, float(_base(self.env).omega_ref))
+        return np.clip(a + ff, -1.0, 1.0).astype(np.float32)
 
 
 class TrackingShaping(gym.Wrapper[Any, Any, Any, Any]):

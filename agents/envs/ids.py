@@ -23,6 +23,12 @@ display labels (:func:`alias_of`).
     The true state from ``info["state"]`` plus the set-point: an upper bound, not
     implementable on the hardware.
 
+The ids that know the model (``x_hat`` and ``state``) act around the set-point's
+steady-state input (``feedforward=True``, :class:`~agents.envs.features.SetpointFeedforward`:
+action 0 is the LQI's feed-forward ``u*(omega_ref)``); ``feedforward=False`` makes the
+action the normalised voltage itself. The frame-stack id knows no model and acts on the
+voltage.
+
 Every id is registered with the settings it trains with (:data:`TRAINING_DEFAULTS`, the
 ``env_kwargs`` of the shipped hyperparameter files): 10 s episodes (1000 steps), a new
 set-point ``omega_ref ~ U(1.5, 6.5)`` at each reset, and a reward of two parts:
@@ -68,14 +74,17 @@ class PolicyEnvSpec(NamedTuple):
     #: ``"integral"`` (those plus :class:`~agents.envs.features.IntegralErrorFeature`) or
     #: ``"framestack"`` (:class:`~agents.envs.features.FrameStackFeatures`).
     features: str
+    #: Whether the action is a correction around the set-point's steady-state input
+    #: (:class:`~agents.envs.features.SetpointFeedforward`) by default.
+    feedforward: bool = False
 
 
 #: Registered id of every policy env -> what it observes.
 POLICY_ENVS: dict[str, PolicyEnvSpec] = {
-    "RotorFrictionObservedTracking-v0": PolicyEnvSpec("x_hat", "setpoint"),
-    "RotorFrictionObservedIntegral-v0": PolicyEnvSpec("x_hat", "integral"),
-    "RotorFrictionFrameStack-v0": PolicyEnvSpec("y", "framestack"),
-    "RotorFrictionState-v0": PolicyEnvSpec("state", "setpoint"),
+    "RotorFrictionObservedTracking-v0": PolicyEnvSpec("x_hat", "setpoint", True),
+    "RotorFrictionObservedIntegral-v0": PolicyEnvSpec("x_hat", "integral", True),
+    "RotorFrictionFrameStack-v0": PolicyEnvSpec("y", "framestack", False),
+    "RotorFrictionState-v0": PolicyEnvSpec("state", "setpoint", True),
 }
 
 #: Registered id -> the keyword arguments it trains with, its defaults in ``gym.make`` and
