@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import scipy.linalg as sla
@@ -328,10 +328,13 @@ def _check_obs(obs: ArrayLike, size: int, who: str) -> NDArray[np.float64]:
 class OpenLoopController:
     """Constant voltage ``u*`` whose static equilibrium is the set-point.
 
-    Ignores the observation. ``u*`` is recomputed from the nominal parameters at each
-    :meth:`reset` (``km u* = bup w* + Tfl(w*)``).
+    Ignores the observation (it runs on the cheapest env, ``y``; ``observes`` tells the
+    harness's tables that it uses none). ``u*`` is recomputed from the nominal parameters
+    at each :meth:`reset` (``km u* = bup w* + Tfl(w*)``).
     """
 
+    #: What the controller uses, for the tables: no measurement at all.
+    observes: ClassVar[str] = "nothing (constant u*)"
     observation: str = "y"
     u: float = field(default=0.0, init=False)
     u_max: float = field(default=DEFAULT_PARAMS.u_max, init=False)

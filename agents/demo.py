@@ -56,9 +56,17 @@ def pretrained_agent_path() -> Path | None:
     return path if (path / "model.zip").is_file() and (path / "agent.json").is_file() else None
 
 
-def _paper_voltage(obs: Any) -> np.ndarray:
-    """The paper's experiment: constant ``u = 2 V`` (``a = 2/u_max``)."""
-    return np.array([2.0 / DEFAULT_PARAMS.u_max], dtype=np.float32)
+class _PaperVoltage:
+    """The paper's experiment: constant ``u = 2 V`` (``a = 2/u_max``), open loop.
+
+    It runs on the observed env (so that the observer's estimate is recorded) but uses
+    no observation: ``observes`` says so in the tables.
+    """
+
+    observes = "nothing (u = 2 V)"
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        return np.array([2.0 / DEFAULT_PARAMS.u_max], dtype=np.float32)
 
 
 def _observer_figure(res: EvaluationResult) -> Figure:
@@ -89,6 +97,7 @@ def run_demo(
     agent_path: str | Path | None = None,
     n_jobs: int = 1,
     verbose: bool = True,
+    progress: bool | None = None,
 ) -> DemoResult:
     """Run the open loop, the observer, the baseline and an agent; print and save.
 
@@ -106,6 +115,9 @@ def run_demo(
         Worker processes for the evaluations.
     verbose : bool
         Print the table.
+    progress : bool or None
+        A bar per evaluation on standard error (:func:`agents.progress.progress`):
+        ``None`` (default) only on a terminal, ``True`` always, ``False`` never.
 
     Returns
     -------
@@ -119,9 +131,13 @@ def run_demo(
     if quick:
         suite = suite.select([n for n in suite.names if n.startswith("paper-")])
     paper = make_suite("paper", [suite["paper-w3.5"]], "the paper's run, u = 2 V")
-    open_loop = evaluate(_paper_voltage, paper, observation="x_hat", name="open loop u = 2 V")
+    open_loop = evaluate(
+        _PaperVoltage(), paper, observation="x_hat", name="open loop u = 2 V", progress=progress
+    )
     save_figure(_observer_figure(open_loop), out / "open_loop_and_observer.png")
-    baseline = evaluate(LQIController(), suite, n_jobs=n_jobs, name="LQI on x_hat")
+    baseline = evaluate(
+        LQIController(), suite, n_jobs=n_jobs, name="LQI on x_hat", progress=progress
+    )
     save_figure(plot_overview(baseline), out / "baseline_overview.png")
     save_figure(plot_scenario(baseline["paper-w3.5"], baseline.policy), out / "baseline_w3.5.png")
     results = [open_loop, baseline]
@@ -130,7 +146,7 @@ def run_demo(
     extra: dict[str, str] = {}
     if path is not None:
         agent = load_agent(path)
-        agent_res = evaluate(agent, suite, n_jobs=n_jobs, name=agent.name)
+        agent_res = evaluate(agent, suite, n_jobs=n_jobs, name=agent.name, progress=progress)
         save_figure(plot_overview(agent_res), out / "agent_overview.png")
         results.append(agent_res)
         steps, wall = agent.meta.get("num_timesteps"), agent.meta.get("train_wall_time_s")

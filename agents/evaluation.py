@@ -30,7 +30,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import time
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,7 +48,8 @@ from agents.envs import (
 )
 from agents.io import atomic_write_json, atomic_write_text
 from agents.policies import OBSERVATIONS, ScenarioContext, as_policy
-from agents.scenarios import Scenario, Suite, load_suite
+from agents.progress import progress as progress_bar
+from agents.scenarios import Scenario, Suite, load_suite, selection_label
 from rotor_gym import DEFAULT_PARAMS, RotorParams
 from rotor_gym.extras import requires_extra
 from rotor_gym.validation import real_array
@@ -119,6 +120,14 @@ class EvaluationResult:
     results: tuple[ScenarioResult, ...]
     wall_time: float
     meta: dict[str, Any] = field(default_factory=dict)
+    #: What the policy itself uses (reports' "observes" column): the policy's
+    #: ``observes`` attribute (e.g. ``"nothing"`` for an open loop, which runs on an
+    #: env that computes ``x_hat`` but ignores it); default: ``observation``.
+    observes: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.observes:
+            object.__setattr__(self, "observes", self.observation)
 
     def __getitem__(self, name: str) -> ScenarioResult:
         for r in self.results:
@@ -142,6 +151,11 @@ class EvaluationResult:
         agg["n_settled"] = float(sum(r.settled for r in self.results))
         return agg
 
+    @property
+    def ran(self) -> str:
+        """What ran: the suite and its scenarios (:func:`agents.scenarios.selection_label`)."""
+        return selection_label(self.suite, [r.scenario.name for r in self.results])
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly record of everything but the trajectories."""
         return {
@@ -149,6 +163,7 @@ class EvaluationResult:
             "suite": self.suite,
             "suite_version": self.suite_version,
             "observation": self.observation,
+            "observes": self.observes,
             "wall_time": self.wall_time,
             "aggregate": self.aggregate,
             "scenarios": [r.as_dict() for r in self.results],
@@ -188,7 +203,7 @@ class EvaluationResult:
             from rich.table import Table
 
         rows = self.rows()
-        tab = Table(title=f"{self.policy} on {self.suite} ({self.observation})")
+        tab = Table(title=f"{self.policy} on {self.ran} (observes {self.observes})")
         for i, h in enumerate(rows[0]):
             tab.add_column(h, justify="left" if i == 0 else "right")
         for r in rows[1:]:
@@ -376,6 +391,7 @@ def evaluate(
     n_jobs: int = 1,
     record: bool = True,
     name: str | None = None,
+    progress: bool | None = False,
 ) -> EvaluationResult:
     """Evaluate ``policy`` on every scenario of ``suite``.
 
@@ -405,23 +421,36 @@ def evaluate(
         Keep the trajectories (needed for plots).
     name : str, optional
         Display name of the policy.
+    progress : bool or None
+        A bar over the scenarios on standard error (:func:`agents.progress.progress`):
+        ``True`` always, ``None`` only on a terminal, ``False`` (default) never. With
+        worker processes it counts the scenarios finished, in this process.
 
     Returns
     -------
     EvaluationResult
+        ``observes`` is the policy's ``observes`` attribute where it has one (a
+        controller that ignores its observation says so), else what it is given.
 
     Raises
     ------
     ValueError
         Unknown suite/scenario/policy env, or a policy action that is NaN/inf or of the wrong
         shape (the message names the scenario and step).
+    TypeError
+        ``progress`` neither a bool nor ``None``, or a policy's ``observes`` not a string.
     """
     s = load_suite(suite)
     if scenarios is not None:
         s = s.select(scenarios)
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
         raise ValueError(f"n_jobs must be a positive integer, got {n_jobs!r}")
+    if progress is not None and not isinstance(progress, bool):
+        raise TypeError(f"progress must be True, False or None, got {progress!r}")
     kind, what = _resolve_observation(policy, env_id, observation)
+    observes = getattr(policy, "observes", None)
+    if observes is not None and not isinstance(observes, str):
+        raise TypeError(f"the policy's observes must be a string, got {observes!r}")
     adapter = as_policy(policy, name)
     frames = n_frames if n_frames is not None else int(getattr(policy, "n_frames", 8))
     # a policy acts around the feed-forward only if it says so (agents.Agent.feedforward)
@@ -436,19 +465,39 @@ def evaluate(
         "record": record,
     }
     start = time.perf_counter()
-    if n_jobs == 1 or len(s.scenarios) == 1 or "fork" not in mp.get_all_start_methods():
-        results = [run_scenario(adapter, sc, **options) for sc in s.scenarios]
+    desc = f"{adapter.name} on {selection_label(s.name, s.names)}"
+    total = len(s.scenarios)
+    if n_jobs == 1 or total == 1 or "fork" not in mp.get_all_start_methods():
+        results: list[ScenarioResult] = []
+        with progress_bar(total, desc, unit="scenario", enabled=progress) as bar:
+            for sc in s.scenarios:
+                results.append(run_scenario(adapter, sc, **options))
+                bar.update()
     else:
         ctx = mp.get_context("fork")
-        workers = min(int(n_jobs), len(s.scenarios))
+        workers = min(int(n_jobs), total)
         with ProcessPoolExecutor(
             workers, mp_context=ctx, initializer=_init_worker, initargs=(adapter, options)
         ) as pool:
-            results = list(pool.map(_run_in_worker, s.scenarios))
-    label = what
+            futures: dict[Future[ScenarioResult], int] = {
+                pool.submit(_run_in_worker, sc): i for i, sc in enumerate(s.scenarios)
+            }
+            slots: list[ScenarioResult | None] = [None] * total
+            # the bar after the workers are forked; it counts results as they come back
+            with progress_bar(total, desc, unit="scenario", enabled=progress) as bar:
+                try:
+                    for fut in as_completed(futures):
+                        slots[futures[fut]] = fut.result()
+                        bar.update()
+                except BaseException:
+                    for fut in futures:  # a failed scenario: do not start the rest
+                        fut.cancel()
+                    raise
+        results = [r for r in slots if r is not None]
     return EvaluationResult(
-        adapter.name, s.name, s.version, label, tuple(results), time.perf_counter() - start
-    )
+        adapter.name, s.name, s.version, what, tuple(results), time.perf_counter() - start,
+        observes=observes or "",
+    )  # fmt: skip
 
 
 def compare_table(results: Iterable[EvaluationResult], extra: dict[str, str] | None = None) -> str:
@@ -471,7 +520,7 @@ def compare_table(results: Iterable[EvaluationResult], extra: dict[str, str] | N
         a = r.aggregate
         cells = [
             r.policy,
-            r.observation,
+            r.observes,
             f"{100 * a['stuck_fraction']:.1f} / {100 * a['max_stuck_fraction']:.1f}",
             f"{a['tracking_rms']:.4f} / {a['max_tracking_rms']:.4f}",
             f"{a['peak_to_peak']:.4f}",

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.io import atomic_path
-from agents.scenarios import Scenario
+from agents.scenarios import Scenario, selection_label
 from rotor_gym.extras import requires_extra
 
 with requires_extra("plotting (agents.plotting)"):
@@ -131,7 +131,11 @@ def plot_scenario(result: RecordedScenario, policy: str = "") -> Figure:
 
 
 def plot_overview(result: RecordedSuite) -> Figure:
-    """Grid of ``x3(t)`` against the set-point for every recorded scenario."""
+    """Grid of ``x3(t)`` against the set-point for every recorded scenario.
+
+    The title names the policy and what ran (:func:`agents.scenarios.selection_label`):
+    the suite and which of its scenarios, not the suite alone.
+    """
     recs = [r for r in result.results if r.trajectory is not None]
     if not recs:
         raise ValueError("no recorded trajectories to plot")
@@ -149,7 +153,8 @@ def plot_overview(result: RecordedSuite) -> Figure:
         )
     for ax in axs[len(recs) :]:
         ax.set_visible(False)
-    fig.suptitle(f"{result.policy} on {result.suite}: lower-disc speed x3 [rad/s]", fontsize=10)
+    ran = selection_label(result.suite, [r.scenario.name for r in result.results])
+    fig.suptitle(f"{result.policy} on {ran}: lower-disc speed x3 [rad/s]", fontsize=10)
     return fig
 
 

@@ -58,7 +58,9 @@ class ScenarioContext:
 class Controller(Protocol):
     """A model-based controller: stateful, re-initialised for each episode.
 
-    ``observation`` names the signal it consumes (one of :data:`OBSERVATIONS`).
+    ``observation`` names the signal it is given (one of :data:`OBSERVATIONS`). A
+    controller that ignores it may say what it uses in an ``observes`` string attribute
+    (e.g. ``"nothing"``), which the harness's tables show instead.
     """
 
     observation: str

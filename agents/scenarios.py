@@ -32,7 +32,7 @@ settle_tol : float
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -42,7 +42,7 @@ from agents.io import parse_json, read_json
 from rotor_gym import DEFAULT_PARAMS, RotorParams
 from rotor_gym.validation import real_number
 
-__all__ = ["Scenario", "Suite", "list_suites", "load_suite", "make_suite"]
+__all__ = ["Scenario", "Suite", "list_suites", "load_suite", "make_suite", "selection_label"]
 
 _FIELDS = (
     "name", "omega_ref", "dt", "horizon", "t_transient", "seed", "x0", "x0_hat",
@@ -230,6 +230,34 @@ def list_suites() -> list[str]:
     """Names of the suites shipped in ``agents/data/scenarios/``."""
     folder = _suites_folder()
     return sorted(p.name[: -len(".json")] for p in folder.iterdir() if p.name.endswith(".json"))
+
+
+def selection_label(suite: str, names: Sequence[str]) -> str:
+    """What ran, for titles and tables: the suite and which of its scenarios.
+
+    ``"default-v1 (11 scenarios)"``; ``"default-v1 (5 paper-* scenarios)"`` when more
+    than three share the first word of their names; up to three are named:
+    ``"default-v1 (paper-w3.5)"``.
+
+    Raises
+    ------
+    TypeError
+        If ``suite`` is not a string or ``names`` not a sequence of strings.
+    """
+    if not isinstance(suite, str):
+        raise TypeError(f"suite must be a string, got {suite!r}")
+    if isinstance(names, str) or not isinstance(names, Sequence):
+        raise TypeError(f"names must be a sequence of strings, got {names!r}")
+    if not all(isinstance(n, str) for n in names):
+        raise TypeError(f"names must be a sequence of strings, got {names!r}")
+    if not names:
+        return suite
+    if len(names) <= 3:
+        return f"{suite} ({', '.join(names)})"
+    heads = {n.split("-", 1)[0] for n in names}
+    if len(heads) == 1 and all("-" in n for n in names):
+        return f"{suite} ({len(names)} {heads.pop()}-* scenarios)"
+    return f"{suite} ({len(names)} scenarios)"
 
 
 def load_suite(suite: str | Path | Suite) -> Suite:

@@ -17,16 +17,14 @@ from agents.ablation.results import COLUMNS, SEED_COLUMNS, AblationResult, markd
 from agents.ablation.versions import SCHEMA_VERSION
 from agents.io import atomic_write_json, atomic_write_text
 from agents.locks import folder_lock
-from rotor_gym.extras import requires_extra
+from agents.progress import ProgressBar
+from agents.progress import progress as progress_bar
 
 __all__ = ["run_ablation"]
 
 
-def _progress(total: int, enabled: bool, desc: str) -> Any:
-    with requires_extra("the ablation's progress bar (or pass progress=False / --no-progress)"):
-        from tqdm.auto import tqdm
-
-    return tqdm(total=total, disable=not enabled, desc=desc, unit="cell", dynamic_ncols=True)
+def _progress(total: int, enabled: bool | None, desc: str) -> ProgressBar:
+    return progress_bar(total, desc, unit="cell", enabled=enabled)
 
 
 def _local_cpus() -> int:
@@ -45,7 +43,7 @@ def run_ablation(
     ray_address: str | None = None,
     ray_options: RayOptions | Mapping[str, Any] | None = None,
     force: bool = False,
-    progress: bool = True,
+    progress: bool | None = True,
     plots: bool = True,
     observers: Sequence[str] | None = None,
     conditions: Sequence[str] | None = None,
@@ -72,8 +70,9 @@ def run_ablation(
         (:class:`~agents.ablation.backends.RayOptions`).
     force : bool
         Recompute finished cells.
-    progress : bool
-        Show a tqdm progress bar.
+    progress : bool or None
+        A progress bar on standard error (:func:`agents.progress.progress`): ``True``
+        always, ``None`` only on a terminal, ``False`` never.
     plots : bool
         Write the PNG figures.
     observers, conditions : sequence of str, optional
@@ -87,6 +86,8 @@ def run_ablation(
     ------
     ValueError
         Invalid grid, names, ``jobs``, backend or Ray options.
+    TypeError
+        ``progress`` neither a bool nor ``None``.
     ImportError
         ``backend="ray"`` without ray installed.
     ConnectionError
@@ -101,6 +102,8 @@ def run_ablation(
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
         raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    if progress is not None and not isinstance(progress, bool):
+        raise TypeError(f"progress must be True, False or None, got {progress!r}")
     if backend != "ray" and (ray_address is not None or ray_options is not None):
         raise ValueError("ray_address and ray_options need backend='ray'")
     ray_opts: RayOptions | None = None
@@ -131,7 +134,7 @@ def _run_locked(
     backend: str,
     ray_opts: RayOptions | None,
     force: bool,
-    progress: bool,
+    progress: bool | None,
     plots: bool,
 ) -> AblationResult:
     """The work of :func:`run_ablation` (validated arguments, ``out`` locked)."""

@@ -34,14 +34,15 @@ COMMANDS: dict[str, str] = {
 }
 
 _EPILOG = """examples:
-  rotor-gym demo                                     # the README's main job
-  rotor-gym reproduce-paper --out results/paper      # Figures 4-6 of the paper
-  rotor-gym evaluate --policy lqi --out runs/eval    # LQI baseline on default-v1
-  rotor-gym train --algo ppo --out runs/ppo-obs      # train PPO (resumable)
-  rotor-gym ablation --out results/ablation          # observer ablation grid
-  rotor-gym bench env --quick                        # throughput ratio and accuracy
+  rotor-gym demo                                  # the paper's story, figures
+  rotor-gym reproduce-paper --out results/paper   # Figures 4-6 of the paper
+  rotor-gym evaluate --policy lqi --out runs/eval # LQI on the default-v1 suite
+  rotor-gym train --algo ppo --out runs/ppo-obs   # train PPO (resumable)
+  rotor-gym ablation --out results/ablation       # compare state estimators
+  rotor-gym bench env --quick                     # speed ratio and accuracy
 
-'rotor-gym COMMAND --help' shows each command's options, defaults and examples.
+'rotor-gym COMMAND --help' shows each command's options, defaults and examples. Long
+commands show a progress bar on a terminal (on stderr), and none in a pipe.
 """
 
 
@@ -72,8 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``rotor-gym`` argument parser with every subcommand."""
     parser = argparse.ArgumentParser(
         prog="rotor-gym",
-        description="Two-disc rotor with set-valued Stribeck friction: env, SPR observer,\n"
-        "controllers and agents (Juloski et al.).",
+        description="A two-disc rotor with set-valued Stribeck friction (Juloski et al.): "
+        "Gymnasium envs, the SPR observer, controllers and trained agents.",
         epilog=_EPILOG,
         formatter_class=HelpFormatter,
     )
@@ -86,9 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
             if bench_sub is None:
                 bench = sub.add_parser(
                     "bench",
-                    help="benchmarks: single env (accuracy, steps/s), vector env, time to parity",
-                    description="Benchmarks; each prints ratios against a peer measured in "
-                    "the same run\n(absolute numbers vary with machine load).",
+                    help="benchmarks: single env (and accuracy), vector env, time to parity",
+                    description="Benchmarks. Each prints ratios to a peer measured in the "
+                    "same run (absolute rates vary with the machine and its load).",
                     epilog="examples:\n  rotor-gym bench env --quick\n"
                     "  rotor-gym bench vector --quick\n  rotor-gym bench training\n",
                     formatter_class=HelpFormatter,

@@ -1,4 +1,4 @@
-"""What every ``rotor-gym`` subcommand shares: help layout, tables, errors."""
+"""What every ``rotor-gym`` subcommand shares: help layout, tables, errors, flags."""
 
 from __future__ import annotations
 
@@ -6,11 +6,13 @@ import argparse
 import math
 import re
 import sys
+import textwrap
 from typing import Any
 
 __all__ = [
     "CommandError",
     "HelpFormatter",
+    "add_deprecated_alias",
     "describe",
     "names",
     "positive_float",
@@ -19,12 +21,56 @@ __all__ = [
 ]
 
 
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Shows the options' defaults and keeps the description and examples as written.
+_LIST_ITEM = re.compile(r"(\*|-|\d+\.) ")
 
-    A default is shown unless the help already says it or there is none to show (a flag
-    that is off, ``None``, an empty list, a required option).
+
+def _wrap(text: str, width: int, first: str = "", rest: str = "") -> list[str]:
+    return textwrap.wrap(
+        text, width, initial_indent=first, subsequent_indent=rest,
+        break_on_hyphens=False, break_long_words=False,
+    )  # fmt: skip
+
+
+def _fill(text: str, width: int, first: str, rest: str) -> str:
+    return "\n".join(_wrap(text, width, first, rest))
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Wraps the help to the terminal, paragraph by paragraph, and shows the defaults.
+
+    Prose paragraphs (separated by blank lines) are refilled to the terminal's width;
+    list items (``* ``, ``- ``, ``1. ``) are refilled with a hanging indent; a paragraph
+    with an indented line (the examples, code) is kept as written. An option's default
+    is shown unless its help already says it or there is none to show (a flag that is
+    off, ``None``, an empty list, a required option).
     """
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        out = []
+        for para in re.split(r"\n[ \t]*\n", text.strip("\n")):
+            lines = para.splitlines()
+            if _LIST_ITEM.match(lines[0]):
+                items: list[str] = []
+                for line in lines:
+                    if _LIST_ITEM.match(line) or not items:
+                        items.append(line.strip())
+                    else:  # the item's continuation line
+                        items[-1] += " " + line.strip()
+                filled = []
+                for item in items:
+                    match = _LIST_ITEM.match(item)
+                    hang = " " * (len(match.group(0)) if match else 0)
+                    filled.append(_fill(item, width, indent, indent + hang))
+                out.append("\n".join(filled))
+            elif any(line[:1].isspace() for line in lines):  # preformatted
+                out.append("\n".join(indent + line for line in lines))
+            else:
+                out.append(_fill(" ".join(line.strip() for line in lines), width, indent, indent))
+        return "\n\n".join(out)
+
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        # as argparse's, but a hyphenated name (ppo-observer-integral) is never split
+        return _wrap(" ".join(text.split()), width)
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ""
@@ -39,6 +85,40 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
         ):
             return text
         return super()._get_help_string(action)
+
+
+class _DeprecatedAlias(argparse.Action):
+    """An old spelling of an option: stores into the new one's ``dest``, with a warning."""
+
+    def __init__(self, option_strings: list[str], dest: str, new: str = "", **kw: Any) -> None:
+        self.new = new
+        super().__init__(option_strings, dest, **kw)
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        print(
+            f"{parser.prog}: warning: {option_string} is deprecated; use {self.new}",
+            file=sys.stderr,
+        )
+        setattr(namespace, self.dest, values)
+
+
+def add_deprecated_alias(
+    parser: argparse.ArgumentParser, old: str, new: str, dest: str, type: Any = None
+) -> None:
+    """Accept the option ``old`` as ``new`` (same ``dest``), hidden from ``--help``.
+
+    Using it prints ``warning: OLD is deprecated; use NEW`` on stderr.
+    """
+    parser.add_argument(
+        old, dest=dest, type=type, new=new, action=_DeprecatedAlias,
+        default=argparse.SUPPRESS, help=argparse.SUPPRESS,
+    )  # fmt: skip
 
 
 class CommandError(Exception):

@@ -1,10 +1,12 @@
-"""``rotor-gym ablation``: the observer ablation grid (logic in :mod:`agents.ablation`).
+"""``rotor-gym ablation``: the observer ablation grid, locally in parallel or on Ray.
 
-Estimators x conditions (noise, quantization, delay, friction/inertia mismatch, wrong
-initial estimate), open loop and closed loop, run locally in parallel or as Ray tasks.
-Reruns skip the cells already in ``<out>/cells/`` (``--force`` recomputes them). Writes
-``ablation.csv``, ``ablation_seeds.csv``, ``ablation.json``, ``ablation.md`` and
-``residual.png``, ``closed_loop.png``, ``traces.png`` into ``--out``.
+Runs every estimator of the grid (the SPR observer, a Luenberger observer, an EKF, ...)
+under every condition (measurement noise, encoder quantization, delay, friction and
+inertia mismatch, a wrong initial estimate), open loop and in closed loop with the LQI
+controller, several seeds each. Finished cells are kept in <out>/cells/ and reused by
+the next run (--force recomputes them). Writes ablation.csv, ablation_seeds.csv,
+ablation.json, ablation.md and the figures residual.png, closed_loop.png and traces.png
+to --out. docs/ablation.md explains the grid and its results.
 """
 
 from __future__ import annotations
@@ -17,16 +19,18 @@ from typing import Any
 
 from agents.cli._common import CommandError, describe, names, positive_int
 
-HELP = "the observer ablation grid (estimators x conditions), local or on Ray"
+HELP = "compare state estimators under noise, delay and mismatch (local or on Ray)"
 DESCRIPTION = describe(__doc__)
 EPILOG = """examples:
-  rotor-gym ablation                                   # default grid, all local cores
+  rotor-gym ablation                            # default grid, all local cores
   rotor-gym ablation --grid full --jobs 2 --out results/ablation-full
-  rotor-gym ablation --backend ray                     # the same cells as Ray tasks
-  rotor-gym ablation --backend ray --ray-address auto  # on a running cluster
+  rotor-gym ablation --backend ray              # the same cells as Ray tasks
+  rotor-gym ablation --backend ray --ray-address auto   # on a running cluster
   rotor-gym ablation --backend ray --ray-address head:6379 --jobs 64 \\
-      --ray-runtime-env runtime_env.json --ray-max-retries 2   # e.g. {"pip": ["rotor-gym"]}
+      --ray-runtime-env runtime_env.json --ray-max-retries 2
   rotor-gym ablation --observers spr,ekf --conditions nominal,delay-1
+
+runtime_env.json is a Ray runtime environment, e.g. {"pip": ["rotor-gym"]}.
 """
 
 
@@ -37,54 +41,87 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--grid",
         default="default",
-        help=f"grid name ({', '.join(list_grids())}; 'default'/'full' = newest) or JSON path",
+        metavar="NAME|FILE",
+        help=f"a shipped grid ({', '.join(list_grids())}; default and full name the newest of "
+        "each) or a grid JSON file",
     )
-    p.add_argument("--out", default="results/ablation", help="output folder")
+    p.add_argument("--out", default="results/ablation", metavar="DIR", help="output folder")
     p.add_argument(
         "--jobs",
         type=positive_int,
         default=None,
-        help="parallel workers, or Ray tasks in flight (None: all local CPUs; on a Ray "
-        "cluster all cells at once)",
+        metavar="N",
+        help="parallel workers, or Ray tasks in flight (default: every local CPU; on a Ray "
+        "cluster, every cell at once)",
     )
-    p.add_argument("--backend", choices=("local", "ray"), default="local", help="executor")
+    p.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="where the cells run: local worker processes or Ray tasks",
+    )
     ray = p.add_argument_group("Ray backend (docs/ablation.md, 'Running on a cluster')")
     ray.add_argument(
         "--ray-address",
         default=None,
-        help="cluster address: auto, host:port or ray://host:port (None: start Ray locally)",
+        metavar="ADDRESS",
+        help="cluster address: auto, host:port or ray://host:port (default: start Ray "
+        "on this machine)",
     )
     ray.add_argument(
         "--ray-connect-timeout",
         type=float,
         default=None,
-        help="seconds to reach --ray-address before failing (None: 20)",
+        metavar="SECONDS",
+        help="time to reach --ray-address before failing (default: 20)",
     )
-    ray.add_argument("--ray-num-cpus", type=float, default=None, help="CPUs per task (None: 1)")
-    ray.add_argument("--ray-num-gpus", type=float, default=None, help="GPUs per task (None: 0)")
-    ray.add_argument("--ray-memory", type=int, default=None, help="memory per task [bytes]")
+    ray.add_argument(
+        "--ray-num-cpus", type=float, default=None, metavar="N", help="CPUs per task (default: 1)"
+    )
+    ray.add_argument(
+        "--ray-num-gpus", type=float, default=None, metavar="N", help="GPUs per task (default: 0)"
+    )
+    ray.add_argument(
+        "--ray-memory", type=int, default=None, metavar="BYTES", help="memory per task"
+    )
     ray.add_argument(
         "--ray-resources",
         default=None,
-        help="custom resources per task: JSON object or file, e.g. '{\"rotor\": 1}'",
+        metavar="JSON",
+        help="custom resources per task: a JSON object or file, e.g. '{\"rotor\": 1}'",
     )
     ray.add_argument(
         "--ray-max-retries",
         type=int,
         default=None,
-        help="retries of a task whose worker died (None: 3)",
+        metavar="N",
+        help="retries of a task whose worker died (default: 3)",
     )
     ray.add_argument(
         "--ray-runtime-env",
         default=None,
-        help='runtime_env of every task: JSON object or file, e.g. \'{"pip": ["rotor-gym"]}\' '
-        'or \'{"working_dir": "."}\'',
+        metavar="JSON",
+        help='Ray runtime_env of every task: a JSON object or file, e.g. \'{"working_dir": "."}\'',
     )
     p.add_argument("--force", action="store_true", help="recompute finished cells")
-    p.add_argument("--observers", default=None, help="comma-separated subset of observers")
-    p.add_argument("--conditions", default=None, help="comma-separated subset of conditions")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--observers",
+        default=None,
+        metavar="NAMES",
+        help="run only these estimators of the grid, comma-separated (e.g. spr,ekf)",
+    )
+    p.add_argument(
+        "--conditions",
+        default=None,
+        metavar="NAMES",
+        help="run only these conditions of the grid, comma-separated (e.g. nominal,delay-1)",
+    )
+    p.add_argument("--no-plots", action="store_true", help="write no figures")
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar (there is none anyway when stderr is not a terminal)",
+    )
 
 
 def _json_object(text: str | None, flag: str) -> dict[str, Any] | None:
@@ -132,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
             ray_address=args.ray_address,
             ray_options=_ray_options(args),
             force=args.force,
-            progress=not args.no_progress,
+            progress=False if args.no_progress else None,  # None: on a terminal only
             plots=not args.no_plots,
             observers=names(args.observers),
             conditions=names(args.conditions),

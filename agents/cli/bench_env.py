@@ -1,12 +1,12 @@
-"""``rotor-gym bench env``: single-env throughput beside Pendulum-v1, and accuracy.
+"""``rotor-gym bench env``: single-env speed beside Pendulum-v1, and accuracy.
 
-The envs of ``CASES`` (``RotorFriction-v0``; ``RotorFrictionObserved-v0``, the SPR
-observer in the loop) and ``Pendulum-v1`` are made with ``gym.make`` (the same wrapper
-stack) and stepped in the same process, interleaved over several rounds; the ratio of the
-medians is printed (machines are noisy: absolute steps/s are not comparable across runs,
-the ratio is). Then the
-simulator's largest state error at every control instant of the paper's 20 s stick-slip
-run (u = 2 V, x(0) = 0, dt = 0.01 s) against the DOP853 reference (rtol 1e-12).
+Steps RotorFriction-v0, RotorFrictionObserved-v0 (the SPR observer in the loop) and
+Gymnasium's Pendulum-v1, each made by gym.make, with random actions, interleaved over
+several rounds in one process. Prints each env's median steps per second and its ratio
+to Pendulum-v1: absolute rates vary with the machine and its load, the ratio compares.
+Then prints the simulator's largest state error over the paper's 20 s stick-slip run
+(u = 2 V from rest, dt = 0.01 s) against a high-accuracy reference (scipy's DOP853,
+rtol 1e-12).
 """
 
 from __future__ import annotations
@@ -27,21 +27,27 @@ CASES: dict[str, dict[str, Any]] = {
     "RotorFrictionObserved-v0": {},
 }
 
-HELP = "single-env steps/s as a ratio to Pendulum-v1, and accuracy vs the reference"
+HELP = "single-env steps per second as a ratio to Pendulum-v1, and accuracy"
 DESCRIPTION = describe(__doc__)
 EPILOG = """examples:
-  rotor-gym bench env                       # 5 rounds of 20000 steps per env
-  rotor-gym bench env --quick               # 2 rounds of 2000 steps (a few seconds)
+  rotor-gym bench env                  # 5 rounds of 20000 steps per env
+  rotor-gym bench env --quick          # 2 rounds of 2000 steps (a few seconds)
   rotor-gym bench env --json bench_env.json
 """
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``bench env``."""
-    p.add_argument("--steps", type=positive_int, default=20000, help="steps per env per round")
-    p.add_argument("--rounds", type=positive_int, default=5, help="interleaved rounds")
+    p.add_argument(
+        "--steps", type=positive_int, default=20000, metavar="N", help="steps per env per round"
+    )
+    p.add_argument(
+        "--rounds", type=positive_int, default=5, metavar="N", help="interleaved rounds"
+    )
     p.add_argument("--quick", action="store_true", help="2 rounds of 2000 steps")
-    p.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+    p.add_argument(
+        "--json", type=Path, default=None, metavar="FILE", help="also write the numbers here"
+    )
 
 
 def steps_per_second(env_id: str, n: int, seed: int = 0, **kwargs: Any) -> float:
@@ -67,25 +73,33 @@ def run(args: argparse.Namespace) -> int:
     """Run ``bench env``; returns the exit status."""
     import numpy as np
 
+    from agents.progress import progress
     from rotor_gym.simulation import simulate, simulate_reference
 
     steps, rounds = (2000, 2) if args.quick else (args.steps, args.rounds)
     rates: dict[str, list[float]] = {name: [] for name in CASES}
     pend = []
-    for name, kwargs in CASES.items():  # warm-up: compiled kernels load (or compile) here
-        steps_per_second(name, 10, **kwargs)
-    for _ in range(rounds):
-        for name, kwargs in CASES.items():
-            rates[name].append(steps_per_second(name, steps, **kwargs))
-        pend.append(steps_per_second("Pendulum-v1", steps))
+    # one bar step per measurement (between the timed loops, never inside one)
+    total = len(CASES) + rounds * (len(CASES) + 1) + 1
+    with progress(total, "bench env", unit="run") as bar:
+        for name, kwargs in CASES.items():  # warm-up: compiled kernels load (or compile) here
+            steps_per_second(name, 10, **kwargs)
+            bar.update()
+        for _ in range(rounds):
+            for name, kwargs in CASES.items():
+                rates[name].append(steps_per_second(name, steps, **kwargs))
+                bar.update()
+            pend.append(steps_per_second("Pendulum-v1", steps))
+            bar.update()
+        # accuracy at the default settings: the paper's 20 s stick-slip run, every instant
+        bar.describe("bench env: accuracy")
+        u = np.full(2000, 2.0)
+        X = simulate(np.zeros(3), u, 0.01)
+        R = simulate_reference(np.zeros(3), u, 0.01, rtol=1e-12, atol=1e-13)
+        err = float(np.abs(X - R).max())
+        bar.update()
     med = {name: float(np.median(v)) for name, v in rates.items()}
     r, p = med["RotorFriction-v0"], float(np.median(pend))
-
-    # accuracy at the default settings: the paper's 20 s stick-slip run, every instant
-    u = np.full(2000, 2.0)
-    X = simulate(np.zeros(3), u, 0.01)
-    R = simulate_reference(np.zeros(3), u, 0.01, rtol=1e-12, atol=1e-13)
-    err = float(np.abs(X - R).max())
 
     out: dict[str, Any] = {
         "rotor_steps_per_s": r,

@@ -1,26 +1,19 @@
-"""``rotor-gym bench vector``: the native vector env against ``Pendulum-v1``.
+"""``rotor-gym bench vector``: vector-env speed for several batch sizes, beside Pendulum-v1.
 
-Measures env-steps per second of the batched implementations (``IMPLEMENTATIONS``: the
-native vector env :class:`rotor_gym.envs.vector.RotorFrictionVectorEnv` (the compiled
-stepper) and the observed
-vector env of ``RotorFrictionObserved-v0``, N plants and N SPR observers; both from
-``gym.make_vec(..., vectorization_mode="vector_entry_point")``) for several batch sizes N
-and two action workloads, beside single-env ``Pendulum-v1`` steps per second (``gym.make``,
-default wrappers) measured in the same run, interleaved with the vector-env measurements so
-that both see the same machine load. Prints a markdown table of the ratios
-``vector env-steps/s / Pendulum steps/s``; ``--out`` writes the numbers as JSON.
+Steps the native vector env of RotorFriction-v0 and the observed vector env of
+RotorFrictionObserved-v0 (N plants and N SPR observers), both made by gym.make_vec with
+vectorization_mode="vector_entry_point", for each batch size N under two workloads:
 
-Workloads:
+* random: uniform random actions in [-1, 1] (the rotors mostly stick, with frequent
+  breakaways, so every step handles stick/slip events);
+* stick-slip: the paper's constant u = 2 V (the lower discs mostly slip, with periodic
+  stops).
 
-* ``random``: i.i.d. uniform actions in ``[-1, 1]`` each step (the rotors mostly stick,
-  with frequent breakaways: the event path is exercised every step);
-* ``stick-slip``: the paper's constant ``u = 2 V`` (``a = 0.4``): the lower discs slip
-  with periodic stops, so the RK4 slip path dominates.
-
-The observed vector env is measured twice: with its default ``observer_threads`` (the
-observers in blocks of at least 2048 stepped by worker threads, one per CPU at most; the
-plant and the Pendulum peer run on one thread) and with the observers split into one block
-per CPU whatever N (``observer_threads=os.cpu_count()``).
+Single-env Pendulum-v1 (gym.make) is stepped in between, so that both see the same
+machine load. Prints env-steps per second and the ratio to Pendulum-v1 for each row,
+then a markdown table; --out writes the numbers as JSON. The observed vector env is
+measured twice: with its default observer threads and with the observers split over
+every CPU whatever N.
 """
 
 from __future__ import annotations
@@ -31,7 +24,7 @@ import os
 import platform
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -39,25 +32,45 @@ import numpy as np
 import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
 from agents.cli._common import describe, positive_float, positive_int
 
-HELP = "vector-env env-steps/s for several N as ratios to single-env Pendulum-v1"
+if TYPE_CHECKING:
+    from agents.progress import ProgressBar
+
+HELP = "vector-env steps per second for several batch sizes, as ratios to Pendulum-v1"
 DESCRIPTION = describe(__doc__)
 EPILOG = """examples:
-  rotor-gym bench vector                    # N = 1, 64, 1024, 8192
+  rotor-gym bench vector               # N = 1, 64, 1024, 8192
   rotor-gym bench vector --quick --out bench_vector.json
-  rotor-gym bench vector --sync             # also SyncVectorEnv of single envs, N = 64
+  rotor-gym bench vector --sync        # also a SyncVectorEnv of 64 single envs
 """
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``bench vector``."""
     p.add_argument(
-        "--sizes", type=positive_int, nargs="+", default=[1, 64, 1024, 8192], help="batch sizes N"
+        "--sizes",
+        type=positive_int,
+        nargs="+",
+        default=[1, 64, 1024, 8192],
+        metavar="N",
+        help="batch sizes (default: 1 64 1024 8192)",
     )
-    p.add_argument("--window", type=positive_float, default=0.03, help="seconds per window")
-    p.add_argument("--windows", type=positive_int, default=15, help="interleaved window pairs")
-    p.add_argument("--quick", action="store_true", help="6 windows")
-    p.add_argument("--sync", action="store_true", help="also SyncVectorEnv, N = 64")
-    p.add_argument("--out", type=Path, default=None, help="write the numbers as JSON here")
+    p.add_argument(
+        "--window",
+        type=positive_float,
+        default=0.03,
+        metavar="SECONDS",
+        help="length of one timed window",
+    )
+    p.add_argument(
+        "--windows", type=positive_int, default=15, metavar="N", help="interleaved window pairs"
+    )
+    p.add_argument("--quick", action="store_true", help="6 window pairs")
+    p.add_argument(
+        "--sync", action="store_true", help="also Gymnasium's SyncVectorEnv of 64 single envs"
+    )
+    p.add_argument(
+        "--out", type=Path, default=None, metavar="FILE", help="write the numbers as JSON here"
+    )
 
 
 WORKLOADS = ("random", "stick-slip")
@@ -166,8 +179,12 @@ def _row(
     pend: _Pendulum,
     window_s: float,
     windows: int,
+    bar: ProgressBar,
 ) -> dict[str, Any]:
-    """One table row: ``env`` (``n_env`` sub-envs) under ``workload``, then closed."""
+    """One table row: ``env`` (``n_env`` sub-envs) under ``workload``, then closed.
+
+    Its line is printed through ``bar`` (a progress bar stays below it).
+    """
     env.reset(seed=0)
     acts = _actions(workload, n_env)
     for i in range(100):  # warm-up: leave the reset transient
@@ -176,12 +193,12 @@ def _row(
     states = getattr(env.unwrapped, "states", None)
     stuck = float(np.mean(states[:, 2] == 0.0)) if states is not None else float("nan")
     env.close()
-    print(
+    bar.echo(
         f"  {workload:10s} N={n_env:5d}: {m['env_steps_per_s']:12.4g} env-steps/s "
         f"({m['ratio_vs_pendulum']:7.1f}x Pendulum {m['pendulum_steps_per_s']:.4g}/s;"
-        f" median {m['ratio_median_of_windows']:.1f}x)  [{impl}]",
-        flush=True,
+        f" median {m['ratio_median_of_windows']:.1f}x)  [{impl}]"
     )
+    bar.update()
     return {
         "impl": impl,
         "workload": workload,
@@ -191,38 +208,32 @@ def _row(
     }
 
 
-def run_bench(sizes: list[int], window_s: float, windows: int, sync: bool) -> dict[str, Any]:
-    """All measurements (see :func:`_measure`)."""
+def run_bench(
+    sizes: list[int],
+    window_s: float,
+    windows: int,
+    sync: bool,
+    progress: bool | None = False,
+) -> dict[str, Any]:
+    """All measurements (see :func:`_measure`), a line printed per row.
+
+    ``progress``: a bar over the rows on stderr (:func:`agents.progress.progress`:
+    ``True`` always, ``None`` only on a terminal, ``False`` never).
+    """
+    from agents.progress import progress as progress_bar
+
     rows: list[dict[str, Any]] = []
-    pend = _Pendulum()
-    for impl, factory in IMPLEMENTATIONS.items():
-        for workload in WORKLOADS:
-            for n_env in sizes:
-                rows.append(_row(impl, factory(n_env), workload, n_env, pend, window_s, windows))
-    if sync:
-        n_env = 64
-        env = _make(n_env, "sync")
-        env.reset(seed=0)
-        acts = _actions("random", n_env)
-        for i in range(20):
-            env.step(acts[i % len(acts)])
-        m = _measure(env, acts, pend, window_s, max(2, windows // 3))
-        env.close()
-        rows.append(
-            {
-                "impl": "SyncVectorEnv(RotorFrictionEnv)",
-                "workload": "random",
-                "num_envs": n_env,
-                **m,
-                "stuck_fraction_at_end": float("nan"),
-            }
-        )
-        print(
-            f"  sync       N={n_env:5d}: {m['env_steps_per_s']:12.4g} env-steps/s "
-            f"({m['ratio_vs_pendulum']:7.1f}x)",
-            flush=True,
-        )
-    pend.env.close()
+    total = len(IMPLEMENTATIONS) * len(WORKLOADS) * len(sizes) + int(sync)
+    with progress_bar(total, "bench vector", unit="row", enabled=progress) as bar:
+        pend = _Pendulum()
+        for impl, factory in IMPLEMENTATIONS.items():
+            for workload in WORKLOADS:
+                for n_env in sizes:
+                    env = factory(n_env)
+                    rows.append(_row(impl, env, workload, n_env, pend, window_s, windows, bar))
+        if sync:
+            rows.append(_sync_row(pend, window_s, windows, bar))
+        pend.env.close()
     return {
         "rows": rows,
         "window_seconds": window_s,
@@ -235,6 +246,30 @@ def run_bench(sizes: list[int], window_s: float, windows: int, sync: bool) -> di
             "cpu_count": os.cpu_count(),
             "loadavg": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         },
+    }
+
+
+def _sync_row(pend: _Pendulum, window_s: float, windows: int, bar: ProgressBar) -> dict[str, Any]:
+    """The row of Gymnasium's ``SyncVectorEnv`` of 64 single envs, random actions."""
+    n_env = 64
+    env = _make(n_env, "sync")
+    env.reset(seed=0)
+    acts = _actions("random", n_env)
+    for i in range(20):
+        env.step(acts[i % len(acts)])
+    m = _measure(env, acts, pend, window_s, max(2, windows // 3))
+    env.close()
+    bar.echo(
+        f"  sync       N={n_env:5d}: {m['env_steps_per_s']:12.4g} env-steps/s "
+        f"({m['ratio_vs_pendulum']:7.1f}x)"
+    )
+    bar.update()
+    return {
+        "impl": "SyncVectorEnv(RotorFrictionEnv)",
+        "workload": "random",
+        "num_envs": n_env,
+        **m,
+        "stuck_fraction_at_end": float("nan"),
     }
 
 
@@ -261,7 +296,7 @@ def run(args: argparse.Namespace) -> int:
         f"RotorFriction-v0 vector env vs Pendulum-v1 (fastest of {windows} interleaved "
         f"windows of ~{args.window} s)"
     )
-    result = run_bench(args.sizes, args.window, windows, args.sync)
+    result = run_bench(args.sizes, args.window, windows, args.sync, progress=None)
     print()
     print(markdown(result))
     if args.out is not None:

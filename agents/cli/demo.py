@@ -1,10 +1,15 @@
-"""``rotor-gym demo``: the paper's story on the embedded defaults (the README's main job).
+"""``rotor-gym demo``: the paper's story in one command, on the default parameters.
 
-1. Open loop, u = 2 V from x(0) = 0: the rotor stick-slips (exact simulation, checked
-   against the DOP853 reference).
-2. The SPR observer (LMI gains) converges from the paper's wrong estimate (3, 3, 3).
-3. The LQI baseline on the estimate removes stick-slip at every set-point.
-4. The shipped PPO agent on the same scenarios.
+1. Open loop at u = 2 V from rest: the lower disc stick-slips (exact simulation,
+   checked against a high-accuracy reference).
+2. The SPR observer, which measures only the twist angle y = x1, converges from the
+   paper's wrong initial estimate (3, 3, 3).
+3. The LQI controller on that estimate removes stick-slip at every set-point.
+4. The shipped PPO agent (or your own, with --agent) on the same scenarios.
+
+Prints the results and writes figures, summary.md and summary.json to --out. Runs the
+five paper-* scenarios of the default-v1 suite (--full: all of them). Needs the [agents]
+and [plots] extras.
 """
 
 from __future__ import annotations
@@ -19,37 +24,39 @@ import numpy as np
 from agents.cli._common import describe, positive_int
 from rotor_gym import RotorParams
 
-HELP = "the paper's story: open loop, observer, LQI baseline, shipped PPO agent"
-DESCRIPTION = describe(
-    __doc__,
-    """
-Prints the metrics table and writes figures, summary.md and summary.json to --out.
-Needs the [agents] and [plots] extras (pip install 'rotor-gym[all]').""",
-)
+HELP = "the paper's story: open loop, observer, LQI controller, shipped PPO agent"
+DESCRIPTION = describe(__doc__)
 EPILOG = """examples:
-  rotor-gym demo                          # five paper-* scenarios, results/main/
-  rotor-gym demo --full --jobs 2          # the whole default-v1 suite
-  rotor-gym demo --out /tmp/story --agent runs/ppo-obs   # your own trained agent
+  rotor-gym demo                     # the paper-* scenarios, into results/main/
+  rotor-gym demo --full --jobs 2     # the whole default-v1 suite
+  rotor-gym demo --out /tmp/story --agent runs/ppo-obs   # your own agent
 """
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``demo``."""
-    p.add_argument("--out", type=Path, default=Path("results/main"), help="output folder")
     p.add_argument(
-        "--full", action="store_true", help="the whole default-v1 suite, not only paper-*"
+        "--out", type=Path, default=Path("results/main"), metavar="DIR", help="output folder"
+    )
+    p.add_argument(
+        "--full",
+        action="store_true",
+        help="run the whole default-v1 suite, not only its five paper-* scenarios",
     )
     p.add_argument(
         "--jobs",
         type=positive_int,
         default=min(2, os.cpu_count() or 1),
+        metavar="N",
         help="worker processes for the evaluations",
     )
     p.add_argument(
         "--agent",
         type=Path,
         default=None,
-        help="trained agent (run folder, agent folder or zip) instead of the shipped one",
+        metavar="AGENT",
+        help="a trained agent to show instead of the shipped one: a run folder, an agent "
+        "folder or a model.zip",
     )
 
 
@@ -61,6 +68,7 @@ def open_loop(out: Path, params: RotorParams) -> dict[str, float]:
     reference.
     """
     from agents.plotting import save_figure
+    from agents.progress import progress
     from rotor_gym.extras import requires_extra
     from rotor_gym.simulation import simulate, simulate_reference
 
@@ -69,8 +77,11 @@ def open_loop(out: Path, params: RotorParams) -> dict[str, float]:
 
     dt, n = 0.01, 2000
     u = np.full(n, 2.0)
-    X = simulate(np.zeros(3), u, dt, params)
-    R = simulate_reference(np.zeros(3), u, dt, params)
+    with progress(2, "open loop: exact run, then the reference", unit="run") as bar:
+        X = simulate(np.zeros(3), u, dt, params)
+        bar.update()
+        R = simulate_reference(np.zeros(3), u, dt, params)
+        bar.update()
     t = np.arange(n + 1) * dt
     tail = slice(1000, None)  # t >= 10 s
     stuck = X[tail, 2] == 0.0
@@ -116,6 +127,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {k:34s} {v:.4g}")
     (out / "open_loop.json").write_text(json.dumps(ol, indent=2))
     print("\n== Observer, baseline and agent on the harness scenarios ==", flush=True)
-    run_demo(out, quick=not args.full, n_jobs=args.jobs, agent_path=args.agent)
+    run_demo(out, quick=not args.full, n_jobs=args.jobs, agent_path=args.agent, progress=None)
     print(f"\nfigures, summary.md and summary.json written to {out}/")
     return 0

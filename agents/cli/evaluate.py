@@ -1,8 +1,12 @@
-"""``rotor-gym evaluate``: controllers and trained agents on a scenario suite.
+"""``rotor-gym evaluate``: controllers and trained agents on a versioned scenario suite.
 
-Prints a table per policy and a comparison table; writes ``<out>/<policy>/results.json``,
-``results.md`` and plots (x3, u, estimate), plus ``<out>/summary.{md,json}``. Built-in
-policies need the core install only (plots need [plots]); ``--load`` needs [agents].
+Each policy runs every scenario of the suite (default-v1: the paper's set-points from
+rest, random starts, friction and drive mismatch, measurement noise, encoder
+quantization) and is scored after the transient on the time stuck, the tracking error,
+the speed ripple and the voltage. Prints a table per policy and one comparing them;
+writes <out>/<policy>/results.json, results.md and figures, and <out>/summary.md and
+summary.json. The built-in controllers need only the core install (figures need the
+[plots] extra); --load needs the [agents] extra.
 """
 
 from __future__ import annotations
@@ -12,16 +16,21 @@ import re
 from pathlib import Path
 from typing import Any
 
-from agents.cli._common import CommandError, describe, positive_int, print_table
+from agents.cli._common import (
+    CommandError,
+    add_deprecated_alias,
+    describe,
+    positive_int,
+    print_table,
+)
 
-HELP = "evaluate controllers and trained agents on a versioned scenario suite"
+HELP = "score controllers and trained agents on a scenario suite"
 DESCRIPTION = describe(__doc__)
 EPILOG = """examples:
   rotor-gym evaluate --policy open-loop --policy lqi --out runs/eval
-  rotor-gym evaluate --load runs/ppo-obs --policy lqi --suite default-v1 --out runs/eval \\
-      --n-jobs 2
+  rotor-gym evaluate --load runs/ppo-obs --policy lqi --out runs/eval --jobs 2
   rotor-gym evaluate --policy lqi --sweep setpoint --out runs/sweeps
-  rotor-gym evaluate --policy lqi --measurement encoders --out runs/eval-encoders
+  rotor-gym evaluate --policy lqi --measurement encoders --out runs/eval-enc
 """
 
 _BUILTIN = ("open-loop", "lqi", "lqi-state")
@@ -51,37 +60,51 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         choices=_BUILTIN,
-        help="built-in controller; repeatable",
+        metavar="NAME",
+        help="a built-in controller: open-loop (constant voltage), lqi (LQI on the observer's "
+        "estimate) or lqi-state (LQI on the true state, a bound); repeatable",
     )
     p.add_argument(
         "--load",
         action="append",
         default=[],
         type=Path,
-        help="trained agent: shipped name (agents.list_pretrained()), run folder, agent "
-        "folder or model.zip; repeatable",
+        metavar="AGENT",
+        help="a trained agent: a shipped name (ppo-observer-integral, ...), a run folder of "
+        "'rotor-gym train', an agent folder or a model.zip; repeatable",
     )
     p.add_argument(
         "--suite",
         default="default-v1",
-        help=f"shipped suite ({', '.join(list_suites())}) or a JSON path",
+        metavar="NAME|FILE",
+        help=f"a shipped suite ({', '.join(list_suites())}) or a suite JSON file",
     )
-    p.add_argument("--scenarios", nargs="*", default=None, help="subset of the suite's scenarios")
+    p.add_argument(
+        "--scenarios",
+        nargs="*",
+        default=None,
+        metavar="NAME",
+        help="run only these scenarios of the suite (default: all)",
+    )
     p.add_argument(
         "--sweep",
         choices=sorted(SWEEPS),
         default=None,
-        help="a parameter sweep instead of the suite",
+        metavar="NAME",
+        help=f"run a parameter sweep instead of the suite: {', '.join(sorted(SWEEPS))}",
     )
-    p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--n-jobs", type=positive_int, default=1, help="worker processes")
-    p.add_argument("--no-plots", action="store_true", help="no trajectories, no PNG figures")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--jobs", type=positive_int, default=1, metavar="N", help="worker processes")
+    add_deprecated_alias(p, "--n-jobs", "--jobs", "jobs", positive_int)
+    p.add_argument(
+        "--no-plots", action="store_true", help="write no figures (and keep no trajectories)"
+    )
     p.add_argument(
         "--measurement",
         choices=("y", "encoders"),
         default="y",
-        help="what the observer of x_hat uses: y (the SPR observer, default) or both encoder "
-        "angles (observers.rotor.encoders)",
+        help="what the observer behind the estimate measures: y (the twist angle, the SPR "
+        "observer) or encoders (both disc angles, the encoder observer)",
     )
 
 
@@ -116,12 +139,13 @@ def run(args: argparse.Namespace) -> int:
             policy,
             suite,
             scenarios=args.scenarios,
-            n_jobs=args.n_jobs,
+            n_jobs=args.jobs,
             record=not args.no_plots,
             name=label,
+            progress=None,  # a bar on a terminal, nothing in a pipe
             **extra,
         )
-        print_table(f"{res.policy} on {res.suite}\n\n{res.table()}\n", res.rich_table())
+        print_table(f"{res.policy} on {res.ran}\n\n{res.table()}\n", res.rich_table())
         res.save(args.out / _slug(label), plots=not args.no_plots)
         results.append(res)
     table = compare_table(results, training or None)

@@ -1,9 +1,11 @@
-"""``rotor-gym reproduce-paper``: the simulation of Juloski et al. (section V).
+"""``rotor-gym reproduce-paper``: the simulation of section V of Juloski et al.
 
-The plant is ``RotorFriction-v0`` (exact event-driven simulation) at ``dt = 0.01`` s with
-``u = 2`` V (action 0.4) from ``x(0) = 0``; the observer is ``ObserverWrapper`` with the
-LMI gains for Table I, started at ``x^(0) = (3, 3, 3)``, and sees only ``u`` and ``y = x1``.
-Writes Figures 4, 5, 6 and ``summary.json``.
+The rotor runs open loop at u = 2 V from rest for 20 s (RotorFriction-v0, exact
+event-driven simulation, dt = 0.01 s). The SPR observer, designed by the LMI for the
+paper's parameters (Table I), starts from the wrong estimate (3, 3, 3) and sees only u
+and the twist angle y = x1. Writes Figure 4 (the friction law), Figure 5 (states and
+estimates), Figure 6 (estimation error and its bound) and summary.json (the design, its
+certificate and the paper's printed values) to --out. Needs the [plots] extra.
 """
 
 from __future__ import annotations
@@ -24,32 +26,41 @@ from rotor_gym.extras import requires_extra
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from agents.progress import ProgressBar
+
 HELP = "Figures 4, 5, 6 of the paper and a JSON summary (observer, LMI design, bounds)"
-DESCRIPTION = describe(
-    __doc__,
-    """
-Needs the [plots] extra (matplotlib).""",
-)
+DESCRIPTION = describe(__doc__)
 EPILOG = """examples:
-  rotor-gym reproduce-paper                        # results/paper/
+  rotor-gym reproduce-paper                        # into results/paper/
   rotor-gym reproduce-paper --method euler --substeps 2 --out /tmp/paper-euler
 """
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``reproduce-paper``."""
-    p.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder")
     p.add_argument(
-        "--substeps", type=positive_int, default=10, help="observer sub-steps per control period"
+        "--out", type=Path, default=Path("results/paper"), metavar="DIR", help="output folder"
+    )
+    p.add_argument(
+        "--substeps",
+        type=positive_int,
+        default=10,
+        metavar="N",
+        help="observer sub-steps per control period",
     )
     p.add_argument(
         "--method",
         choices=["midpoint", "euler"],
         default="midpoint",
-        help="implicit rule of the observer, (10) midpoint or implicit Euler",
+        help="implicit rule of the observer: midpoint (the paper's (10)) or euler (implicit "
+        "Euler)",
     )
-    p.add_argument("--t-final", type=positive_float, default=20.0, help="simulated time [s]")
-    p.add_argument("--dt", type=positive_float, default=0.01, help="control period [s]")
+    p.add_argument(
+        "--t-final", type=positive_float, default=20.0, metavar="SECONDS", help="simulated time"
+    )
+    p.add_argument(
+        "--dt", type=positive_float, default=0.01, metavar="SECONDS", help="control period"
+    )
 
 
 def _figure(figsize: tuple[float, float]) -> Figure:
@@ -174,14 +185,35 @@ def _first_violation(t: NDArray, err: NDArray, bound: NDArray) -> float | None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``reproduce-paper``; returns the exit status."""
-    from observers import error_bound, paper_consistency, printed_bound_8
+    from agents.progress import progress
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
 
     params = RotorParams()
     m = loop_transform(params)
-    r = simulate_paper_run(args.substeps, args.method, args.t_final, args.dt)
+    with progress(4, "reproduce-paper: LMI design and run", unit="stage") as bar:
+        r = simulate_paper_run(args.substeps, args.method, args.t_final, args.dt)
+        bar.update()
+        summary = _figures_and_summary(args, params, m, r, bar)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    res = summary["result"]
+    print(
+        f"median |e| (10-20 s) = {res['median_err_10_20s']:.3e}, "
+        f"max = {res['max_err_10_20s']:.3e}, "
+        f"bound held at every sample: {res['bound_eigenvalue_held_every_sample']}; "
+        f"wrote {out}"
+    )
+    return 0
+
+
+def _figures_and_summary(
+    args: argparse.Namespace, params: RotorParams, m: float, r: dict[str, Any], bar: ProgressBar
+) -> dict[str, Any]:
+    """Figures 4-6 into ``args.out`` (one ``bar`` step each) and the summary of run ``r``."""
+    from observers import error_bound, paper_consistency, printed_bound_8
+
+    out: Path = args.out
     t, X, Xh, d = r["t"], r["X"], r["Xh"], r["design"]
     err = np.linalg.norm(X - Xh, axis=1)
     e0 = X[0] - Xh[0]
@@ -190,9 +222,13 @@ def run(args: argparse.Namespace) -> int:
         "generalized": np.asarray(error_bound(t, e0, d.P, d.Q, rate="generalized")),
         "printed (8)": np.asarray(printed_bound_8(t, e0, d.P, d.Q)),
     }
+    bar.describe("reproduce-paper: figures")
     figure4(params, m, out / "fig4_friction.png")
+    bar.update()
     figure5(t, X, Xh, out / "fig5_states.png")
+    bar.update()
     figure6(t, err, bounds, out / "fig6_error.png")
+    bar.update()
 
     late = (t >= 10.0) & (t <= 20.0)
     pc = paper_consistency(params)
@@ -252,12 +288,4 @@ def run(args: argparse.Namespace) -> int:
         },
         "figures": ["fig4_friction.png", "fig5_states.png", "fig6_error.png"],
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    res = summary["result"]
-    print(
-        f"median |e| (10-20 s) = {res['median_err_10_20s']:.3e}, "
-        f"max = {res['max_err_10_20s']:.3e}, "
-        f"bound held at every sample: {res['bound_eigenvalue_held_every_sample']}; "
-        f"wrote {out}"
-    )
-    return 0
+    return summary

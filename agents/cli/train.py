@@ -1,10 +1,13 @@
-"""``rotor-gym train``: train an SB3 agent on a rotor env, crash-safe and resumable.
+"""``rotor-gym train``: train a Stable-Baselines3 agent on a rotor env; resumable.
 
-Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (keyed by env id); ``-p``
-overrides single entries. Ctrl-C saves a checkpoint and exits with status 130; ``--resume``
-continues the run. One process at a time writes into a run folder: a second one exits at
-once with status 2, naming the holder's pid. The final agent (``<out>/final``) loads with
-``rotor-gym evaluate --load <out>`` or ``agents.load_agent``. Needs the [agents] extra.
+The hyperparameters come from the shipped file of the algorithm
+(agents/hyperparams/<algo>.yml, one entry per env id); -p overrides single entries and
+--hyperparams reads another file. Ctrl-C saves a checkpoint and exits with status 130;
+--resume continues from it. Training stops early once the agent matches the LQI
+controller on the validation suite (parity-v1; --no-stop trains the whole budget). One
+process at a time trains into a run folder (a second one stops at once, naming the
+first). The final agent, <out>/final, loads with 'rotor-gym evaluate --load <out>' or
+agents.load_agent. Needs the [agents] extra.
 """
 
 from __future__ import annotations
@@ -19,14 +22,14 @@ from agents.cli._common import CommandError, describe, positive_int
 #: agents.zoo.CONFIGURED_ALGOS (the algorithms with a shipped configuration), repeated so
 #: that loading this module imports nothing (a test keeps them equal)
 ALGOS = ("ppo", "sac")
-HELP = "train an SB3 agent (PPO, SAC, ...) from the shipped hyperparameter files"
+HELP = "train a Stable-Baselines3 agent (PPO, SAC) with the shipped hyperparameters"
 DESCRIPTION = describe(__doc__)
 EPILOG = """examples:
   rotor-gym train --out runs/ppo
-  rotor-gym train --out runs/ppo --resume
+  rotor-gym train --out runs/ppo --resume        # continue after Ctrl-C
   rotor-gym train --algo ppo --env RotorFrictionObservedTracking-v0 --out runs/ppo-obs
-  rotor-gym train --algo sac --env RotorFrictionState-v0 -n 20000 --out runs/sac-state \\
-      -p learning_rate:0.0005 -p batch_size:128
+  rotor-gym train --algo sac --env RotorFrictionState-v0 -n 20000 \\
+      --out runs/sac-state -p learning_rate:0.0005 -p batch_size:128
 """
 
 
@@ -63,21 +66,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``train``."""
     from agents.envs import POLICY_ENVS
 
-    p.add_argument(
-        "--algo", choices=ALGOS, default="ppo", help="SB3 algorithm (default: %(default)s)"
-    )
+    p.add_argument("--algo", choices=ALGOS, default="ppo", help="algorithm")
     p.add_argument(
         "--env",
         default="RotorFrictionObservedIntegral-v0",
-        help=f"policy env id (its entry of the hyperparameter file), one of {list(POLICY_ENVS)}",
+        metavar="ID",
+        help=f"what the agent observes, a policy env id: {', '.join(POLICY_ENVS)}",
     )
-    p.add_argument("--out", type=Path, required=True, help="run folder")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="run folder")
     p.add_argument(
         "-n",
         "--n-timesteps",
         type=positive_int,
         default=None,
-        help="total env steps (default: the hyperparameter file's; with --resume, the run's)",
+        metavar="STEPS",
+        help="total env steps (default: the hyperparameter file's; with --resume, the run's own)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument(
@@ -85,17 +88,36 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     add_override_argument(p, "override a hyperparameter (VALUE is YAML); repeatable")
     p.add_argument(
-        "--hyperparams", type=Path, default=None, help="another hyperparameter YAML file"
+        "--hyperparams",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="another hyperparameter YAML file",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--no-eval", action="store_true", help="no periodic harness evaluation")
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar (there is none anyway when the output is not a terminal)",
+    )
+    p.add_argument(
+        "--no-eval",
+        action="store_true",
+        help="no periodic evaluation on the hyperparameter file's suite (smoke-v1)",
+    )
     p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
     p.add_argument(
         "--no-stop",
         action="store_true",
-        help="train the whole budget instead of stopping at parity with the LQI",
+        help="train the whole budget instead of stopping at parity with the LQI controller",
     )
-    p.add_argument("-v", "--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
+    p.add_argument(
+        "-v",
+        "--verbose",
+        type=int,
+        default=0,
+        metavar="LEVEL",
+        help="Stable-Baselines3 log level: 0 quiet, 1 training statistics, 2 debug",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -108,13 +130,16 @@ def run(args: argparse.Namespace) -> int:
             f"{args.out} already holds a run (config.json): continue it with --resume, "
             "or choose another --out"
         )
+    from agents.progress import is_terminal
     from agents.training import train
 
+    # SB3's bar (tqdm with rich) draws on stdout: only when both streams are terminals
+    bar = not args.no_progress and is_terminal(sys.stderr) and is_terminal(sys.stdout)
     try:
         result = train(
             args.algo, args.env, args.out, seed=args.seed, n_timesteps=args.n_timesteps,
             overrides=dict(args.param), hyperparams_path=args.hyperparams,
-            resume=args.resume, progress_bar=not args.no_progress,
+            resume=args.resume, progress_bar=bar,
             tensorboard=not args.no_tensorboard, evaluate_during_training=not args.no_eval,
             stop_at_parity=not args.no_stop, verbose=args.verbose,
         )  # fmt: skip
