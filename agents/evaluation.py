@@ -28,6 +28,7 @@ after the transient) and ``settled`` (stick-slip free and RMS <= the scenario's
 from __future__ import annotations
 
 import multiprocessing as mp
+import sys
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -363,12 +364,11 @@ _WORKER: dict[str, Any] = {}
 
 
 def _init_worker(policy: Any, options: dict[str, Any]) -> None:
-    try:
-        import torch
-
+    # one torch thread per worker, if the policy uses torch (imported by the parent then);
+    # a worker never imports it for a controller that does not (seconds per worker)
+    torch = sys.modules.get("torch")
+    if torch is not None:
         torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover
-        pass
     _WORKER["policy"] = policy
     _WORKER["options"] = options
 

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.cli._common import describe, positive_float, positive_int
+from agents.cli._common import CommandError, describe, positive_float, positive_int
 from rotor_gym import RotorParams, friction_torque, loop_transform, stribeck_min_slope
 from rotor_gym.extras import requires_extra
 
@@ -56,7 +56,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "Euler)",
     )
     p.add_argument(
-        "--t-final", type=positive_float, default=20.0, metavar="SECONDS", help="simulated time"
+        "--t-final",
+        type=positive_float,
+        default=20.0,
+        metavar="SECONDS",
+        help="simulated time, more than 10",
     )
     p.add_argument(
         "--dt", type=positive_float, default=0.01, metavar="SECONDS", help="control period"
@@ -187,6 +191,11 @@ def run(args: argparse.Namespace) -> int:
     """Run ``reproduce-paper``; returns the exit status."""
     from agents.progress import progress
 
+    if args.t_final < 10.0 + args.dt:  # the summary's window is 10-20 s
+        raise CommandError(
+            f"--t-final must be more than 10 s (the summary measures the error over "
+            f"10-20 s), got {args.t_final:g}"
+        )
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
 

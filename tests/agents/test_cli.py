@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -60,6 +61,98 @@ def test_help_texts_name_the_current_options(capsys: pytest.CaptureFixture[str])
             assert ns._run is not None
 
 
+#: Prints every subcommand's --help (COLUMNS=80) as JSON, with every optional module hidden.
+_HELP_ON_CORE = """
+import contextlib, importlib.abc, io, json, sys
+from rotor_gym.extras import EXTRAS
+
+class NotInstalled(importlib.abc.MetaPathFinder):  # as on the core install
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in EXTRAS:
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return None
+
+sys.meta_path.insert(0, NotInstalled())
+from agents.cli import COMMANDS, main
+texts = {}
+for name in ["", "bench", *COMMANDS]:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        try:
+            main([*name.split(), "--help"])
+        except SystemExit as exc:
+            assert exc.code == 0, (name, exc.code)
+    texts[name] = buf.getvalue()
+assert not set(EXTRAS) & set(sys.modules), set(EXTRAS) & set(sys.modules)
+print(json.dumps(texts))
+"""
+
+
+def _constant_names() -> set[str]:
+    """Every module-level ALL-CAPS name of the three packages (``CASES``, ``SWEEPS``, ...)."""
+    found: set[str] = set()
+    for package in ("rotor_gym", "observers", "agents"):
+        for path in (ROOT / package).rglob("*.py"):
+            text = path.read_text(encoding="utf-8")
+            found |= set(re.findall(r"^_?([A-Z][A-Z0-9_]{2,})\s*(?::[^=\n]*)?=", text, re.M))
+    return found
+
+
+def _metavars() -> set[str]:
+    """The placeholders of every option (``DIR``, ``NAME``, ``KEY:VALUE``, ...)."""
+    import argparse
+
+    found: set[str] = set()
+    parsers = [build_parser()]
+    while parsers:
+        parser = parsers.pop()
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                parsers.extend(action.choices.values())
+            if isinstance(action.metavar, str):
+                found |= set(re.findall(r"[A-Z][A-Z0-9_]+", action.metavar))
+    return found
+
+
+def test_every_help_runs_on_the_core_install_and_speaks_to_users() -> None:
+    """Each --help works without any extra, names no internal constant, fits 80 columns."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _HELP_ON_CORE],
+        capture_output=True, text=True, timeout=120, cwd=ROOT,
+        env={**os.environ, "COLUMNS": "80"},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    texts = json.loads(proc.stdout)
+    assert set(texts) == {"", "bench", *COMMANDS}
+    constants = _constant_names() - _metavars()  # e.g. --policy NAME is a placeholder
+    assert {"CASES", "IMPLEMENTATIONS", "SWEEPS", "POLICY_ENVS"} <= constants  # the scan works
+    for name, text in texts.items():
+        assert text.startswith(f"usage: rotor-gym {name}".rstrip()), name
+        words = set(re.findall(r"\b[A-Z][A-Z0-9_]{2,}\b", text))
+        assert not words & constants, (name, sorted(words & constants))
+        assert "``" not in text and ":mod:" not in text and ":class:" not in text, name
+        for line in text.splitlines():
+            assert len(line) <= 80, (name, line)
+
+
+def test_help_prose_is_refilled_to_the_terminal(capsys: pytest.CaptureFixture[str]) -> None:
+    """Narrow terminals get whole words per line, list items with a hanging indent."""
+    parser = build_parser()
+    import argparse
+
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    demo = sub.choices["demo"]
+    os.environ["COLUMNS"] = "50"
+    try:
+        text = demo.format_help()
+    finally:
+        del os.environ["COLUMNS"]
+    prose = text.split("examples:")[0]
+    assert all(len(line) <= 50 for line in prose.splitlines()), prose
+    assert "\n1. Open loop" in prose and "\n   disc stick-slips" in prose  # hanging indent
+    assert "ppo-\n" not in prose and "set-\n" not in prose  # hyphenated words kept whole
+
+
 def test_train_offers_exactly_the_configured_algorithms() -> None:
     pytest.importorskip("torch")
     from importlib import resources
@@ -99,6 +192,15 @@ def test_bad_arguments_exit_2_naming_the_argument(
         main(argv)
     assert exc.value.code == 2
     assert fragment in capsys.readouterr().err
+
+
+def test_reproduce_paper_needs_the_summary_window(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "p"
+    assert main(["reproduce-paper", "--t-final", "5", "--out", str(out)]) == 2
+    assert "--t-final must be more than 10 s" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_evaluate_without_policy_is_an_error(
@@ -141,6 +243,7 @@ def test_evaluate_table_to_a_pipe_is_not_truncated(tmp_path: Path) -> None:
         env={**os.environ, "COLUMNS": "40"},
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""  # no progress bar into a pipe
     assert "| paper-w3.5 |" in proc.stdout
     assert "…" not in proc.stdout
     assert (tmp_path / "summary.md").is_file()

@@ -149,11 +149,14 @@ def test_core_install_works_without_the_extras(core_venv: Path, tmp_path: Path) 
 def test_core_install_command(core_venv: Path, tmp_path: Path) -> None:
     """``rotor-gym`` runs on the core install; a subcommand needing an extra names it."""
     exe = core_venv / "bin" / "rotor-gym"
-    for argv in (["--help"], ["demo", "--help"], ["train", "--help"], ["ablation", "--help"]):
+    from agents.cli import COMMANDS
+
+    for words in ([], ["bench"], *(name.split() for name in COMMANDS)):  # every --help
         proc = subprocess.run(
-            [str(exe), *argv], cwd=tmp_path, capture_output=True, text=True, timeout=120
-        )
-        assert proc.returncode == 0, (argv, proc.stderr[-2000:])
+            [str(exe), *words, "--help"], cwd=tmp_path, capture_output=True, text=True,
+            timeout=120,
+        )  # fmt: skip
+        assert proc.returncode == 0, (words, proc.stderr[-2000:])
     proc = subprocess.run(
         [str(exe), "bench", "env", "--quick"],
         cwd=tmp_path,
