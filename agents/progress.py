@@ -16,6 +16,7 @@ bar is shown, so the bar is redrawn below the text and never mixes with it.
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import sys
 from types import TracebackType
@@ -93,6 +94,16 @@ class ProgressBar:
         self.close()
 
 
+@functools.cache
+def _without_monitor(tqdm: type) -> type:
+    """``tqdm`` without its monitor thread (the harness forks workers while a bar shows)."""
+
+    class Bar(tqdm):
+        monitor_interval = 0
+
+    return Bar
+
+
 def progress(
     total: int | None,
     desc: str,
@@ -144,11 +155,7 @@ def progress(
         return ProgressBar(None)
     with requires_extra(f"the progress bar of {desc!r} (or pass progress=False)"):
         from tqdm import tqdm
-
-    class _Bar(tqdm):  # type: ignore[misc, valid-type]
-        monitor_interval = 0  # no monitor thread (the harness forks workers while a bar shows)
-
-    bar = _Bar(
+    bar = _without_monitor(tqdm)(
         total=total,
         desc=desc,
         unit=unit,
