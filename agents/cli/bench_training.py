@@ -2,19 +2,19 @@
 
 For each seed, in one process and alternating so that all see the same machine load:
 
-1. ``agents.train`` with the shipped configuration of ``--algo`` on ``--env``, stopping
-   at the first quick evaluation at parity with the LQI (``agents.parity``: stick-slip
-   free on every scenario of ``parity-v1`` and mean RMS <= 1.05 x the LQI's); the wall
-   time is the run's training clock at that evaluation (evaluations included);
-2. PPO on ``CartPole-v1`` with RL-Zoo's tuned hyperparameters until SB3's
-   ``EvalCallback`` + ``StopTrainingOnRewardThreshold`` sees a mean return >= 475 over 10
-   episodes (evaluated every 2000 steps);
-3. the LQI's design (``agents.baselines.design_lqi``: linearisation and discrete Riccati
-   equation) and its own evaluation on ``parity-v1``.
+1. rotor-gym's training (agents.train) with the shipped configuration of --algo on
+   --env, stopping at the first quick evaluation at parity with the LQI controller
+   (stick-slip free on every scenario of the parity-v1 suite, mean tracking error at
+   most 1.05 times the LQI's); the time is the run's training clock at that evaluation,
+   evaluations included;
+2. PPO on Gymnasium's CartPole-v1 with RL-Zoo's tuned hyperparameters until a mean
+   return of 475 over 10 evaluation episodes (evaluated every 2000 steps);
+3. the LQI controller's design (linearisation and discrete Riccati equation) and its
+   own evaluation on parity-v1.
 
-The table gives each time per seed, the medians, and the ratio of the medians
-``time to parity / CartPole time to 475``. A run that does not reach parity within
-``--max-steps`` is reported as such (its time is a lower bound).
+Prints each time per seed, the medians, and the ratio of the medians (time to parity
+over CartPole's time to 475). A run that does not reach parity within --max-steps is
+reported as such (its time is a lower bound).
 """
 
 from __future__ import annotations
@@ -48,23 +48,32 @@ CARTPOLE_THRESHOLD = 475.0
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``bench training``."""
-    p.add_argument("--algo", choices=("ppo", "sac"), default="ppo", help="algorithm (ppo)")
+    p.add_argument("--algo", choices=("ppo", "sac"), default="ppo", help="algorithm")
     p.add_argument(
         "--env",
         default="RotorFrictionObservedIntegral-v0",
-        help="policy env id (default: %(default)s)",
+        metavar="ID",
+        help="policy env id: what the agent observes",
     )
     p.add_argument(
-        "--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default: 0 1 2)"
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=[0, 1, 2],
+        metavar="SEED",
+        help="seeds (default: 0 1 2)",
     )
     p.add_argument(
         "--max-steps",
         type=positive_int,
         default=None,
+        metavar="STEPS",
         help="budget per run (default: the configuration's n_timesteps)",
     )
     p.add_argument("--no-cartpole", action="store_true", help="skip the CartPole-v1 peer")
-    p.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+    p.add_argument(
+        "--json", type=Path, default=None, metavar="FILE", help="also write the numbers here"
+    )
 
 
 def _linear(start: float) -> Any:
@@ -145,17 +154,28 @@ def _median(rows: list[dict[str, Any]]) -> float:
 def run(args: argparse.Namespace) -> int:
     """Run ``bench training``; returns the exit status."""
     from agents.envs import policy_env_id
+    from agents.progress import progress
 
     env_id = policy_env_id(args.env)
     rotor: list[dict[str, Any]] = []
     cart: list[dict[str, Any]] = []
     lqi: list[dict[str, Any]] = []
-    with tempfile.TemporaryDirectory(prefix="bench-training-") as tmp:
+    stages = 2 if args.no_cartpole else 3
+    with (
+        tempfile.TemporaryDirectory(prefix="bench-training-") as tmp,
+        progress(len(args.seeds) * stages, "bench training", unit="run") as bar,
+    ):  # one bar step per timed run, between the runs
         for seed in args.seeds:
+            bar.describe(f"bench training: {args.algo} to parity, seed {seed}")
             rotor.append(time_to_parity(args.algo, env_id, seed, args.max_steps, Path(tmp)))
+            bar.update()
             if not args.no_cartpole:
+                bar.describe(f"bench training: CartPole-v1, seed {seed}")
                 cart.append(cartpole_time_to_threshold(seed))
+                bar.update()
+            bar.describe("bench training: LQI")
             lqi.append(lqi_time())
+            bar.update()
     print(f"| seed | {args.algo.upper()} {env_id}: to parity [s] | steps | "
           "CartPole-v1 PPO to 475 [s] | steps | LQI design [s] |")  # fmt: skip
     print("|---|---|---|---|---|---|")

@@ -303,3 +303,16 @@ def test_demo_bars_on_a_terminal(
     bars = fake.getvalue()
     assert "open loop: exact run" in bars
     assert "LQI on x_hat on default-v1 (5 paper-* scenarios)" in bars
+
+
+@pytest.mark.slow  # a (short) training run
+def test_bench_training_bar(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("torch")
+    fake = tty_stderr(monkeypatch)
+    argv = ["bench", "training", "--seeds", "0", "--max-steps", "64", "--no-cartpole"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "median time to parity" in out and "\r" not in out
+    assert "bench training" in fake.getvalue()
