@@ -27,7 +27,8 @@ DESCRIPTION = describe(__doc__)
 EPILOG = """examples:
   rotor-gym train --out runs/ppo
   rotor-gym train --out runs/ppo --resume        # continue after Ctrl-C
-  rotor-gym train --algo ppo --env RotorFrictionObservedTracking-v0 --out runs/ppo-obs
+  rotor-gym train --algo ppo --env RotorFrictionObservedTracking-v0 \\
+      --out runs/ppo-obs
   rotor-gym train --algo sac --env RotorFrictionState-v0 -n 20000 \\
       --out runs/sac-state -p learning_rate:0.0005 -p batch_size:128
 """

@@ -279,7 +279,7 @@ def test_train_shows_sb3_bar_only_on_a_terminal(
     seen: dict[str, Any] = {}
 
     class _Done:
-        num_timesteps, wall_time, resumed_from, final_model = 0, 0.0, None, "x"
+        num_timesteps, wall_time, resumed_from, final_model, parity = 0, 0.0, None, "x", None
 
     def fake_train(*args: Any, **kwargs: Any) -> _Done:
         seen.update(kwargs)
