@@ -2,7 +2,7 @@
 
 A Gaussian actor and a critic (two tanh MLPs), rollouts from
 ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` with the registered
-defaults (20 s episodes, random set-points), generalized advantage estimation, the
+defaults (10 s episodes, random set-points, the set-point feed-forward), generalized advantage estimation, the
 clipped surrogate objective and a value loss. Actions are Gaussian samples clipped to
 the action box [-1, 1]; observations are used as the env gives them.
 
@@ -98,16 +98,22 @@ def train(
 
     ``env_kwargs`` go to ``gym.make_vec`` (default: the registered settings). Returns
     ``iteration_returns`` (the mean episode return of each iteration), ``stuck_return``
-    (the rest policy, action 0, on the same envs and set-points as the first iteration),
-    ``steps``, ``episode_steps`` and the trained ``agent``.
+    (the rest policy, ``u = 0``, on the same set-points as the first iteration),
+    ``zero_return`` (action 0: the set-point's feed-forward alone where the id acts
+    around it), ``steps``, ``episode_steps`` and the trained ``agent``.
     """
     torch.manual_seed(seed)
+    kwargs = dict(env_kwargs or {})
     env = gym.make_vec(
-        env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **(env_kwargs or {})
+        env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs
     )
     n_obs, n_act = env.single_observation_space.shape[0], env.single_action_space.shape[0]
     rest = np.zeros((num_envs, n_act), dtype=np.float32)
-    stuck_return, episode_steps = episode_return(env, lambda obs: rest, seed)
+    zero_return, episode_steps = episode_return(env, lambda obs: rest, seed)
+    raw = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                       **{**kwargs, "feedforward": False})  # fmt: skip
+    stuck_return, _ = episode_return(raw, lambda obs: rest, seed)  # u = 0: the disc stays stuck
+    raw.close()
     T = episode_steps + 1  # one episode per sub-env and iteration, plus the reset step
     iterations = max(1, math.ceil(total_steps / (T * num_envs)))
     agent = Agent(n_obs, n_act, log_std_init)
@@ -167,13 +173,14 @@ def train(
         if verbose:
             print(
                 f"iteration {it + 1}/{iterations}: mean episode return {history[-1]:.1f} "
-                f"(rest policy: {stuck_return:.1f})",
+                f"(rest policy: {stuck_return:.1f}, action 0: {zero_return:.1f})",
                 flush=True,
             )
     env.close()
     return {
         "iteration_returns": history,
         "stuck_return": stuck_return,
+        "zero_return": zero_return,
         "steps": iterations * T * num_envs,
         "episode_steps": episode_steps,
         "agent": agent,
@@ -190,7 +197,7 @@ if __name__ == "__main__":
         "--horizon",
         type=float,
         default=None,
-        help="episode length in seconds (default: the registered 20 s)",
+        help="episode length in seconds (default: the registered 10 s)",
     )
     args = parser.parse_args()
     torch.set_num_threads(1)  # small networks: one thread is the fastest on a CPU

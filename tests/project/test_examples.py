@@ -124,3 +124,22 @@ def test_cleanrl_train_is_importable_and_returns_the_rest_policy_baseline() -> N
     assert out["steps"] == 2 * (50 + 1)  # one iteration: an episode and the reset step
     assert len(out["iteration_returns"]) == 1 and math.isfinite(out["iteration_returns"][0])
     assert math.isfinite(out["stuck_return"])
+
+
+@pytest.mark.slow
+def test_cleanrl_ppo_on_the_registered_defaults_rises_clearly_above_the_stuck_policy() -> None:
+    """A plain-torch PPO loop over ``gym.make_vec`` with the registered defaults: its
+    returns rise well above the stuck policy's (``u = 0``) within a small budget."""
+    pytest.importorskip("torch")
+    spec = importlib.util.spec_from_file_location(
+        "cleanrl_ppo", ROOT / "examples" / "cleanrl_ppo.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = module.train(total_steps=40_000, seed=0, num_envs=8, verbose=False)
+    returns = out["iteration_returns"]
+    assert len(returns) == 5 and all(math.isfinite(r) for r in returns)
+    stuck = out["stuck_return"]
+    assert stuck < -300.0  # the disc at rest, far from every set-point
+    assert min(returns[-2:]) > stuck + 200.0
