@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "train": "train",
     "evaluate": "evaluate",
     "ablation": "ablation",
+    "identify": "identify",
     "bench env": "bench_env",
     "bench vector": "bench_vector",
 }

@@ -5,7 +5,8 @@
 * :func:`staircase`: the experiment input that identifies the law; :func:`record_experiment`
   runs an input on a simulated plant with 2000-count encoders;
 * :func:`read_csv` / :func:`write_csv`: records as ``t,u,theta_u,theta_l`` CSV files;
-* :func:`stick_slip_period`: the held-out check of a fit (the paper's 2 V limit cycle).
+* :func:`stick_slip_period`: the held-out check of a fit (the paper's 2 V limit cycle);
+* :func:`save_friction_plot`: the fitted friction curve as PNG (``[plots]`` extra).
 
 The method and the protocol are in ``docs/identification.md``.
 """
@@ -33,6 +34,7 @@ from rotor_gym.identify.experiments import (
     stick_slip_period,
 )
 from rotor_gym.identify.fit import FITTABLE_FIELDS, IdentificationResult, fit_params
+from rotor_gym.identify.plot import friction_figure, save_friction_plot
 from rotor_gym.identify.steady import (
     FRICTION_FIELDS,
     SteadyPoints,
@@ -57,8 +59,10 @@ __all__ = [
     "check_experiment",
     "fit_friction_curve",
     "fit_params",
+    "friction_figure",
     "read_csv",
     "record_experiment",
+    "save_friction_plot",
     "staircase",
     "steady_points",
     "steady_voltage",

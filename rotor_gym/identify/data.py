@@ -88,6 +88,18 @@ class Experiment:
         steps = steps[steps > 1e-12 * (1.0 + np.abs(self.theta_u).max())]
         return float(steps.min()) if steps.size else 0.0
 
+    @property
+    def noise(self) -> float:
+        """Robust estimate of white noise on the encoder angles [rad]: the median absolute
+        deviation of their second differences (``6 sigma^2`` for white noise; motion adds
+        only ``acceleration * dt^2``), the larger of the two encoders."""
+        out = 0.0
+        for th in (self.theta_u, self.theta_l):
+            d2 = np.diff(th, 2)
+            mad = float(np.median(np.abs(d2 - np.median(d2))))
+            out = max(out, 1.4826 * mad / math.sqrt(6.0))
+        return out
+
 
 def _column(name: str, value: ArrayLike) -> F64:
     arr = real_array(name, value, finite=False)

@@ -80,7 +80,7 @@ class Staircase(NamedTuple):
 def staircase(
     speeds: Sequence[float] | None = None,
     *,
-    hold: float = 5.0,
+    hold: float = 6.0,
     dt: float = 0.01,
     params: RotorParams | None = None,
     breakaway: float = BREAKAWAY_HOLD,
@@ -127,7 +127,7 @@ def staircase(
     n_hold = round(holdf / dtf)
     if n_hold < 10:
         raise ValueError(f"hold must be at least 10 samples of dt = {dtf}, got {holdf}")
-    if negative and not isinstance(negative, bool):
+    if not isinstance(negative, (bool, np.bool_)):
         raise ValueError(f"negative must be a bool, got {negative!r}")
     levels = np.array([steady_voltage(float(v), p) for v in w])
     over = np.flatnonzero(np.abs(levels) > p.u_max)
@@ -139,8 +139,7 @@ def staircase(
     counts = np.full(w.size, n_hold)
     counts[0] += round(extra / dtf)
     if negative:
-        w, levels, counts = (np.concatenate((a, -a if a is not counts else a))
-                             for a in (w, levels, counts))  # fmt: skip
+        w, levels, counts = np.append(w, -w), np.append(levels, -levels), np.tile(counts, 2)
     starts = np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int64)
     u = np.repeat(levels, counts)
     t = np.arange(u.size) * dtf

@@ -77,10 +77,10 @@ def steady_points(exp: Experiment, k_theta: float) -> SteadyPoints:
     (at least :data:`MIN_WINDOW` seconds) is a plateau when the lower disc slips
     throughout at one speed: the mean speeds of the window's four quarters (encoder
     differences) agree with the window's mean to :data:`SPEED_RTOL` plus two encoder
-    steps, the upper disc turns at the same speed (constant twist), and the disc moves
+    steps (or three times the noise, :attr:`Experiment.noise`), the upper disc turns at the same speed (constant twist), and the disc moves
     by at least four encoder steps. The point is ``(mean speed, k_theta * mean twist)``.
     """
-    res = exp.resolution
+    res = max(exp.resolution, 3.0 * exp.noise)
     dt = exp.dt
     tw = exp.twist
     speed, torque, window = [], [], []
@@ -99,8 +99,8 @@ def steady_points(exp: Experiment, k_theta: float) -> SteadyPoints:
         tol = SPEED_RTOL * abs(w) + 2.0 * res / (np.diff(edges).min() * dt)
         if np.abs(quarter - w).max() > tol or abs(du / span - w) > tol:
             continue
-        if np.any(np.sign(np.diff(exp.theta_l[k0:b])) == -np.sign(w)):
-            continue  # a reversal: not one slip plateau
+        if np.any(np.sign(w) * np.diff(exp.theta_l[k0:b]) < -2.0 * res):
+            continue  # a reversal beyond the measurement's resolution: not one plateau
         speed.append(w)
         torque.append(k_theta * float(tw[k0:b].mean()))
         window.append((k0, b - 1))
