@@ -58,9 +58,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--segment", type=positive_float, default=2.0, help="longest shooting segment [s]"
     )
-    p.add_argument(
-        "--max-nfev", type=positive_int, default=100, help="most residual evaluations"
-    )
+    p.add_argument("--max-nfev", type=positive_int, default=100, help="most residual evaluations")
 
 
 def _initial(path: Path | None) -> object:

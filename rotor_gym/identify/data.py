@@ -203,7 +203,7 @@ def write_csv(
     path = Path(path)
     lines = [f"# {line}" for line in (comment or "").splitlines()]
     lines.append(",".join(COLUMNS))
-    lines.extend(",".join(map(repr, row)) for row in zip(*(c.tolist() for c in cols)))
+    lines.extend(",".join(map(repr, row)) for row in zip(*(c.tolist() for c in cols), strict=True))
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     os.replace(tmp, path)

@@ -24,9 +24,10 @@ __all__ = [
     "DEFAULT_SPEEDS",
     "ENCODER_COUNTS",
     "Recording",
-    "StickSlip",
     "Staircase",
+    "StickSlip",
     "record_experiment",
+    "record_stick_slip_period",
     "staircase",
     "steady_voltage",
     "stick_slip_period",
@@ -142,7 +143,7 @@ def staircase(
         w, levels, counts = np.append(w, -w), np.append(levels, -levels), np.tile(counts, 2)
     starts = np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int64)
     u = np.repeat(levels, counts)
-    t = np.arange(u.size) * dtf
+    t = np.arange(u.size, dtype=np.float64) * dtf
     return Staircase(t, u, w, levels, starts)
 
 
@@ -239,7 +240,8 @@ def record_experiment(
         rng = np.random.default_rng(seed)
         theta_u += sigma * rng.standard_normal(n)
         theta_l += sigma * rng.standard_normal(n)
-    return Recording(np.arange(n) * task.dt, uu, theta_u, theta_l, states)
+    t = np.arange(n, dtype=np.float64) * task.dt
+    return Recording(t, uu, theta_u, theta_l, states)
 
 
 class StickSlip(NamedTuple):
@@ -296,3 +298,65 @@ def stick_slip_period(
         )
     period = float((starts[-1] - starts[0]) * dtf / (starts.size - 1))
     return StickSlip(period, int(starts.size - 1), float(tail.mean()))
+
+
+def record_stick_slip_period(
+    t: ArrayLike,
+    theta_l: ArrayLike,
+    *,
+    t_transient: float = 0.0,
+    min_stick: float = 0.1,
+    tol: float = 0.0,
+) -> StickSlip:
+    """The stick-slip period measured on a record of the lower encoder (a rig's
+    held-out run at constant input, to compare with :func:`stick_slip_period` of the
+    fitted parameters).
+
+    A stick phase is a run of at least ``min_stick`` seconds in which ``theta_l`` changes
+    by at most ``tol`` between samples (0: not one encoder count), runs less than
+    ``min_stick / 2`` apart joined (a disc breaking away slowly moves one count and stays
+    still again); the period is the mean
+    time between the starts of consecutive stick phases after ``t_transient``. A slowing
+    disc shows its last count a little before it stops, the same in every cycle, so the
+    period is not biased by the encoder resolution.
+
+    Raises
+    ------
+    ValueError
+        Naming the argument for a bad value, or with fewer than two full cycles.
+    """
+    tt = real_array("t", t)
+    th = real_array("theta_l", theta_l)
+    if tt.ndim != 1 or th.shape != tt.shape or tt.size < 3:
+        raise ValueError(
+            f"t and theta_l must be one-dimensional of equal length >= 3, got shapes "
+            f"{tt.shape} and {th.shape}"
+        )
+    t0 = real_number("t_transient", t_transient, nonneg=True)
+    ms = real_number("min_stick", min_stick, positive=True)
+    tl = real_number("tol", tol, nonneg=True)
+    still = np.abs(np.diff(th)) <= tl
+    edges = np.diff(np.concatenate(([0], still.astype(np.int8), [0])))
+    begin, end = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    # a count or two between still runs less than min_stick/2 apart is one phase: a disc
+    # that breaks away slowly moves one count and stays still again
+    gap = tt[begin[1:]] - tt[end[:-1]] < 0.5 * ms
+    begin = np.delete(begin, np.flatnonzero(gap) + 1)
+    end = np.delete(end, np.flatnonzero(gap))
+    long = (tt[np.minimum(end, tt.size - 1)] - tt[begin]) >= ms
+    starts = tt[begin[long]]
+    starts = starts[starts >= t0]
+    if starts.size < 3:
+        raise ValueError(
+            f"no stick-slip limit cycle in the record: {max(starts.size - 1, 0)} full cycles "
+            f"of stick phases of at least {ms} s after {t0} s"
+        )
+    stuck = np.zeros(tt.size - 1, dtype=bool)
+    for a, b in zip(begin[long], end[long], strict=True):
+        stuck[a:b] = True
+    after = tt[:-1] >= t0
+    return StickSlip(
+        float((starts[-1] - starts[0]) / (starts.size - 1)),
+        int(starts.size - 1),
+        float(stuck[after].mean()),
+    )

@@ -3,23 +3,27 @@
 Two stages:
 
 1. **initial guess**: the steady-state friction points ``k_theta x1 = Tfl(w)`` of the
-   record's slip plateaus, fitted to the law (13) (:mod:`rotor_gym.identify.steady`);
+   record's slip plateaus, fitted to the law (13) (:mod:`rotor_gym.identify.steady`),
+   or ``initial`` where that simulates the record better (few or badly spread plateaus
+   can extrapolate the curve far off);
 2. **output error**: :func:`scipy.optimize.least_squares` (trust-region reflective) on
    the multiple-shooting residual of the encoder angles, simulated with the env's exact
    stepper (:mod:`rotor_gym.identify.shooting`), over the free parameters and the
    initial state of every segment. First the states alone are fitted at the guess, then
-   everything together.
+   the parameters with the states eliminated (fitted again at every trial).
 
-The free parameters are searched in scaled coordinates: positive ones as the logarithm of
-their ratio to the start value (rates and levels can be off by factors), signed ones
-(``T1``, ``T2``) and ones that start at 0 linearly in units of a typical magnitude. A
+The free parameters are searched in scaled coordinates: the non-negative ones as the
+logarithm of their ratio to the start value (rates and levels can be off by factors; one
+that starts at 0 starts at 1e-3 of a typical magnitude), the signed ``T1``, ``T2``
+linearly in units of their magnitude. A
 trial parameter set that :class:`~rotor_gym.params.RotorParams` refuses, or that the
 stepper cannot simulate, gets a large residual, so the trust region steps back.
 
-Uncertainty: the covariance of the fitted coordinates is ``s^2 (J^T J)^-1`` with
-``s^2 = 2 cost / (m - n)`` and ``J`` the Jacobian at the optimum (states included, so the
-parameters' block accounts for them); the standard errors follow by the chain rule.
-Encoder quantization is not white noise, so they are indicative. A parameter is flagged
+Uncertainty: the covariance of the fitted coordinates is ``s^2 (J^T J)^-1`` with ``J``
+the projected Jacobian at the optimum (the states eliminated, so it accounts for them) and
+``s^2 = 2 cost / (m - n)``, the states counted in ``n``; the standard errors follow by the
+chain rule. (Quantization errors are not white noise; on simulated 2000-count staircases
+the stated errors still match the actual ones, ``docs/identification.md``.) A field is flagged
 *undetermined* when the data leave it free: it takes part in a direction of the
 information matrix whose eigenvalue is below :data:`COND_MIN` of the largest (a change
 the residual does not see, whatever the noise, such as scaling every torque and inertia
@@ -40,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 from rotor_gym.friction import friction_torque
-from rotor_gym.identify.data import Experiment, check_experiment
+from rotor_gym.identify.data import check_experiment
 from rotor_gym.identify.shooting import ShootingProblem
 from rotor_gym.identify.steady import (
     FRICTION_FIELDS,
@@ -66,8 +70,8 @@ F64 = NDArray[np.float64]
 FITTABLE_FIELDS = ("Ju", "km", "bup", "k_theta", "Jl", *FRICTION_FIELDS)
 #: Relative standard error above which a fitted field counts as undetermined.
 REL_STDERR_MAX = 0.5
-#: Eigenvalue (relative to the largest) of the normalised information matrix below which
-#: its direction counts as unobservable.
+#: Eigenvalue (relative to the largest) of the information matrix of the scaled
+#: coordinates below which its direction counts as unobservable.
 COND_MIN = 1e-10
 #: Length of the projection of a field's unit vector on the unobservable directions that
 #: flags it.
@@ -79,8 +83,6 @@ FTOL = 1e-9
 PARAM_STEP = 1e-6
 #: Signed fields (any sign allowed).
 _SIGNED = frozenset(("T1", "T2"))
-#: Fields that must be > 0 (the others of FITTABLE_FIELDS >= 0).
-_POSITIVE = frozenset(("Ju", "km", "k_theta", "Jl"))
 #: Search range of the log coordinates: a factor of 1e4 either way from the start.
 _LOG_RANGE = math.log(1e4)
 #: Search range of the linear coordinates, in units of their scale.
@@ -94,16 +96,15 @@ class _Coordinates:
         self.start = start
         self.free = free
         torque = max(start.Tsl, abs(start.T1), abs(start.T2), 1e-6)
-        self.log = np.array([f not in _SIGNED and getattr(start, f) > 0.0 for f in free])
-        self.ref = np.array([getattr(start, f) for f in free], dtype=np.float64)
-        typical = {"T1": torque, "T2": torque, "Tsl": torque, "bl": torque, "w1": 1.0, "w2": 1.0}
-        self.scale = np.array(
-            [max(abs(getattr(start, f)), 1e-3 * typical.get(f, 1.0)) for f in free]
-        )
-        lo = np.where(self.log, -_LOG_RANGE, -_LIN_RANGE)
-        # linear fields that must stay >= 0 (start value 0): z >= 0
-        lo = np.where(~self.log & np.array([f not in _SIGNED for f in free]), 0.0, lo)
-        self.lower = lo
+        typical = {"T1": torque, "T2": torque, "Tsl": torque, "bl": torque}
+        small = np.array([1e-3 * typical.get(f, 1.0) for f in free])
+        value = np.array([getattr(start, f) for f in free], dtype=np.float64)
+        self.log = np.array([f not in _SIGNED for f in free])
+        # a field >= 0 that starts at 0 starts a little above it instead: a start on the
+        # bound would truncate every step of the trust region to nothing
+        self.ref = np.where(self.log, np.maximum(value, small), value)
+        self.scale = np.maximum(np.abs(value), small)
+        self.lower = np.where(self.log, -_LOG_RANGE, -_LIN_RANGE)
         self.upper = np.where(self.log, _LOG_RANGE, _LIN_RANGE)
 
     def values(self, z: F64) -> F64:
@@ -145,7 +146,8 @@ class IdentificationResult:
         The ``initial`` argument (Table I by default).
     guess : RotorParams
         The start of the output-error fit: ``initial`` with the friction fields of the
-        steady-state curve fit.
+        steady-state curve fit, or ``initial`` itself where that simulates the record
+        better.
     points : SteadyPoints
         The steady-state friction points behind ``guess``.
     covariance : ndarray, shape (F, F)
@@ -395,15 +397,27 @@ def fit_params(
     prob = ShootingProblem(exp, seg, real_number("max_step", max_step, positive=True))
 
     points = steady_points(exp, init.k_theta)
-    guess = fit_friction_curve(points, init, [f for f in names if f in FRICTION_FIELDS])
+    curve = fit_friction_curve(points, init, [f for f in names if f in FRICTION_FIELDS])
+    # stage 1: the segments' initial states, from the data's estimates, at the curve fit
+    # and at ``initial``; the fit starts from the one with the lower residual (few or
+    # poorly spread points can extrapolate the curve far off)
+    x_data = prob.initial_states()
+    starts = []
+    for cand in dict.fromkeys((curve, init)):
+        try:
+            xs, rs, _ = prob.fit_states(cand, x_data, iterations=40, rtol=1e-10)
+        except (ValueError, RuntimeError):
+            continue
+        if np.all(np.isfinite(rs)):
+            starts.append((float(rs @ rs), cand, xs, rs))
+    if not starts:
+        raise ValueError(
+            "neither the steady-state guess nor initial can be simulated on this record"
+        )
+    _, guess, x1, r1 = min(starts, key=lambda c: c[0])
     coords = _Coordinates(guess, names)
-    obj = _Objective(prob, coords, prob.initial_states())
-    # stage 1: the segments' initial states at the guess, from the data's estimates
-    try:
-        x1, r1, _ = prob.fit_states(guess, obj.best_x, iterations=40, rtol=1e-10)
-    except (ValueError, RuntimeError) as exc:
-        raise ValueError(f"the initial guess cannot be simulated: {exc}") from None
-    obj.best_x, obj.best_cost = x1, float(r1 @ r1)
+    obj = _Objective(prob, coords, x1)
+    obj.best_cost = float(r1 @ r1)
     obj.penalty = 10.0 * max(float(np.abs(r1).max()), 1.0)
     # stage 2: the parameters, the states eliminated
     nz = len(names)

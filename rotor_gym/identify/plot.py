@@ -32,7 +32,10 @@ def friction_figure(result: IdentificationResult, true: RotorParams | None = Non
     w = np.geomspace(*SPEED_RANGE, 400)
     fig = Figure(figsize=(10, 4), layout="constrained")
     axes = fig.subplots(1, 2)
-    curves = [(result.params, "fitted", "C0", "-"), (result.initial, "initial (Table I)", "C7", "--")]
+    curves = [
+        (result.params, "fitted", "C0", "-"),
+        (result.initial, "initial (Table I)", "C7", "--"),
+    ]
     if true is not None:
         curves.append((true, "true", "k", ":"))
     pts = result.points

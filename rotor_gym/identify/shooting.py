@@ -211,7 +211,8 @@ class ShootingProblem:
 
     def segment_sums(self, values: F64) -> F64:
         """Sum of ``values`` (n_residuals,) over the rows of each segment, shape (S,)."""
-        return np.bincount(self.row_segment, weights=values, minlength=self.n_segments)
+        sums = np.bincount(self.row_segment, weights=values, minlength=self.n_segments)
+        return np.asarray(sums, dtype=np.float64)
 
     def normal_matrices(self, js: F64) -> F64:
         """``J_s^T J_s`` of each segment from :meth:`state_jacobian`, shape (S, 3, 3)."""

@@ -9,6 +9,7 @@ constant), :func:`fit_friction_curve` fits (13) to the points.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -67,7 +68,7 @@ class SteadyPoints:
 def _holds(u: F64) -> list[tuple[int, int]]:
     """``[a, b)`` ranges of constant input."""
     cut = np.concatenate(([0], np.flatnonzero(np.diff(u) != 0.0) + 1, [u.size]))
-    return [(int(a), int(b)) for a, b in zip(cut[:-1], cut[1:], strict=True)]
+    return [(int(a), int(b)) for a, b in itertools.pairwise(cut)]
 
 
 def steady_points(exp: Experiment, k_theta: float) -> SteadyPoints:
@@ -77,8 +78,9 @@ def steady_points(exp: Experiment, k_theta: float) -> SteadyPoints:
     (at least :data:`MIN_WINDOW` seconds) is a plateau when the lower disc slips
     throughout at one speed: the mean speeds of the window's four quarters (encoder
     differences) agree with the window's mean to :data:`SPEED_RTOL` plus two encoder
-    steps (or three times the noise, :attr:`Experiment.noise`), the upper disc turns at the same speed (constant twist), and the disc moves
-    by at least four encoder steps. The point is ``(mean speed, k_theta * mean twist)``.
+    steps (or three times the noise, :attr:`Experiment.noise`), the upper disc turns at
+    the same speed (constant twist), the disc moves by at least four encoder steps and
+    never turns back by more than two. The point is ``(mean speed, k_theta * mean twist)``.
     """
     res = max(exp.resolution, 3.0 * exp.noise)
     dt = exp.dt
@@ -136,8 +138,10 @@ def fit_friction_curve(
     torque = np.abs(points.torque)
     p0 = np.array([getattr(initial, f) for f in names])
     tsl = max(initial.Tsl, 1e-6)
-    scale = np.array([max(abs(v), 0.1 * tsl) if f in ("Tsl", "T1", "T2", "bl") else max(abs(v), 1e-3)
-                      for f, v in zip(names, p0, strict=True)])  # fmt: skip
+    torques = ("Tsl", "T1", "T2", "bl")
+    scale = np.array(
+        [max(abs(v), 0.1 * tsl if f in torques else 1e-3) for f, v in zip(names, p0, strict=True)]
+    )
     lower = np.array([-np.inf if f in ("T1", "T2") else 0.0 for f in names])
 
     def params(z: F64) -> RotorParams:
