@@ -318,7 +318,9 @@ def record_stick_slip_period(
     still again); the period is the mean
     time between the starts of consecutive stick phases after ``t_transient``. A slowing
     disc shows its last count a little before it stops, the same in every cycle, so the
-    period is not biased by the encoder resolution.
+    period is not biased by the encoder resolution. An encoder cannot tell a stop from
+    slip slower than one count per ``min_stick``: a limit cycle of slip alone whose
+    slowest speed is below that reads as stick-slip too.
 
     Raises
     ------

@@ -209,11 +209,12 @@ class IdentificationResult:
         return "\n".join(lines)
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-friendly summary (no arrays but the covariance)."""
+        """JSON-friendly summary (no arrays but the covariance); an infinite standard
+        error (an undetermined field) is ``None``."""
         return {
             "params": self.params.as_dict(),
             "free": list(self.free),
-            "stderr": dict(self.stderr),
+            "stderr": {f: (e if math.isfinite(e) else None) for f, e in self.stderr.items()},
             "undetermined": dict(self.undetermined),
             "rms_rad": self.rms,
             "cost": self.cost,

@@ -42,6 +42,21 @@ def test_identify_prints_the_table_and_writes_plot_and_json(
     assert data["initial"]["Tsl"] == RotorParams().Tsl
 
 
+def test_identify_json_of_undetermined_fields(
+    record: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Every field free: the scaling-invariant ones are flagged; their stderr is null."""
+    js = tmp_path / "all.json"
+    argv = ["identify", str(record), "--free", "Ju,km,bup,k_theta,Jl,Tsl,T1,T2,w1,w2,bl"]
+    assert main([*argv, "--no-plot", "--max-nfev", "3", "--json", str(js)]) == 0
+    assert "undetermined by this record: Ju, km, bup, k_theta, Jl, Tsl, T1, T2, bl" in (
+        capsys.readouterr().out
+    )
+    data = json.loads(js.read_text())
+    assert data["stderr"]["Tsl"] is None and data["undetermined"]["Tsl"] is True
+    assert data["stderr"]["w1"] is not None
+
+
 def test_identify_free_initial_and_no_plot(
     record: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -424,11 +424,12 @@ def _held_out_period(hidden: RotorParams, fitted: RotorParams) -> float:
     on a held-out 60 s encoder record of the hidden plant at the first of 2, 1.5, 3 V
     where it stick-slips."""
     for u in (2.0, 1.5, 3.0):
-        rec = record_experiment(np.full(6000, u), hidden)
         try:
-            true = record_stick_slip_period(rec.t, rec.theta_l, t_transient=20.0).period
+            stick_slip_period(hidden, u)  # the plant truly sticks there
         except ValueError:
             continue
+        rec = record_experiment(np.full(6000, u), hidden)
+        true = record_stick_slip_period(rec.t, rec.theta_l, t_transient=20.0).period
         return abs(stick_slip_period(fitted, u).period / true - 1.0)
     raise AssertionError("no stick-slip limit cycle at 1.5, 2 or 3 V")
 
