@@ -22,9 +22,9 @@ stepper cannot simulate, gets a large residual, so the trust region steps back.
 Uncertainty: the covariance of the fitted coordinates is ``s^2 (J^T J)^-1`` with ``J``
 the projected Jacobian at the optimum (the states eliminated, so it accounts for them) and
 ``s^2 = 2 cost / (m - n)``, the states counted in ``n``; the standard errors follow by the
-chain rule. (Quantization errors are not white noise; on simulated 2000-count staircases
-the stated errors still match the actual ones, ``docs/identification.md``.) A field is flagged
-*undetermined* when the data leave it free: it takes part in a direction of the
+chain rule (quantization errors are not white noise, yet on simulated 2000-count
+staircases the stated errors match the actual ones: ``docs/identification.md``). A field
+is flagged *undetermined* when the data leave it free: it takes part in a direction of the
 information matrix whose eigenvalue is below :data:`COND_MIN` of the largest (a change
 the residual does not see, whatever the noise, such as scaling every torque and inertia
 of (12) by one factor; its standard error is then ``inf``), or its relative standard
@@ -54,7 +54,7 @@ from rotor_gym.identify.steady import (
 )
 from rotor_gym.params import RotorParams, check_params
 from rotor_gym.stepper import DEFAULT_MAX_STEP
-from rotor_gym.validation import real_number
+from rotor_gym.validation import real_array, real_number
 
 __all__ = [
     "COND_MIN",
@@ -189,11 +189,12 @@ class IdentificationResult:
     def friction_error(self, reference: RotorParams, speeds: ArrayLike | None = None) -> float:
         """Largest ``|Tfl_fit(w) - Tfl_ref(w)|`` over ``speeds`` (default 400 log-spaced
         speeds in [0.01, 10] rad/s) relative to ``reference.Tsl``."""
-        w = np.geomspace(0.01, 10.0, 400) if speeds is None else np.asarray(speeds, float)
-        diff = np.asarray(friction_torque(w, self.params)) - np.asarray(
-            friction_torque(w, reference)
-        )
-        return float(np.abs(diff).max() / reference.Tsl)
+        ref = check_params(reference)
+        w = np.geomspace(0.01, 10.0, 400) if speeds is None else real_array("speeds", speeds)
+        if w.size == 0:
+            raise ValueError("speeds must not be empty")
+        diff = np.asarray(friction_torque(w, self.params)) - np.asarray(friction_torque(w, ref))
+        return float(np.abs(diff).max() / ref.Tsl)
 
     def table(self) -> str:
         """Markdown table: field, fitted value, standard error, initial value, flag."""

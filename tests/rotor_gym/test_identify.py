@@ -452,6 +452,20 @@ def test_quantized_staircase_meets_the_curve_and_period_requirements(
 
 
 @pytest.mark.slow
+def test_standard_errors_match_the_actual_errors() -> None:
+    """Over six hidden parameter sets (2000-count encoders), the actual errors divided by
+    the stated standard errors have a root mean square near 1 (0.5 to 2)."""
+    u = staircase(hold=4.0).u
+    z = []
+    for seed in range(6):
+        hidden = hidden_params(seed)
+        r = record_experiment(u, hidden)
+        res = fit_params(r.t, r.u, r.theta_u, r.theta_l)
+        z += [(getattr(res.params, f) - getattr(hidden, f)) / res.stderr[f] for f in res.free]
+    assert 0.5 < float(np.sqrt(np.mean(np.square(z)))) < 2.0
+
+
+@pytest.mark.slow
 def test_any_rich_input_identifies_the_law() -> None:
     """Not only a staircase: random levels held 50 ms (segments cut by time alone)."""
     rng = np.random.default_rng(0)
