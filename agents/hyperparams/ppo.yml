@@ -14,8 +14,10 @@ RotorFrictionObservedTracking-v0: &observer
   n_steps: 512
   batch_size: 256
   n_epochs: 10
-  gamma: 0.99
-  gae_lambda: 0.95
+  # a 5 s horizon: the stick-slip mode's period is 4.2 s (docs/agents.md); with 0.99
+  # (1 s) the value cannot credit its damping and the policy drifts to full voltage
+  gamma: 0.998
+  gae_lambda: 0.98
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
