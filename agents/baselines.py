@@ -131,11 +131,16 @@ class LQIDesign:
     The control law is ``u = sat(u_eq - K (x_hat - x_eq) - Ki z)`` with
     ``z[k+1] = z[k] + dt (x_hat3[k] - omega)``.
 
+    The gains are 2-D, as python-control returns them (``K`` of ``ct.dlqr`` has one row
+    per input): ``K`` is ``(1, 3)`` and ``Ki`` is ``(1, 1)``, and ``K_aug = [K, Ki]``,
+    ``(1, 4)``, is the gain ``K`` that ``ct.dlqr(Ad, Bd, Q, R)`` returns for the augmented
+    system. Scalars of the law: ``K[0] @ dx`` and ``Ki[0, 0]``.
+
     Attributes
     ----------
-    K : ndarray, shape (3,)
+    K : ndarray, shape (1, 3)
         State-feedback gain [V per state unit].
-    Ki : float
+    Ki : ndarray, shape (1, 1)
         Integral gain [V/rad].
     x_eq : ndarray, shape (3,)
         Slip equilibrium ``x*``.
@@ -158,7 +163,7 @@ class LQIDesign:
     open_loop_poles : ndarray
         Eigenvalues of ``A_lin`` [1/s] (a positive real part: the equilibrium is unstable).
     closed_loop_poles : ndarray
-        Eigenvalues of ``Ad - Bd [K, Ki]`` (discrete, inside the unit circle).
+        Eigenvalues of ``Ad - Bd K_aug`` (discrete, inside the unit circle).
     spectral_radius : float
         ``max |closed_loop_poles|``.
     decay_rate : float
@@ -170,7 +175,7 @@ class LQIDesign:
     """
 
     K: NDArray[np.float64]
-    Ki: float
+    Ki: NDArray[np.float64]
     x_eq: NDArray[np.float64]
     u_eq: float
     equilibrium: SlipEquilibrium
@@ -189,6 +194,12 @@ class LQIDesign:
     riccati_residual: float
     stable: bool
 
+    @property
+    def K_aug(self) -> NDArray[np.float64]:
+        """``[K, Ki]``, shape (1, 4): the LQR gain of the augmented discrete system on
+        ``(x1, x2, x3, z)``, the ``K`` of ``ct.dlqr(Ad, Bd, Q, R)``."""
+        return np.hstack((self.K, self.Ki))
+
     def __iter__(self) -> Iterator[Any]:
         """Unpack as ``(K, Ki), P, E`` like python-control's ``K, S, E = dlqr(...)``
         (gains, Riccati solution, closed-loop eigenvalues), the convention of
@@ -203,7 +214,7 @@ class LQIDesign:
             "x_eq": self.x_eq.tolist(),
             "friction_slope": self.equilibrium.friction_slope,
             "K": self.K.tolist(),
-            "Ki": self.Ki,
+            "Ki": self.Ki.tolist(),
             "open_loop_max_real": float(np.max(self.open_loop_poles.real)),
             "spectral_radius": self.spectral_radius,
             "decay_rate": self.decay_rate,
@@ -241,7 +252,8 @@ def design_lqi(
     Returns
     -------
     LQIDesign
-        Gains and certificate; unpacks as ``(K, Ki), P, E`` (see :class:`LQIDesign`).
+        Gains and certificate; unpacks as ``(K, Ki), P, E`` with 2-D gains ``K`` (1, 3)
+        and ``Ki`` (1, 1), python-control's shapes (see :class:`LQIDesign`).
 
     Raises
     ------
@@ -295,8 +307,8 @@ def design_lqi(
             f"{rho:.6g}); check Q (the integrator and x3 need positive weight)"
         )
     return LQIDesign(
-        K=Kfull[0, :3].copy(),
-        Ki=float(Kfull[0, 3]),
+        K=Kfull[:, :3].copy(),
+        Ki=Kfull[:, 3:].copy(),
         x_eq=eq.x,
         u_eq=eq.u,
         equilibrium=eq,
@@ -400,11 +412,12 @@ class LQIController:
         x = _check_obs(obs, 3, "LQIController")
         u_max = self._u_max
         err = x[2] - d.equilibrium.omega
-        v = d.u_eq - float(d.K @ (x - d.x_eq)) - d.Ki * self._z
+        ki = float(d.Ki[0, 0])
+        v = d.u_eq - float(d.K[0] @ (x - d.x_eq)) - ki * self._z
         u = min(max(v, -u_max), u_max)
         # integrate unless saturated and the error would drive the command further out
         # (a positive error lowers the command through -Ki z since Ki > 0 for a stable loop)
-        pushing_out = (v > u_max and d.Ki * err < 0.0) or (v < -u_max and d.Ki * err > 0.0)
+        pushing_out = (v > u_max and ki * err < 0.0) or (v < -u_max and ki * err > 0.0)
         if not pushing_out:
             self._z += d.dt * err
         return np.array([u / u_max], dtype=np.float32)

@@ -61,12 +61,39 @@ def test_lqi_design_certificate() -> None:
     (K, Ki), S, E = cert  # python-control style: gains, Riccati solution, eigenvalues
     x_eq, u_eq = cert.x_eq, cert.u_eq
     assert S is cert.P and E is cert.closed_loop_poles
-    assert K.shape == (3,) and cert.stable and cert.spectral_radius < 1.0
+    assert K.shape == (1, 3) and Ki.shape == (1, 1)  # 2-D gains, python-control's shapes
+    assert np.array_equal(cert.K_aug, np.hstack((K, Ki))) and cert.K_aug.shape == (1, 4)
+    assert cert.stable and cert.spectral_radius < 1.0
     assert cert.riccati_residual < 1e-9 and np.all(np.linalg.eigvalsh(cert.P) > 0)
     assert np.max(cert.open_loop_poles.real) > 0.0  # what the feedback has to fix
     assert u_eq == pytest.approx(slip_equilibrium(P, 3.5).u)
     assert np.allclose(x_eq, slip_equilibrium(P, 3.5).x)
-    assert Ki > 0.0
+    assert Ki[0, 0] > 0.0
+    # the closed loop is Ad - Bd K_aug
+    assert np.allclose(np.sort_complex(E), np.sort_complex(np.linalg.eigvals(cert.Ad - cert.Bd @ cert.K_aug)))
+
+
+def test_lqi_gain_equals_python_controls_dlqr() -> None:
+    ct = pytest.importorskip("control")
+    cert = design_lqi(P, 3.5, 0.01)
+    K, S, E = ct.dlqr(cert.Ad, cert.Bd, cert.Q, cert.R)
+    assert K.shape == cert.K_aug.shape == (1, 4)
+    assert np.allclose(K, cert.K_aug, rtol=1e-9, atol=0.0)
+    assert np.allclose(S, cert.P, rtol=1e-9, atol=1e-12)
+    assert np.allclose(np.sort_complex(E), np.sort_complex(cert.closed_loop_poles))
+
+
+def test_lqi_law_uses_the_2d_gains_as_scalars() -> None:
+    """The controller's first command is u* - K[0] (x - x*) (z = 0), to round-off."""
+    c = LQIController()
+    c.reset(ScenarioContext("x", 3.5, 0.01, P))
+    d = c.design
+    assert d is not None
+    x = np.array([0.3, 3.0, 3.2])
+    expected = d.u_eq - float((d.K @ (x - d.x_eq))[0])
+    assert c(x)[0] == np.float32(min(max(expected, -P.u_max), P.u_max) / P.u_max)
+    summary = d.summary()
+    assert np.shape(summary["K"]) == (1, 3) and np.shape(summary["Ki"]) == (1, 1)
 
 
 @pytest.mark.parametrize(
