@@ -6,7 +6,8 @@ System with Discontinuous Friction*, in two layers:
 * the generic library, which depends on no plant (``import observers`` imports neither
   :mod:`rotor_gym` nor cvxpy): the Lur'e class (4) (:mod:`observers.lure`), monotone maps
   and resolvents (:mod:`observers.monotone`), the SPR conditions (3)/(6)
-  (:mod:`observers.spr`), their LMI design (:mod:`observers.lmi`), the error bound of
+  (:mod:`observers.spr`), their LMI design (:mod:`observers.lmi`), python-control
+  systems in and out of it (:mod:`observers.statespace`), the error bound of
   Theorem III.4 / (8) (:mod:`observers.bound`), the chattering-free implicit
   discretisation (10) (:mod:`observers.discrete`) and the observer with several outputs
   and constant-disturbance states (:mod:`observers.disturbance`);
@@ -39,6 +40,7 @@ from observers.lmi import (
 from observers.lure import LureSystem
 from observers.monotone import DryFriction, LinearMap, MonotoneMap
 from observers.spr import SPRReport, verify_spr
+from observers.statespace import lure_from_statespace, observer_statespace
 
 if TYPE_CHECKING:  # for type checkers; at run time __getattr__ imports them
     from observers.rotor import (
@@ -120,6 +122,8 @@ __all__ = [  # the generic library, then the rotor names
     "design_spr_observer",
     "error_bound",
     "lagrange_weights",
+    "lure_from_statespace",
+    "observer_statespace",
     "printed_bound_8",
     "verify_spr",
     *_ROTOR_NAMES,

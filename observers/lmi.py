@@ -137,6 +137,9 @@ class SPRDesign:
         Number of SDPs solved.
     report : SPRReport
         Independent verification of the returned gains.
+    system : LureSystem or None
+        The system the gains were designed (or certified) for; ``None`` only for an
+        ``SPRDesign`` built by hand.
     """
 
     L: NDArray[np.float64]
@@ -154,10 +157,32 @@ class SPRDesign:
     status: str
     n_solves: int
     report: SPRReport
+    system: LureSystem | None = None
 
     def __iter__(self) -> Iterator[Any]:
         """Unpack as ``(L, K), P, E`` (python-control style, see the class docstring)."""
         return iter(((self.L, self.K), self.P, self.poles))
+
+    def to_statespace(self, *, name: str | None = None) -> Any:
+        """The linear part of the observer (5) as a ``control.StateSpace``: inputs
+        ``[u, y, w]``, outputs ``[x_hat, z]``, matrices ``A - L C``, ``[B, L, -G]``,
+        ``[[I], [H - K C]]``, ``[[0, 0, 0], [0, K, 0]]``; the loop ``w in rho(z)`` is left
+        open (:func:`observers.statespace.observer_statespace`). Needs the extra
+        ``[control]``.
+
+        Raises
+        ------
+        ValueError
+            If the design has no ``system`` (built by hand).
+        """
+        if self.system is None:
+            raise ValueError(
+                "this SPRDesign has no system (built by hand); use "
+                "observers.statespace.observer_statespace(system, design.L, design.K)"
+            )
+        from observers.statespace import observer_statespace
+
+        return observer_statespace(self.system, self.L, self.K, name=name)
 
 
 @dataclass
@@ -376,6 +401,7 @@ def _design(
         status=out.status,
         n_solves=prob.n_solves,
         report=r,
+        system=s,
     )
 
 
@@ -402,8 +428,12 @@ def default_rate_cap(system: LureSystem) -> float:
 
 
 def design_spr_observer(
-    system: LureSystem,
+    system: LureSystem | Any,
     *,
+    G: ArrayLike | None = None,
+    H: ArrayLike | None = None,
+    rho: Any = None,
+    slope: float = 0.0,
     decay_rate: float | None = None,
     backoff: float = 0.1,
     rate_cap: float | None = None,
@@ -423,8 +453,22 @@ def design_spr_observer(
 
     Parameters
     ----------
-    system : LureSystem
-        The (loop-transformed) system; ``system.A`` plays the role of ``A~`` of (14).
+    system : LureSystem or control.StateSpace
+        The (loop-transformed) system; ``system.A`` plays the role of ``A~`` of (14). A
+        continuous-time ``control.StateSpace`` is its linear part ``(A, B, C, 0)``, with
+        the nonlinearity given by ``G``, ``H``, ``rho`` (and ``slope``):
+        :meth:`LureSystem.from_statespace` builds the system (extra ``[control]``).
+    G, H : array_like, optional
+        With a ``control.StateSpace`` only (and then required): the nonlinearity's input
+        matrix ``G`` (n x l) and argument matrix ``H`` (l x n) of (4).
+    rho : MonotoneMap, optional
+        With a ``control.StateSpace`` only (and then required): the maximal monotone map
+        of (4). The LMI (6) does not depend on it (the gains hold for every maximal
+        monotone ``rho``), the design's ``system`` (for :class:`observers.SPRObserver`
+        and :meth:`SPRDesign.to_statespace`) does.
+    slope : float
+        With a ``control.StateSpace`` only: ``m`` of the loop transformation (14), the
+        system matrix taken as ``A - m G H``.
     decay_rate : float, optional
         Certified rate ``alpha >= 0`` of ``|e(t)|`` to impose. ``None`` (default): the
         balanced rate ``min((1 - backoff) alpha_max, rate_cap)``, ``alpha_max`` the
@@ -465,10 +509,10 @@ def design_spr_observer(
         If the solver fails or its point does not pass :func:`observers.spr.verify_spr`
         (whatever status it reported) on a problem not proven infeasible.
     ValueError
-        On invalid arguments or an unknown solver.
+        On invalid arguments or an unknown solver; for a ``control.StateSpace`` that is
+        discrete-time, has ``D != 0`` or lacks ``G``, ``H`` or ``rho``, or wrong shapes.
     """
-    if not isinstance(system, LureSystem):
-        raise ValueError(f"system must be a LureSystem, got {type(system).__name__}")
+    system = _as_lure_system(system, G, H, rho, slope)
     if decay_rate is not None:
         decay_rate = real_number("decay_rate", decay_rate, nonneg=True)
     backoff = real_number("backoff", backoff)
@@ -511,6 +555,26 @@ def design_spr_observer(
     if minimize_condition:
         out = _min_condition(prob, out, target, kappa_tol)
     return _design(out, prob, target, alpha_max, capped)
+
+
+def _as_lure_system(system: Any, G: Any, H: Any, rho: Any, slope: float) -> LureSystem:
+    """``system`` itself, or the :class:`LureSystem` of a python-control model with the
+    nonlinearity ``G``, ``H``, ``rho`` (loop-transformed by ``slope``)."""
+    if isinstance(system, LureSystem):
+        given = [k for k, v in (("G", G), ("H", H), ("rho", rho)) if v is not None]
+        if given or slope != 0.0:
+            raise ValueError(
+                f"{', '.join(given) or 'slope'} given with a LureSystem, which has its own "
+                "G, H and rho: they are for a control.StateSpace only"
+            )
+        return system
+    from observers.statespace import is_control_system, lure_from_statespace
+
+    if is_control_system(system):
+        return lure_from_statespace(system, G, H, rho, slope=slope)
+    raise ValueError(
+        f"system must be a LureSystem or a control.StateSpace, got {type(system).__name__}"
+    )
 
 
 def _min_condition(prob: _Problem, out: _Outcome, alpha: float, kappa_tol: float) -> _Outcome:

@@ -11,12 +11,16 @@ with ``x`` in R^n, ``u`` in R^m, ``y`` in R^p, ``G`` (n x l) of full column rank
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from observers.monotone import MonotoneMap
 from observers.validation import as_matrix
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["LureSystem", "as_matrix"]  # as_matrix lives in observers.validation
 
@@ -75,6 +79,29 @@ class LureSystem:
             raise ValueError(f"rho.dim = {self.rho.dim} but G has {l} columns")
         for name, value in (("A", A), ("B", B), ("C", C), ("G", G), ("H", H)):
             object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_statespace(
+        cls,
+        sys: control.StateSpace,
+        G: ArrayLike | None,
+        H: ArrayLike | None,
+        rho: MonotoneMap | None,
+        *,
+        slope: float = 0.0,
+    ) -> LureSystem:
+        """The system (4) from a python-control model of its linear part.
+
+        ``LureSystem.from_statespace(control.ss(A, B, C, 0), G, H, rho)`` equals
+        ``LureSystem(A, B, C, G, H, rho)``; ``slope=m`` applies the loop transformation
+        (14), ``A - m G H`` (``rho`` is then the transformed map). Needs the extra
+        ``[control]``; see :func:`observers.statespace.lure_from_statespace` for the
+        parameters and errors (a discrete-time ``sys``, ``D != 0``, a missing ``G``,
+        ``H`` or ``rho``, wrong shapes).
+        """
+        from observers.statespace import lure_from_statespace
+
+        return lure_from_statespace(sys, G, H, rho, slope=slope)
 
     @property
     def n(self) -> int:

@@ -3,7 +3,8 @@
 The core install (``pip install rotor-gym``) is the env, the model and the observers:
 gymnasium, numpy, scipy, cvxpy, clarabel. The rest comes with extras (``pyproject.toml``):
 ``[agents]`` (torch, stable-baselines3, tensorboard, tqdm, rich, pyyaml), ``[render]``
-(pygame), ``[plots]`` (matplotlib), ``[ray]``, ``[all]`` and ``[dev]``.
+(pygame), ``[plots]`` (matplotlib), ``[ray]``, ``[control]`` (python-control),
+``[all]`` and ``[dev]``.
 
 Every import of an optional module sits in a :func:`requires_extra` block (or a module
 checks up front with :func:`require`), so a missing one raises :class:`MissingExtraError`
@@ -32,6 +33,7 @@ EXTRAS: dict[str, str] = {
     "pygame": "render",
     "matplotlib": "plots",
     "ray": "ray",
+    "control": "control",
 }
 
 

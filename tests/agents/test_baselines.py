@@ -70,7 +70,9 @@ def test_lqi_design_certificate() -> None:
     assert np.allclose(x_eq, slip_equilibrium(P, 3.5).x)
     assert Ki[0, 0] > 0.0
     # the closed loop is Ad - Bd K_aug
-    assert np.allclose(np.sort_complex(E), np.sort_complex(np.linalg.eigvals(cert.Ad - cert.Bd @ cert.K_aug)))
+    assert np.allclose(
+        np.sort_complex(E), np.sort_complex(np.linalg.eigvals(cert.Ad - cert.Bd @ cert.K_aug))
+    )
 
 
 def test_lqi_gain_equals_python_controls_dlqr() -> None:

@@ -347,7 +347,7 @@ def test_printed_bound_8_is_not_implied():
 _GENERIC = (
     "lure", "monotone", "spr", "lmi", "bound", "discrete", "implicit_kernel", "disturbance",
     "disturbance.system", "disturbance.certificate", "disturbance.design", "threads",
-    "validation",
+    "validation", "statespace",
 )  # fmt: skip
 
 

@@ -48,7 +48,7 @@ def test_every_optional_module_is_in_its_extra() -> None:
     for module, extra in EXTRAS.items():
         names = [_name(r) for r in extras[extra]]
         assert dist_of.get(module, module) in names, (module, extra)
-    assert extras["all"] == ["rotor-gym[agents,render,plots,ray]"]
+    assert extras["all"] == ["rotor-gym[agents,render,plots,ray,control]"]
     assert "rotor-gym[all]" in extras["dev"]
     torch = [r for r in extras["agents"] if r.startswith("torch")]
     assert torch == ["torch>=2.1,<2.15"]  # admits the pinned 2.13.0 of the README
@@ -126,6 +126,10 @@ def test_require_reports_a_missing_module(monkeypatch: pytest.MonkeyPatch) -> No
             "env.reset(seed=0); env.render()",
             "render",
         ),
+        ("control", "from observers import LinearMap, LureSystem\n"
+         "from observers.statespace import observer_statespace\n"
+         "s = LureSystem([[0.0]], [[1.0]], [[1.0]], [[1.0]], [[1.0]], LinearMap())\n"
+         "observer_statespace(s, [[1.0]], [[0.0]])", "control"),
         ("rich", "from agents import evaluate, OpenLoopController\n"
          "evaluate(OpenLoopController(), 'default-v1', scenarios=['paper-w3.5'],"
          " record=False).rich_table()", "agents"),
