@@ -46,6 +46,7 @@ from agents.envs.setpoints import (
     randomize_tuple,
     setpoint_rng,
 )
+from rotor_gym.envs.episode_spec import EpisodeSpec
 from rotor_gym.rewards import stick_slip_reward
 from rotor_gym.task import check_option_keys, option_keys
 
@@ -55,7 +56,9 @@ OBSERVED_ENV_ID = "RotorFrictionObserved-v0"
 F64 = NDArray[np.float64]
 
 
-class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
+class PolicyVectorEnv(
+    EpisodeSpec, VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]
+):
     """``num_envs`` policy envs of one id, batched (see the module docstring).
 
     Parameters
@@ -87,6 +90,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         "render_modes": ["rgb_array"],
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
+    max_steps = property(lambda self: self.inner.max_steps, doc="Episode length in steps.")
 
     def __init__(
         self,
@@ -299,7 +303,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         return feats, reward, terminated, truncated, info
 
     def render(self) -> Any:
-        """The inner vector env's frames (sub-env 0 for the native ones)."""
+        """The inner vector env's frames, one per sub-env."""
         return self.inner.render()
 
     def close_extras(self, **kwargs: Any) -> None:

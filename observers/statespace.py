@@ -118,8 +118,8 @@ def lure_from_statespace(
             f"sys is discrete-time (dt = {sys.dt!r}); the Lur'e system (4) and the LMI (6) "
             "are continuous-time: pass the continuous-time model (dt = 0)"
         )
-    missing = [name for name, value in (("G", G), ("H", H), ("rho", rho)) if value is None]
-    if missing:
+    if G is None or H is None or rho is None:
+        missing = [name for name, value in (("G", G), ("H", H), ("rho", rho)) if value is None]
         raise ValueError(
             f"{' and '.join(missing)} missing: a control.StateSpace holds only the linear part "
             "(A, B, C, D); the nonlinearity of (4), x' in A x + B u - G rho(H x), needs G "
@@ -133,7 +133,7 @@ def lure_from_statespace(
     G_ = as_matrix(G, "G", (A.shape[0], None))
     H_ = as_matrix(H, "H", (G_.shape[1], A.shape[0]))
     A_t = A - m * (G_ @ H_) if m != 0.0 else A
-    return LureSystem(A_t, np.asarray(sys.B), np.asarray(sys.C), G_, H_, rho)  # type: ignore[arg-type]
+    return LureSystem(A_t, np.asarray(sys.B), np.asarray(sys.C), G_, H_, rho)
 
 
 def _labels(prefix: str, size: int) -> list[str]:

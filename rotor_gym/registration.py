@@ -3,6 +3,25 @@
 Entry points are strings, so registering imports nothing: ``rotor_gym`` never imports
 ``observers`` or ``agents`` (the arrows stay ``agents -> observers -> rotor_gym``); the
 module named by an entry point is imported only when ``gym.make`` builds that id.
+
+Episode length. Every env truncates itself after ``round(horizon / dt)`` steps (2000 at
+the defaults, 20 s at 10 ms), and ``horizon`` and ``dt`` are ``gym.make`` arguments. The
+spec that ``gym.make`` / ``gym.make_vec`` puts on the env reports that length,
+``env.spec.max_episode_steps`` (:class:`rotor_gym.envs.episode_spec.EpisodeSpec`), also
+for ``horizon=30.0`` (3000). The registry's own ``max_episode_steps`` stays ``None``
+(:data:`REGISTERED_MAX_EPISODE_STEPS`): Gymnasium turns a registered value into a
+``TimeLimit`` around every ``gym.make`` (and a ``max_episode_steps`` argument of the
+vector entry point), which would cut a longer ``horizon`` or a shorter ``dt`` at the
+default 2000 steps. ``gym.make(id, max_episode_steps=n)`` still adds a ``TimeLimit(n)``.
+
+Reward threshold. ``reward_threshold`` is ``None`` for every id
+(:data:`REWARD_THRESHOLD`), as for Gymnasium's ``Pendulum-v1``: the return is a sum of
+``exp(-((x3 - omega_ref)/reward_width)^2/2) - effort_weight a^2`` over the episode, so
+it scales with ``horizon / dt`` and depends on ``reward_width``, ``effort_weight``,
+``omega_ref`` and the start state, all arguments of every id (the policy ids add a
+training-only shaping term): no single number means "solved" across them. The project
+measures success by the harness' stick-slip metrics (stuck fraction, tracking RMS,
+settled) on versioned scenario suites (``agents.evaluate``).
 """
 
 from __future__ import annotations
@@ -12,7 +31,15 @@ from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
-__all__ = ["ENV_SPECS", "register_envs"]
+__all__ = ["ENV_SPECS", "REGISTERED_MAX_EPISODE_STEPS", "REWARD_THRESHOLD", "register_envs"]
+
+#: ``max_episode_steps`` of every registered spec: ``None``, so that ``gym.make`` adds no
+#: ``TimeLimit`` that could cut a longer ``horizon`` (module docstring); the env's
+#: ``spec.max_episode_steps`` is its own ``round(horizon / dt)``.
+REGISTERED_MAX_EPISODE_STEPS: None = None
+#: ``reward_threshold`` of every registered spec: ``None``, no return means "solved"
+#: independently of the arguments (module docstring).
+REWARD_THRESHOLD: None = None
 
 #: id -> keyword arguments of :func:`gymnasium.register` (one row per id).
 ENV_SPECS: dict[str, dict[str, Any]] = {
@@ -58,8 +85,14 @@ def register_envs() -> None:
     """Register every id of :data:`ENV_SPECS` not yet in Gymnasium's registry."""
     for env_id, spec in ENV_SPECS.items():
         if env_id not in registry:
-            # the env truncates itself at its horizon (20 s default): no TimeLimit
-            register(id=env_id, max_episode_steps=None, **spec)
+            # the env truncates itself at its horizon (20 s default) and reports it in
+            # env.spec.max_episode_steps: no TimeLimit (module docstring)
+            register(
+                id=env_id,
+                max_episode_steps=REGISTERED_MAX_EPISODE_STEPS,
+                reward_threshold=REWARD_THRESHOLD,
+                **spec,
+            )
     _preload_in_forkserver()
 
 

@@ -22,6 +22,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from observers.rotor.wrapper import ESTIMATE_BOUND
+from rotor_gym.envs.episode_spec import EpisodeSpec
 from rotor_gym.envs.rotor_friction import Y_MAX
 from rotor_gym.envs.vector import RotorFrictionVectorEnv
 from rotor_gym.task import check_option_keys
@@ -31,7 +32,7 @@ __all__ = ["ObservedVectorEnvBase"]
 F64 = NDArray[np.float64]
 
 
-class ObservedVectorEnvBase(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
+class ObservedVectorEnvBase(EpisodeSpec, VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
     """N plants (one :class:`~rotor_gym.envs.vector.RotorFrictionVectorEnv`) with N
     observers in the loop; the observation is the estimates ``x^`` ``(N, 3)``.
 
@@ -46,6 +47,7 @@ class ObservedVectorEnvBase(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
     x0_hat: F64
     #: The names ``reset(options=...)`` accepts: ``"x0_hat"`` and the plant's.
     reset_option_keys: tuple[str, ...] = ("x0_hat", *RotorFrictionVectorEnv.reset_option_keys)
+    max_steps = property(lambda self: self.plant.max_steps, doc="Episode length in steps.")
 
     def _init_shell(self) -> None:
         """Spaces, metadata and per-sub-env bookkeeping from ``plant`` and ``x0_hat``."""
@@ -213,7 +215,7 @@ class ObservedVectorEnvBase(VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
         return self._x_hat.copy(), reward, terminated, truncated, info
 
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
-        """The plant vector env's frame of sub-env 0 (``render_mode="rgb_array"``)."""
+        """The plant vector env's frames, one per sub-env (``render_mode="rgb_array"``)."""
         return self.plant.render()
 
     def close_extras(self, **kwargs: Any) -> None:

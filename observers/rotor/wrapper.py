@@ -26,6 +26,7 @@ from observers.rotor.encoders import EncoderObserver
 from observers.rotor.estimator import Estimator, check_x0_hat
 from observers.rotor.model import rotor_certificate, rotor_design
 from observers.rotor.spr_estimator import SPREstimator
+from rotor_gym.envs.episode_spec import EpisodeSpec
 from rotor_gym.envs.rotor_friction import Y_MAX, RotorFrictionEnv
 from rotor_gym.params import RotorParams
 from rotor_gym.task import check_option_keys, option_keys
@@ -382,7 +383,7 @@ class ObserverWrapper(EstimatorObservation, gym.utils.RecordConstructorArgs):
             info["torques_hat"] = self.encoder_observer.disturbance
 
 
-class ObservedRotorEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
+class ObservedRotorEnv(EpisodeSpec, gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     """``RotorFriction-v0`` with the SPR observer in the loop, as one unwrapped env.
 
     Registered as ``RotorFrictionObserved-v0`` by ``import rotor_gym``. It is exactly
@@ -402,6 +403,7 @@ class ObservedRotorEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     """
 
     metadata: dict[str, Any] = RotorFrictionEnv.metadata
+    max_steps = property(lambda self: self.plant.max_steps, doc="Episode length in steps.")
 
     def __init__(self, observer_kwargs: dict[str, Any] | None = None, **env_kwargs: Any):
         self.plant = RotorFrictionEnv(**env_kwargs)

@@ -16,6 +16,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from rotor_gym.envs.accessors import TaskAccessors
+from rotor_gym.envs.episode_spec import EpisodeSpec
 from rotor_gym.reference import reference_step
 from rotor_gym.simulation import get_stepper
 from rotor_gym.task import (
@@ -34,7 +35,9 @@ from rotor_gym.task import (
 __all__ = ["THETA_MAX", "Y_MAX", "RotorFrictionEnv"]
 
 
-class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.float32]]):
+class RotorFrictionEnv(
+    EpisodeSpec, TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.float32]]
+):
     """
     ## Description
 

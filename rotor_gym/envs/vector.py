@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from rotor_gym.batched import BatchedRotorStepper
 from rotor_gym.envs.accessors import TaskAccessors
+from rotor_gym.envs.episode_spec import EpisodeSpec
 from rotor_gym.task import (
     RotorTask,
     action_values,
@@ -47,7 +48,9 @@ _EXECUTORS = {"auto": None, "compiled": True, "python": False}  # stepper= -> ji
 _NOISE_BUDGET = 1 << 22  # doubles in the pre-drawn noise blocks of all sub-envs (32 MiB)
 
 
-class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
+class RotorFrictionVectorEnv(
+    EpisodeSpec, TaskAccessors, VectorEnv[F64, NDArray[np.float32], NDArray[Any]]
+):
     """N rotors with set-valued Stribeck friction, stepped together (Gymnasium ``VectorEnv``).
 
     Each sub-environment is the task of ``RotorFriction-v0`` (see
@@ -69,8 +72,8 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
     integrator : str, optional
         Only ``"event"`` (the exact event-driven RK4 stepper) is supported.
     render_mode : str or None, optional
-        ``None`` or ``"rgb_array"``: :meth:`render` returns a one-tuple with the frame of
-        sub-env 0.
+        ``None`` or ``"rgb_array"``: :meth:`render` returns a tuple of ``num_envs``
+        frames, one per sub-env (Gymnasium's ``VectorEnv.render`` convention).
     autoreset_mode : AutoresetMode or str, optional
         ``NEXT_STEP`` (default, as Gymnasium's vector envs), ``SAME_STEP`` or ``DISABLED``.
     max_episode_steps : int or None, optional
@@ -196,7 +199,10 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
             self._nleft = np.zeros(n, dtype=np.int64)  # draws of the episode not yet in a block
             self._nstate: list[dict[str, Any] | None] = [None] * n  # RNG state before block
         self._renderer: Any = None
-        self._trace: deque[tuple[float, float, float, float]] = deque(maxlen=400)
+        # per sub-env: recent (t, x2, x3, u) for the frames' traces (kept while rendering)
+        self._traces: list[deque[tuple[float, float, float, float]]] = [
+            deque(maxlen=400) for _ in range(n if render_mode is not None else 0)
+        ]
 
     # ----------------------------------------------------------------- accessors
 
@@ -345,14 +351,17 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         else:
             self._done = truncated.copy()  # | terminated: never (no failure state)
             self._any_done = bool(self._done.any())
-        if self.render_mode is not None and self._steps[0] > 0:  # (a reset adds its point)
-            self._trace.append((self._steps[0] * self.dt, X[1, 0], X[2, 0], u[0]))
+        if self.render_mode is not None:  # (a reset adds its own point)
+            dt = self.dt
+            for k in np.flatnonzero(self._steps > 0).tolist():
+                self._traces[k].append((self._steps[k] * dt, X[1, k], X[2, k], u[k]))
         info = self._info()
         info.update(extra)
         return self._obs.copy(), r, terminated, truncated, info
 
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
-        """Frame of sub-env 0 as a one-tuple (``render_mode="rgb_array"``), else ``None``."""
+        """One frame per sub-env, ``(num_envs,)`` RGB arrays (``render_mode="rgb_array"``),
+        as Gymnasium's vector envs return them; ``None`` without a render mode."""
         if self.render_mode is None:
             gym.logger.warn(
                 "You are calling render method without specifying any render mode. "
@@ -363,19 +372,23 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
             from rotor_gym.render import RotorRenderer
 
             self._renderer = RotorRenderer(self.render_mode, fps=self.metadata["render_fps"])
-        theta_l = float(self._theta_l[0])
-        x1, x2, x3 = (float(v) for v in self._X[:3, 0])
-        frame = self._renderer.draw(
-            theta_u=x1 + theta_l,
-            theta_l=theta_l,
-            state=(x1, x2, x3),
-            u=float(self._u[0]),
-            u_max=self.u_max,
-            omega_ref=self.omega_ref,
-            t=float(self._steps[0] * self.dt),
-            history=self._trace,
-        )
-        return (frame,)
+        frames = []
+        for i in range(self.num_envs):
+            theta_l = float(self._theta_l[i])
+            x1, x2, x3 = (float(v) for v in self._X[:3, i])
+            frames.append(
+                self._renderer.draw(
+                    theta_u=x1 + theta_l,
+                    theta_l=theta_l,
+                    state=(x1, x2, x3),
+                    u=float(self._u[i]),
+                    u_max=self.u_max,
+                    omega_ref=self.omega_ref,
+                    t=float(self._steps[i] * self.dt),
+                    history=self._traces[i],
+                )
+            )
+        return tuple(frames)
 
     def close_extras(self, **kwargs: Any) -> None:
         if self._renderer is not None:
@@ -452,9 +465,10 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         self._done[idx] = False
         self._any_done = bool(self._done.any())
         self._unset[idx] = False
-        if self.render_mode is not None and idx.size and idx[0] == 0:
-            self._trace.clear()
-            self._trace.append((0.0, X[1, 0], X[2, 0], 0.0))
+        if self.render_mode is not None:
+            for i in idx.tolist():
+                self._traces[i].clear()
+                self._traces[i].append((0.0, X[1, i], X[2, i], 0.0))
 
     def _refill(self, i: int) -> None:
         """Draw the next block of standard normals of sub-env ``i``."""

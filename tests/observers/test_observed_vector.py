@@ -231,8 +231,9 @@ def test_render_rgb_array() -> None:
     env = _vector(2, render_mode="rgb_array")
     env.reset(seed=0)
     env.step(np.zeros((2, 1), dtype=np.float32))
-    (frame,) = env.render()
-    assert frame.ndim == 3 and frame.dtype == np.uint8
+    frames = env.render()
+    assert len(frames) == 2  # one per sub-env
+    assert all(f.ndim == 3 and f.dtype == np.uint8 for f in frames)
 
 
 @pytest.mark.parametrize(

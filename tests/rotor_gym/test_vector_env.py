@@ -475,13 +475,14 @@ def test_gymnasium_vector_wrappers_and_pickle() -> None:
     assert data_equivalence(raw.step(a), clone.step(a), exact=True)
 
 
-def test_render_rgb_array_env0() -> None:
+def test_render_rgb_array_one_frame_per_sub_env() -> None:
     env = _vector(2, render_mode="rgb_array")
     env.reset(seed=0)
     env.step(np.zeros((2, 1), dtype=np.float32))
     frames = env.render()
-    assert isinstance(frames, tuple) and len(frames) == 1
-    assert frames[0].ndim == 3 and frames[0].shape[2] == 3 and frames[0].dtype == np.uint8
+    assert isinstance(frames, tuple) and len(frames) == 2  # Gymnasium's VectorEnv convention
+    for f in frames:
+        assert f.ndim == 3 and f.shape[2] == 3 and f.dtype == np.uint8
     env.close()
     assert env.closed
     with pytest.warns(UserWarning, match="render"):
