@@ -1,9 +1,19 @@
 """Trained agents as folders: ``model.zip`` (SB3) plus ``agent.json`` (what it observes).
 
-:func:`load_agent` accepts a run folder, an agent folder, a ``model.zip`` or the name of
-a shipped agent (:func:`list_pretrained`). Loading runs no code from the files: the
-model goes through :func:`agents.safe_load.load_sb3_model` (no unpickling; weights with
-``torch.load(weights_only=True)``) and ``agent.json`` is validated JSON.
+:func:`load_agent` accepts a run folder of :func:`agents.train`, an agent folder, a
+``model.zip``, the name of a shipped agent (:func:`list_pretrained`), an RL-Zoo run
+folder (:mod:`agents.zoo_runs`) or a bare SB3 zip. Loading runs no code from the files:
+the model goes through :func:`agents.safe_load.load_sb3_model` (no unpickling; weights
+with ``torch.load(weights_only=True)``), ``agent.json`` is validated JSON and RL-Zoo's
+YAML files are read by :func:`agents.zoo_runs.read_zoo_yaml`.
+
+What the agent observes (its policy env id, the *variant*, and ``n_frames``) comes from
+``agent.json``, from the RL-Zoo run's ``args.yml``/``config.yml``, or, for a bare zip,
+from its file name (RL-Zoo names a model ``<id>.zip``) or its observation shape where one
+policy env fits it (6 entries: ``RotorFrictionObservedIntegral-v0``; ``2 n + 1`` >= 7:
+``RotorFrictionFrameStack-v0`` with ``n_frames = n``; 5 fits three, 3 none). ``variant=``
+names it where nothing else does and is checked against whatever the files say; the
+model's observation shape is checked against the variant in every case.
 """
 
 from __future__ import annotations
@@ -17,11 +27,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.envs import POLICY_ENVS, alias_of, policy_env_id
+from agents.envs import ALIASES, POLICY_ENVS, alias_of, policy_env_id, policy_env_spec
 from agents.io import CorruptFileError, atomic_path, atomic_write_json, read_json
-from agents.safe_load import ALGOS, load_sb3_model
+from agents.safe_load import ALGOS, describe_sb3_zip, load_sb3_model
 
-__all__ = ["Agent", "list_pretrained", "load_agent", "pretrained_path"]
+__all__ = ["Agent", "list_pretrained", "load_agent", "observation_size", "pretrained_path"]
 
 #: Folder of the shipped agents inside the ``agents`` package.
 PRETRAINED_DIR = "pretrained"
@@ -142,31 +152,174 @@ def _validated_meta(meta_path: Path) -> tuple[dict[str, Any], str, str, int, dic
     return meta, algo.lower(), env_id, n_frames, kwargs
 
 
-def load_agent(path: str | Path, device: str = "cpu") -> Agent:
-    """Load an agent saved by :func:`agents.train` / :meth:`Agent.save`, or a shipped one.
+def observation_size(env_id: str, n_frames: int = 8) -> int:
+    """Length of the observation of the policy env ``env_id`` (id or alias): 5 set-point
+    features, 6 with the integral, ``2 n_frames + 1`` for the frame stack
+    (:mod:`agents.envs.features`)."""
+    features = policy_env_spec(env_id).features
+    return {"setpoint": 5, "integral": 6}.get(features, 2 * int(n_frames) + 1)
 
-    Loading executes no code from the files (see :mod:`agents.safe_load`).
+
+def _variants_of_shape(shape: tuple[int, ...]) -> list[tuple[str, int]]:
+    """``(policy env id, n_frames)`` of every policy env whose observation has ``shape``."""
+    if len(shape) != 1:
+        return []
+    size = shape[0]
+    out = [(i, 8) for i in POLICY_ENVS if POLICY_ENVS[i].features != "framestack"]
+    out = [(i, n) for i, n in out if observation_size(i) == size]
+    if size >= 3 and size % 2 == 1:
+        out += [
+            (i, (size - 1) // 2) for i in POLICY_ENVS if POLICY_ENVS[i].features == "framestack"
+        ]
+    return out
+
+
+def _check_variant(where: Path, env_id: str, variant: str | None, source: str) -> None:
+    """``variant`` (given) must name the policy env the files say (``env_id``)."""
+    if variant is not None and policy_env_id(variant) != env_id:
+        raise ValueError(
+            f"{where}: variant {variant!r} given, but {source} says the agent observes {env_id!r}"
+        )
+
+
+def _check_shape(where: Path, model: Any, env_id: str, n_frames: int) -> None:
+    """The model's observation shape must be the policy env's."""
+    shape = tuple(model.observation_space.shape)
+    want = (observation_size(env_id, n_frames),)
+    if shape != want:
+        frames = (
+            f" with n_frames = {n_frames}" if POLICY_ENVS[env_id].features == "framestack" else ""
+        )
+        raise ValueError(
+            f"{where}: the model observes {shape[0] if len(shape) == 1 else shape} entries, but "
+            f"{env_id}{frames} gives {want[0]}: the variant does not fit the model"
+        )
+
+
+def _positive_frames(where: Path, value: Any) -> int:
+    if type(value) is not int or value < 1:
+        raise ValueError(f"{where}: n_frames {value!r} is not a positive integer")
+    return value
+
+
+def _load_project(model_path: Path, meta_path: Path, variant: str | None, device: str) -> Agent:
+    meta, algo, env_id, n_frames, kwargs = _validated_meta(meta_path)
+    _check_variant(meta_path, env_id, variant, "agent.json")
+    model = load_sb3_model(model_path, algo, algo_kwargs=kwargs, device=device)
+    _check_shape(model_path, model, env_id, n_frames)
+    return Agent(model, env_id, n_frames, dict(meta))
+
+
+def _load_zoo(run_folder: Path, model_path: Path, variant: str | None, device: str) -> Agent:
+    from agents.zoo_runs import read_zoo_run
+
+    run = read_zoo_run(run_folder)
+    args_path = run.config_folder / "args.yml"
+    try:
+        env_id = policy_env_id(run.env_id)
+    except ValueError:
+        raise ValueError(
+            f"{run_folder}: the run trained on {run.env_id!r}, which is not a policy env the "
+            f"evaluation harness builds (one of {list(POLICY_ENVS)})"
+        ) from None
+    _check_variant(args_path, env_id, variant, "the RL-Zoo run's args.yml")
+    n_frames = _positive_frames(
+        run.config_folder / "config.yml", run.env_kwargs.get("n_frames", 8)
+    )
+    model = load_sb3_model(model_path, run.algo, algo_kwargs=run.algo_kwargs, device=device)
+    _check_shape(model_path, model, env_id, n_frames)
+    meta = {
+        "algo": run.algo,
+        "source": "rl-zoo",
+        "zoo_run": str(run_folder),
+        "model": model_path.name,
+        "config": {
+            "algo": run.algo,
+            "env_id": env_id,
+            "env_kwargs": run.env_kwargs,
+            "n_timesteps": run.config.get("n_timesteps"),
+            "algo_kwargs": {k: v for k, v in run.algo_kwargs.items() if k != "policy"},
+            "policy": run.algo_kwargs["policy"],
+        },
+    }
+    return Agent(model, env_id, n_frames, meta)
+
+
+def _bare_variant(path: Path, shape: tuple[int, ...], variant: str | None) -> tuple[str, int, str]:
+    """``(policy env id, n_frames, how it was found)`` of a zip without metadata."""
+    fits = _variants_of_shape(shape)
+    if variant is not None:
+        env_id = policy_env_id(variant)
+        frames = [n for i, n in fits if i == env_id]
+        n_frames = frames[0] if frames else 8
+        return env_id, n_frames, "variant"
+    stem = path.stem
+    if stem in POLICY_ENVS or stem in ALIASES:  # RL-Zoo names the final model <id>.zip
+        env_id = policy_env_id(stem)
+        frames = [n for i, n in fits if i == env_id]
+        return env_id, frames[0] if frames else 8, "file name"
+    if len(fits) == 1:
+        return fits[0][0], fits[0][1], "observation shape"
+    options = ", ".join(
+        i + (f" (n_frames={n})" if POLICY_ENVS[i].features == "framestack" else "")
+        for i, n in fits
+    )
+    raise ValueError(
+        f"{path}: no agent.json and no RL-Zoo run beside it, and its observation shape "
+        f"{shape} does not tell which policy env it observes "
+        + (f"(it fits {options})" if fits else f"(no policy env of {list(POLICY_ENVS)} fits it)")
+        + ": name it with variant= (rotor-gym evaluate --variant), one of "
+        f"{list(POLICY_ENVS)} or an alias {list(ALIASES)}"
+    )
+
+
+def _load_bare(model_path: Path, variant: str | None, device: str) -> Agent:
+    info = describe_sb3_zip(model_path)
+    env_id, n_frames, source = _bare_variant(model_path, info.observation_shape, variant)
+    model = load_sb3_model(model_path, info.algo, device=device)
+    _check_shape(model_path, model, env_id, n_frames)
+    meta = {"algo": info.algo, "source": "sb3-zip", "variant_from": source}
+    return Agent(model, env_id, n_frames, meta)
+
+
+def load_agent(path: str | Path, device: str = "cpu", *, variant: str | None = None) -> Agent:
+    """Load a trained agent: the project's, a shipped one, an RL-Zoo run, or a bare SB3 zip.
+
+    Loading executes no code from the files (see :mod:`agents.safe_load`); the module
+    docstring says where the policy env (the variant) comes from.
 
     Parameters
     ----------
     path : path or str
-        A run folder (loads ``final/``), an agent folder (with ``model.zip`` and
-        ``agent.json``), the ``model.zip`` itself (``agent.json`` beside it), or the name
-        of a shipped agent (:func:`list_pretrained`) where no such path exists.
+        A run folder of :func:`agents.train` (loads ``final/``), an agent folder (with
+        ``model.zip`` and ``agent.json``), a ``model.zip`` with ``agent.json`` beside it,
+        the name of a shipped agent (:func:`list_pretrained`) where no such path exists,
+        an RL-Zoo run folder (``logs/<algo>/<id>_<n>``: its final model ``<id>.zip``) or
+        its config folder, a zip inside an RL-Zoo run folder (``best_model.zip``, a
+        checkpoint), or any other SB3 zip of PPO, SAC, TD3 or A2C with an ``MlpPolicy``.
     device : str
         Torch device.
+    variant : str, optional
+        The policy env the agent observes (an id of :data:`agents.envs.POLICY_ENVS` or
+        its alias), for a zip that does not tell; where the files name one, it must be
+        the same.
 
     Raises
     ------
     FileNotFoundError
-        If nothing loadable is there (the message lists the shipped names).
+        If nothing loadable is there (the message lists the shipped names), or an RL-Zoo
+        run has no final model (the message lists its zips).
     CorruptFileError
-        If the zip or the JSON is damaged, the zip holds another algorithm than
-        ``agent.json`` says, or it could only be loaded by running code.
+        If the zip, the JSON or the YAML is damaged, the zip holds another algorithm than
+        its metadata says, or it could only be loaded by running code.
     ValueError
-        If ``path`` is neither a path nor a name, ``device`` is not a string, or
-        ``agent.json`` names an unknown algorithm or policy env (``env_id``), or a bad
-        ``n_frames``.
+        If ``path`` is neither a path nor a name, ``device`` is not a string, ``variant``
+        names no policy env or contradicts the files, ``agent.json`` names an unknown
+        algorithm or policy env (``env_id``) or a bad ``n_frames``, the variant cannot be
+        told (a bare zip whose shape fits several or none), the model's observation shape
+        does not fit the variant, or an RL-Zoo run cannot be evaluated here (VecNormalize
+        statistics, which are a pickle and never read; another algorithm; an env that is
+        not a policy env; a frame stack or wrapper of RL-Zoo's).
     """
     if not isinstance(path, (str, os.PathLike)):
         raise ValueError(
@@ -174,6 +327,12 @@ def load_agent(path: str | Path, device: str = "cpu") -> Agent:
         )
     if not isinstance(device, str):
         raise ValueError(f"load_agent: device must be a string such as 'cpu', got {device!r}")
+    if variant is not None:
+        if not isinstance(variant, str):
+            raise ValueError(
+                f"load_agent: variant must be a policy env id or alias, got {variant!r}"
+            )
+        policy_env_id(variant)  # ValueError listing the ids and aliases
     p = Path(path)
     if not p.exists() and len(p.parts) == 1 and p.name in list_pretrained():
         p = pretrained_path(p.name)
@@ -181,12 +340,16 @@ def load_agent(path: str | Path, device: str = "cpu") -> Agent:
         p = p / "final"
     model_path = p if p.suffix == ".zip" else p / "model.zip"
     meta_path = model_path.parent / "agent.json"
-    if not model_path.is_file():
-        raise FileNotFoundError(
-            f"no agent at {path!s} (no {model_path}); shipped agents: {list_pretrained()}"
-        )
-    if not meta_path.is_file():
-        raise FileNotFoundError(f"no agent.json beside {model_path}")
-    meta, algo, env_id, n_frames, kwargs = _validated_meta(meta_path)
-    model = load_sb3_model(model_path, algo, algo_kwargs=kwargs, device=device)
-    return Agent(model, env_id, n_frames, dict(meta))
+    if model_path.is_file() and meta_path.is_file():
+        return _load_project(model_path, meta_path, variant, device)
+    from agents.zoo_runs import find_zoo_run
+
+    zoo = find_zoo_run(p)
+    if zoo is not None:
+        return _load_zoo(zoo[0], zoo[1], variant, device)
+    if model_path.is_file():
+        return _load_bare(model_path, variant, device)
+    raise FileNotFoundError(
+        f"no agent at {path!s} (no {model_path}, no RL-Zoo run); shipped agents: "
+        f"{list_pretrained()}"
+    )

@@ -24,7 +24,8 @@ never unpickles. It
 4. rebuilds every pickled entry from plain data, through an allow-list: the policy
    class is the algorithm's ``MlpPolicy`` (checked against the class name the zip
    records), spaces are ``Box`` from the recorded shape, dtype and uniform bounds,
-   schedules are constant or linear from their recorded repr, ``policy_kwargs`` classes
+   schedules are constant or linear from their recorded repr or fields (RL-Zoo's
+   ``ConstantSchedule`` and ``lin_<x>`` schedules included), ``policy_kwargs`` classes
    are torch activations/optimizers or SB3 extractors named in the zip, ``train_freq``
    comes from the run's configuration; buffers of the last rollout are dropped
    (SB3 resets the env before training anyway); anything else is refused;
@@ -58,7 +59,7 @@ import re
 import zipfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -82,7 +83,9 @@ __all__ = [
     "MAX_BUFFER_BYTES",
     "STATE_DICTS",
     "TORCH_VARIABLES",
+    "SB3ZipInfo",
     "algo_class",
+    "describe_sb3_zip",
     "load_sb3_model",
     "pickle_globals",
     "resolve_policy_kwargs",
@@ -149,6 +152,9 @@ _METHOD_REPR = re.compile(r"<function ([A-Za-z_]\w*)\.[A-Za-z_]\w* at 0x[0-9a-fA
 _FLOAT = r"([-+]?(?:\d+\.?\d*(?:[eE][-+]?\d+)?|\.\d+(?:[eE][-+]?\d+)?|inf|nan))"
 _FLOAT_ONLY = re.compile(_FLOAT)
 _CONSTANT = re.compile(rf"(?:FloatSchedule\()?ConstantSchedule\(val={_FLOAT}\)\)?")
+_SIMPLE_LINEAR = re.compile(
+    rf"(?:FloatSchedule\()?SimpleLinearSchedule\(initial_value={_FLOAT}\)\)?"
+)
 _LINEAR = re.compile(
     rf"(?:FloatSchedule\()?LinearSchedule\(start={_FLOAT}, end={_FLOAT}, "
     rf"end_fraction={_FLOAT}\)\)?"
@@ -251,6 +257,9 @@ _BLOB_MODULES = (
     "torch.nn.modules.activation",
     "torch.optim",
 )
+#: Single classes allowed in a blob besides :data:`_BLOB_MODULES`: RL-Zoo's linear
+#: schedule (its ``lin_<x>`` hyperparameters), rebuilt as SB3's ``LinearSchedule``.
+_BLOB_NAMES = ("rl_zoo3.utils.SimpleLinearSchedule",)
 _STRING_OPS = frozenset(
     {"SHORT_BINUNICODE", "BINUNICODE", "BINUNICODE8", "UNICODE", "SHORT_BINSTRING",
      "BINSTRING", "STRING"}
@@ -305,7 +314,12 @@ def _check_blobs(path: Path, data: Mapping[str, Any]) -> None:
             names = pickle_globals(blob)
         except (binascii.Error, UnicodeEncodeError, ValueError) as exc:
             raise _fail(path, f"entry {key!r} is not a well-formed pickle blob: {exc}") from None
-        bad = [n for n in names if not any(n == m or n.startswith(m + ".") for m in _BLOB_MODULES)]
+        bad = [
+            n
+            for n in names
+            if n not in _BLOB_NAMES
+            and not any(n == m or n.startswith(m + ".") for m in _BLOB_MODULES)
+        ]
         if bad:
             raise _fail(
                 path,
@@ -381,12 +395,46 @@ def _bounds(item: Mapping[str, Any], name: str, dims: tuple[int, ...], dtype: An
     return values
 
 
+def _numbers(item: Mapping[str, Any], *names: str) -> list[float] | None:
+    """The recorded fields ``names`` of ``item`` if all are plain numbers, else None."""
+    values = [item.get(n) for n in names]
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return [float(v) for v in values]  # type: ignore[arg-type]
+    return None
+
+
 def _schedule(where: Path, key: str, item: Any) -> Any:
-    """Constant/linear SB3 schedule (or a plain number) from its recorded repr."""
+    """Constant/linear SB3 schedule (or a plain number) from its recorded repr or fields.
+
+    Besides SB3's ``FloatSchedule`` (recorded with the repr of what it wraps), a
+    ``ConstantSchedule`` or ``LinearSchedule`` given as the hyperparameter itself (RL-Zoo
+    passes ``ConstantSchedule(x)`` for a number) is rebuilt from its recorded fields, and
+    RL-Zoo's ``SimpleLinearSchedule(x)`` (``lin_<x>``, ``progress_remaining * x``) as
+    ``LinearSchedule(x, 0, 1)``, the same function.
+    """
     from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 
     if isinstance(item, (int, float)) and not isinstance(item, bool):
         return FloatSchedule(float(item))
+    kind = item.get(":type:") if isinstance(item, Mapping) else None
+    fields = {
+        "<class 'stable_baselines3.common.utils.ConstantSchedule'>": ("val",),
+        "<class 'stable_baselines3.common.utils.LinearSchedule'>": (
+            "start",
+            "end",
+            "end_fraction",
+        ),
+        "<class 'rl_zoo3.utils.SimpleLinearSchedule'>": ("initial_value",),
+    }.get(str(kind))
+    if fields is not None and isinstance(item, Mapping):
+        values = _numbers(item, *fields)
+        if values is not None and all(math.isfinite(v) for v in values):
+            if len(values) == 1 and "SimpleLinear" in str(kind):
+                return LinearSchedule(values[0], 0.0, 1.0)
+            if len(values) == 1:
+                return ConstantSchedule(values[0])
+            if values[2] > 0.0:
+                return LinearSchedule(*values)
     text = None
     if isinstance(item, Mapping) and item.get(":type:") == (
         "<class 'stable_baselines3.common.utils.FloatSchedule'>"
@@ -398,6 +446,8 @@ def _schedule(where: Path, key: str, item: Any) -> Any:
         if m := _LINEAR.fullmatch(text):
             start, end, frac = (float(g) for g in m.groups())
             return FloatSchedule(LinearSchedule(start, end, frac))
+        if m := _SIMPLE_LINEAR.fullmatch(text):  # RL-Zoo's lin_<x>: p * x
+            return FloatSchedule(LinearSchedule(float(m.group(1)), 0.0, 1.0))
     what = text or (item.get(":type:") if isinstance(item, Mapping) else item)
     raise _fail(
         where,
@@ -707,6 +757,59 @@ def _check_against_config(
             f"policy_kwargs {diff} differ from the recorded configuration "
             f"({ {k: stored.get(k) for k in diff} } vs { {k: wanted[k] for k in diff} })",
         )
+
+
+class SB3ZipInfo(NamedTuple):
+    """What :func:`describe_sb3_zip` reads from an SB3 zip without building anything."""
+
+    #: The algorithm whose policy class and entries the zip holds (one of :data:`ALGOS`).
+    algo: str
+    #: The shape of the recorded observation space.
+    observation_shape: tuple[int, ...]
+
+
+def describe_sb3_zip(path: str | Path) -> SB3ZipInfo:
+    """The algorithm and the observation shape of an SB3 zip, read as :func:`load_sb3_model`
+    reads it (bounded, nothing unpickled, nothing built), for a zip that comes without
+    the run's metadata.
+
+    The algorithm is the one of :data:`ALGOS` whose ``MlpPolicy`` class the zip records
+    and whose attributes are exactly the zip's entries (PPO and A2C share the policy
+    class; their entries differ).
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` does not exist.
+    CorruptFileError
+        If the file is damaged, made to run code, or holds no model of :data:`ALGOS`.
+    """
+    p = Path(path)
+    _, data, weights = _read_archive(p)
+    item = data.get("policy_class")
+    recorded = _recorded_class_name(item) if isinstance(item, Mapping) else None
+    matches = []
+    for algo in ALGOS:
+        policy = algo_class(algo).policy_aliases["MlpPolicy"]
+        if recorded != f"{policy.__module__}.{policy.__name__}":
+            continue
+        attrs, own = _algo_attributes(algo)
+        if set(data) <= set(attrs) and own <= set(data):
+            matches.append(algo)
+    if len(matches) != 1:
+        raise _fail(
+            p,
+            f"it holds no model of {', '.join(a.upper() for a in ALGOS)} with an MlpPolicy "
+            f"(policy class {recorded or 'not recorded'})"
+            if not matches
+            else f"its entries fit several algorithms ({matches})",
+        )
+    space = data.get("observation_space")
+    if not isinstance(space, Mapping):
+        raise _fail(p, "observation_space is missing")
+    stored = _storage_bytes(p, "policy.pth", weights["policy.pth"])
+    box = _box(p, "observation_space", space, stored // _PARAM_BYTES)
+    return SB3ZipInfo(matches[0], tuple(int(d) for d in box.shape))
 
 
 def load_sb3_model(

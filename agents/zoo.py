@@ -17,6 +17,16 @@ trains from them, and :mod:`agents.training` reads the same files through
   (:data:`TRAINER_KEYS`: periodic harness evaluation and checkpoints); RL-Zoo reads
   only the entry of the env it trains, so it never sees that section.
 
+RL-Zoo's evaluation env (``--eval-freq``, and every trial of ``--optimize``) is built
+from ``--eval-env-kwargs`` only: without it, the registered defaults (20 s episodes,
+reward width 1.0) instead of the entry's ``env_kwargs``. RL-Zoo (2.9) reads no
+``eval_env_kwargs`` from a hyperparameter file; an entry key of that name would be passed
+to the algorithm (``PPO(eval_env_kwargs=...)``, a ``TypeError``), so the files hold none
+and :func:`check_algo_kwargs` refuses one. :func:`eval_env_kwargs` gives the evaluation
+arguments that match an entry's training (its ``env_kwargs`` without the training-only
+:data:`TRAINING_ONLY_ENV_KWARGS`) and :func:`zoo_eval_env_args` the same as the
+``--eval-env-kwargs`` values of ``rl_zoo3.train``.
+
 The names of the files resolve to classes here too: an algorithm name (:data:`ALGOS`,
 the file names) to its SB3 class (:func:`algo_class`), a ``policy_kwargs`` activation
 name to its ``torch.nn`` class (:func:`resolve_policy_kwargs`). The algorithm's arguments
@@ -46,13 +56,16 @@ __all__ = [
     "ALGOS",
     "TRAINER_KEYS",
     "TRAINER_SECTION",
+    "TRAINING_ONLY_ENV_KWARGS",
     "ZOO_KEYS",
     "algo_class",
     "check_algo_kwargs",
+    "eval_env_kwargs",
     "load_hyperparams",
     "parse_policy_kwargs",
     "read_hyperparams_file",
     "resolve_policy_kwargs",
+    "zoo_eval_env_args",
 ]
 
 #: Top-level section of the files read by :mod:`agents.training` only.
@@ -66,6 +79,11 @@ ZOO_KEYS = (
 )  # fmt: skip
 #: Algorithms with a hyperparameter file (lower case, the file names).
 ALGOS = ("ppo", "sac", "td3", "a2c")
+#: ``env_kwargs`` that only training uses: the weight of the dense shaping term
+#: (:class:`agents.envs.features.TrackingShaping`). An evaluation env takes the rest, so
+#: that its episodes (length, set-point draws, observation) and its reward are those of
+#: training without the shaping.
+TRAINING_ONLY_ENV_KWARGS = ("shaping",)
 
 
 def read_hyperparams_file(algo: str, path: str | Path | None = None) -> tuple[dict[str, Any], str]:
@@ -140,6 +158,45 @@ def load_hyperparams(algo: str, env: str, path: str | Path | None = None) -> dic
     out = copy.deepcopy({**trainer, **entry})
     if "policy_kwargs" in out:
         out["policy_kwargs"] = parse_policy_kwargs(out["policy_kwargs"])
+    return out
+
+
+def eval_env_kwargs(algo: str, env: str, path: str | Path | None = None) -> dict[str, Any]:
+    """The keyword arguments of an evaluation env that matches the training of an entry:
+    its ``env_kwargs`` without :data:`TRAINING_ONLY_ENV_KWARGS`.
+
+    Parameters
+    ----------
+    algo, env, path
+        As in :func:`load_hyperparams`.
+
+    Raises
+    ------
+    ValueError
+        As :func:`load_hyperparams`, or if the entry's ``env_kwargs`` is not a mapping.
+    """
+    ekw = load_hyperparams(algo, env, path).get("env_kwargs") or {}
+    if not isinstance(ekw, Mapping):
+        raise ValueError(f"env_kwargs of {policy_env_id(env)!r} must be a mapping, got {ekw!r}")
+    return {k: copy.deepcopy(v) for k, v in ekw.items() if k not in TRAINING_ONLY_ENV_KWARGS}
+
+
+def zoo_eval_env_args(algo: str, env: str, path: str | Path | None = None) -> list[str]:
+    """:func:`eval_env_kwargs` as the values of ``rl_zoo3.train --eval-env-kwargs``
+    (RL-Zoo's ``key:value`` form, each value a Python literal), e.g.
+    ``["horizon:10.0", "reward_width:0.15", "randomize:{'low': 1.5, ...}"]``.
+
+    Raises
+    ------
+    ValueError
+        As :func:`eval_env_kwargs`, or for a value that is no Python literal.
+    """
+    out = []
+    for key, value in eval_env_kwargs(algo, env, path).items():
+        text = repr(value)
+        if ast.literal_eval(text) != value:  # what RL-Zoo will read back
+            raise ValueError(f"env_kwargs {key}={value!r} cannot be passed to RL-Zoo")
+        out.append(f"{key}:{text}")
     return out
 
 
@@ -508,6 +565,12 @@ def check_algo_kwargs(
             )
         if key in ZOO_KEYS:
             raise ValueError(f"{key!r} is an RL-Zoo setting the trainer does not support")
+        if key == "eval_env_kwargs":
+            raise ValueError(
+                "eval_env_kwargs is not a hyperparameter: RL-Zoo reads the evaluation env's "
+                "arguments from --eval-env-kwargs only and passes an entry key of that name to "
+                "the algorithm; remove it (agents.zoo.zoo_eval_env_args gives the flag's values)"
+            )
         if key not in params:
             own = sorted(trainer_keys)
             raise _unknown(

@@ -59,7 +59,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=[],
         type=Path,
         help="trained agent: shipped name (agents.list_pretrained()), run folder, agent "
-        "folder or model.zip; repeatable",
+        "folder, model.zip, RL-Zoo run folder or any SB3 zip; repeatable",
+    )
+    p.add_argument(
+        "--variant",
+        default=None,
+        help="the policy env a --load agent observes, where its files do not say (a bare "
+        "SB3 zip): a registered id or alias (observer, observer-integral, framestack, "
+        "state); checked against the files where they do",
     )
     p.add_argument(
         "--suite",
@@ -101,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         from agents.training import load_agent
 
         for path in args.load:
-            agent = load_agent(path)
+            agent = load_agent(path, variant=args.variant)
             policies.append((agent, agent.name))
             steps, wall = agent.meta.get("num_timesteps"), agent.meta.get("train_wall_time_s")
             if steps is not None and wall is not None:

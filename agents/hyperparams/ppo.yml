@@ -7,6 +7,10 @@
 # reward_width, ...) and the policy env's: randomize (set-point range and probability of
 # the paper's start x(0) = 0), shaping (weight of the training-only dense term
 # -|x3 - omega_ref|/speed, agents.envs.TrackingShaping), n_frames, observer_kwargs.
+# RL-Zoo builds its evaluation env (--eval-freq, --optimize) from --eval-env-kwargs only,
+# else from the registered defaults (20 s episodes): pass the entry's env_kwargs without
+# the training-only shaping, agents.zoo.zoo_eval_env_args("ppo", <id>) (docs/agents.md).
+# RL-Zoo reads no eval_env_kwargs key from this file (it would reach PPO() and fail).
 RotorFrictionObservedTracking-v0: &observer
   n_timesteps: 500000
   policy: MlpPolicy

@@ -1,4 +1,5 @@
-# SAC hyperparameters in the RL-Baselines3-Zoo layout (see ppo.yml for the keys).
+# SAC hyperparameters in the RL-Baselines3-Zoo layout (see ppo.yml for the keys and for
+# RL-Zoo's evaluation env: --eval-env-kwargs, agents.zoo.zoo_eval_env_args("sac", <id>)).
 RotorFrictionObservedTracking-v0: &observer
   n_timesteps: 50000
   policy: MlpPolicy

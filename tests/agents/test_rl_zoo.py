@@ -119,3 +119,102 @@ def test_subproc_workers_from_python_c_find_the_ids(tmp_path: Path) -> None:
         [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120
     )
     assert out.returncode == 0, out.stderr[-2000:]
+
+
+# ------------------------------------------------------------------ RL-Zoo's evaluation env
+@pytest.mark.parametrize("algo", ALGOS)
+def test_eval_env_kwargs_are_the_training_ones_without_the_training_only_terms(
+    algo: str,
+) -> None:
+    """For every entry (whatever its values): the evaluation env gets the entry's
+    env_kwargs minus TRAINING_ONLY_ENV_KWARGS, and so has training's episodes, observations
+    and reward without the shaping term."""
+    import numpy as np
+
+    from agents.zoo import TRAINING_ONLY_ENV_KWARGS, eval_env_kwargs
+
+    assert TRAINING_ONLY_ENV_KWARGS == ("shaping",)
+    data = yaml.safe_load(_file(algo).read_text())
+    for env_id in POLICY_ENVS:
+        train = load_hyperparams(algo, env_id)["env_kwargs"]
+        assert "eval_env_kwargs" not in data[env_id]  # RL-Zoo would pass it to the algorithm
+        ev = eval_env_kwargs(algo, env_id)
+        assert ev == {k: v for k, v in train.items() if k not in TRAINING_ONLY_ENV_KWARGS}
+        a, b = gym.make(env_id, **train), gym.make(env_id, **ev)
+        assert a.spec.max_episode_steps == b.spec.max_episode_steps
+        assert a.spec.max_episode_steps == round(train.get("horizon", 20.0) / 0.01)
+        oa, _ = a.reset(seed=3)
+        ob, _ = b.reset(seed=3)
+        assert np.array_equal(oa, ob)
+        for u in (0.2, 0.6, -0.1):
+            act = np.array([u], dtype=np.float32)
+            oa, _, _, _, ia = a.step(act)
+            ob, rb, _, _, _ = b.step(act)
+            assert np.array_equal(oa, ob) and ia["env_reward"] == rb  # minus the shaping
+
+
+def test_zoo_eval_env_args_read_back_with_rl_zoos_own_parser() -> None:
+    import argparse
+
+    from rl_zoo3.utils import StoreDict
+
+    from agents.zoo import eval_env_kwargs, zoo_eval_env_args
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--eval-env-kwargs", type=str, nargs="+", action=StoreDict)
+    for algo in ALGOS:
+        for env_id in POLICY_ENVS:
+            args = parser.parse_args(["--eval-env-kwargs", *zoo_eval_env_args(algo, env_id)])
+            assert args.eval_env_kwargs == eval_env_kwargs(algo, env_id)
+
+
+def test_an_eval_env_kwargs_entry_is_refused_naming_the_flag(tmp_path: Path) -> None:
+    from agents.training import make_config
+
+    f = tmp_path / "h.yml"
+    f.write_text(
+        "RotorFrictionState-v0: {n_timesteps: 10, env_kwargs: {horizon: 1.0},"
+        " eval_env_kwargs: {horizon: 1.0}}\n"
+    )
+    with pytest.raises(ValueError, match=r"eval_env_kwargs is not a hyperparameter.*--eval-env"):
+        make_config("ppo", "state", hyperparams_path=f)
+
+
+# ------------------------------------------------------------------ rl_zoo3.train --optimize
+def test_what_the_zoo_tuner_needs_is_installed_and_in_dev(tmp_path: Path) -> None:
+    """``--optimize`` imports optuna (sampler, pruner, plots) and writes its report with
+    ``study.trials_dataframe()`` (pandas): both import, the report call works, and both
+    are in the ``[dev]`` extra."""
+    import optuna
+    import pandas  # noqa: F401
+    import rl_zoo3.exp_manager  # noqa: F401  (what --optimize runs)
+    import tomllib
+
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    study.optimize(lambda t: t.suggest_float("x", 0.0, 1.0), n_trials=1)
+    study.trials_dataframe().to_csv(tmp_path / "report.csv")
+    assert (tmp_path / "report.csv").read_text().startswith(",number,value")
+    root = Path(__file__).resolve().parents[2]
+    dev = tomllib.loads((root / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    names = {r.split(">")[0].split("<")[0].split("=")[0].strip() for r in dev["dev"]}
+    assert {"optuna", "pandas", "rl_zoo3"} <= names
+
+
+@pytest.mark.slow
+def test_rl_zoo_optimize_runs_one_trial(tmp_path: Path) -> None:
+    """One tiny trial of ``rl_zoo3.train --optimize`` on the shipped file (random sampler,
+    no pruner, 1 s episodes, one sub-env): about 3 min on 2 shared cores, 50 s CPU."""
+    env_id = "RotorFrictionObservedTracking-v0"
+    cmd = [
+        sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", env_id,
+        "--gym-packages", "rotor_gym", "-conf", str(_file("ppo")), "-optimize",
+        "--n-trials", "1", "-n", "256", "--n-evaluations", "1", "--eval-episodes", "1",
+        "--sampler", "random", "--pruner", "none", "--no-optim-plots", "--n-jobs", "1",
+        "-params", "n_envs:1", "--env-kwargs", "horizon:1.0", "shaping:1.0",
+        "--eval-env-kwargs", "horizon:1.0", "--seed", "0", "-f", str(tmp_path / "logs"),
+    ]  # fmt: skip
+    out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    assert "Trial 0 finished with value" in out.stdout + out.stderr
+    reports = list((tmp_path / "logs" / "ppo").glob(f"report_{env_id}_1-trials-*.csv"))
+    assert len(reports) == 1 and reports[0].read_text().startswith(",number,value")
