@@ -10,10 +10,11 @@ YAML files are read by :func:`agents.zoo_runs.read_zoo_yaml`.
 What the agent observes (its policy env id, the *variant*, and ``n_frames``) comes from
 ``agent.json``, from the RL-Zoo run's ``args.yml``/``config.yml``, or, for a bare zip,
 from its file name (RL-Zoo names a model ``<id>.zip``) or its observation shape where one
-policy env fits it (6 entries: ``RotorFrictionObservedIntegral-v0``; ``2 n + 1`` >= 7:
-``RotorFrictionFrameStack-v0`` with ``n_frames = n``; 5 fits three, 3 none). ``variant=``
-names it where nothing else does and is checked against whatever the files say; the
-model's observation shape is checked against the variant in every case.
+policy env of fixed size has it (6 entries: ``RotorFrictionObservedIntegral-v0``; 5 fits
+two, and a frame stack, ``2 n_frames + 1``, fits every odd size, so it is never guessed).
+``variant=`` names it where nothing else does (``n_frames`` of a frame stack then comes
+from the shape) and is checked against whatever the files say; the model's observation
+shape is checked against the variant in every case.
 """
 
 from __future__ import annotations
@@ -160,18 +161,19 @@ def observation_size(env_id: str, n_frames: int = 8) -> int:
     return {"setpoint": 5, "integral": 6}.get(features, 2 * int(n_frames) + 1)
 
 
-def _variants_of_shape(shape: tuple[int, ...]) -> list[tuple[str, int]]:
-    """``(policy env id, n_frames)`` of every policy env whose observation has ``shape``."""
-    if len(shape) != 1:
-        return []
-    size = shape[0]
-    out = [(i, 8) for i in POLICY_ENVS if POLICY_ENVS[i].features != "framestack"]
-    out = [(i, n) for i, n in out if observation_size(i) == size]
-    if size >= 3 and size % 2 == 1:
-        out += [
-            (i, (size - 1) // 2) for i in POLICY_ENVS if POLICY_ENVS[i].features == "framestack"
-        ]
-    return out
+def _stack_frames(shape: tuple[int, ...]) -> int | None:
+    """``n_frames`` of a frame-stack observation of ``shape`` (``2 n_frames + 1``), or None."""
+    if len(shape) == 1 and shape[0] >= 3 and shape[0] % 2 == 1:
+        return (shape[0] - 1) // 2
+    return None
+
+
+def _frames_for(env_id: str, shape: tuple[int, ...]) -> int:
+    """``n_frames`` of ``env_id`` for a model observing ``shape`` (8 where it does not
+    matter or the shape is no frame stack; the shape check then names the mismatch)."""
+    if POLICY_ENVS[env_id].features == "framestack":
+        return _stack_frames(shape) or 8
+    return 8
 
 
 def _check_variant(where: Path, env_id: str, variant: str | None, source: str) -> None:
@@ -247,27 +249,28 @@ def _load_zoo(run_folder: Path, model_path: Path, variant: str | None, device: s
 
 def _bare_variant(path: Path, shape: tuple[int, ...], variant: str | None) -> tuple[str, int, str]:
     """``(policy env id, n_frames, how it was found)`` of a zip without metadata."""
-    fits = _variants_of_shape(shape)
     if variant is not None:
         env_id = policy_env_id(variant)
-        frames = [n for i, n in fits if i == env_id]
-        n_frames = frames[0] if frames else 8
-        return env_id, n_frames, "variant"
-    stem = path.stem
-    if stem in POLICY_ENVS or stem in ALIASES:  # RL-Zoo names the final model <id>.zip
-        env_id = policy_env_id(stem)
-        frames = [n for i, n in fits if i == env_id]
-        return env_id, frames[0] if frames else 8, "file name"
+        return env_id, _frames_for(env_id, shape), "variant"
+    if path.stem in POLICY_ENVS or path.stem in ALIASES:  # RL-Zoo names a model <id>.zip
+        env_id = policy_env_id(path.stem)
+        return env_id, _frames_for(env_id, shape), "file name"
+    # the shape tells only where one variant of fixed size has it: a frame stack fits
+    # every odd size, so it is never guessed
+    fits = [
+        i
+        for i, spec in POLICY_ENVS.items()
+        if spec.features != "framestack" and shape == (observation_size(i),)
+    ]
     if len(fits) == 1:
-        return fits[0][0], fits[0][1], "observation shape"
-    options = ", ".join(
-        i + (f" (n_frames={n})" if POLICY_ENVS[i].features == "framestack" else "")
-        for i, n in fits
-    )
+        return fits[0], 8, "observation shape"
+    frames = _stack_frames(shape)
+    stacks = [i for i, spec in POLICY_ENVS.items() if spec.features == "framestack"]
+    options = fits + ([f"{i} (n_frames={frames})" for i in stacks] if frames else [])
     raise ValueError(
         f"{path}: no agent.json and no RL-Zoo run beside it, and its observation shape "
         f"{shape} does not tell which policy env it observes "
-        + (f"(it fits {options})" if fits else f"(no policy env of {list(POLICY_ENVS)} fits it)")
+        + (f"(it fits {', '.join(options)})" if options else "(no policy env fits it)")
         + ": name it with variant= (rotor-gym evaluate --variant), one of "
         f"{list(POLICY_ENVS)} or an alias {list(ALIASES)}"
     )

@@ -215,13 +215,21 @@ def test_bare_zip_of_an_ambiguous_shape_needs_the_variant(tmp_path: Path) -> Non
     stack = load_agent(plain, variant="framestack")  # 5 = 2 n_frames + 1
     assert stack.n_frames == 2
     wide = tmp_path / "wide.zip"
-    _model(33).save(wide)
-    agent = load_agent(wide)
+    _model(33).save(wide)  # a frame stack fits every odd size: never guessed
+    with pytest.raises(ValueError, match=r"it fits RotorFrictionFrameStack-v0 \(n_frames=16\)"):
+        load_agent(wide)
+    agent = load_agent(wide, variant="framestack")
     assert agent.env_id == "RotorFrictionFrameStack-v0" and agent.n_frames == 16
-    odd = tmp_path / "odd.zip"
-    _model(4).save(odd)
-    with pytest.raises(ValueError, match="no policy env of"):
-        load_agent(odd)
+    named = tmp_path / "RotorFrictionFrameStack-v0.zip"
+    shutil.copy(wide, named)
+    assert load_agent(named).n_frames == 16
+    for n_obs in (3, 4):  # the base envs' x_hat (3), nothing (4)
+        odd = tmp_path / f"odd{n_obs}.zip"
+        _model(n_obs).save(odd)
+        with pytest.raises(ValueError, match="does not tell"):
+            load_agent(odd)
+    with pytest.raises(ValueError, match="observes 4 entries"):
+        load_agent(tmp_path / "odd4.zip", variant="framestack")
 
 
 def test_evaluate_command_variant_option(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -361,7 +369,7 @@ def test_zoo_linear_schedule_loads_as_the_same_function(tmp_path: Path) -> None:
 def test_a_zoo_trained_run_evaluates(tmp_path: Path) -> None:
     """``python -m rl_zoo3.train`` with the shipped file and the evaluation arguments of
     agents.zoo.zoo_eval_env_args (RL-Zoo's eval episodes as long as training's), then
-    ``rotor-gym evaluate --load <run>``: about 80 s on 2 shared cores."""
+    ``rotor-gym evaluate --load <run>``: about 70 s on 2 shared cores."""
     from agents.zoo import zoo_eval_env_args
 
     logs = tmp_path / "logs"
