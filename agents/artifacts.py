@@ -14,12 +14,16 @@ policy env of fixed size has it (6 entries: ``RotorFrictionObservedIntegral-v0``
 two, and a frame stack, ``2 n_frames + 1``, fits every odd size, so it is never guessed).
 ``variant=`` names it where nothing else does (``n_frames`` of a frame stack then comes
 from the shape) and is checked against whatever the files say; the model's observation
-shape is checked against the variant in every case.
+shape is checked against the variant in every case. Whether the policy acts around the
+set-point's steady-state input (``feedforward``) comes from ``agent.json``, from the
+RL-Zoo run's ``env_kwargs``, else (a bare zip, or a run that did not set it) it is the
+id's default, what ``gym.make(id)`` trains with.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -29,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.envs import ALIASES, POLICY_ENVS, alias_of, policy_env_id, policy_env_spec
+from agents.envs.factory import feedforward_of
 from agents.io import CorruptFileError, atomic_path, atomic_write_json, read_json
 from agents.safe_load import ALGOS, describe_sb3_zip, load_sb3_model
 
@@ -51,6 +56,10 @@ class Agent:
     env_id: str
     n_frames: int = 8
     meta: dict[str, Any] = field(default_factory=dict)
+    #: whether the policy acts around the set-point's steady-state input
+    #: (:class:`agents.envs.features.SetpointFeedforward`); ``agent.json``'s
+    #: ``feedforward``, ``False`` where it has none
+    feedforward: bool = False
 
     @property
     def name(self) -> str:
@@ -79,6 +88,18 @@ class Agent:
         action, _ = self.model.predict(obs, deterministic=True)
         return np.asarray(action, dtype=np.float32)
 
+    def actor(self) -> Callable[[NDArray[Any]], NDArray[np.float32]]:
+        """A fast ``obs -> action`` of the model's current weights (deterministic).
+
+        The numpy actor of :func:`agents.actors.numpy_actor` where the architecture has
+        one (checked against ``predict`` when built), else ``self``. Build it again after
+        training changes the weights; the harness builds one per evaluation.
+        """
+        from agents.actors import numpy_actor
+
+        fast = numpy_actor(self.model)
+        return fast if fast is not None else self
+
     def save(self, path: str | Path) -> Path:
         """Save ``model.zip`` and ``agent.json`` to the folder ``path`` (atomically)."""
         folder = Path(path)
@@ -87,7 +108,12 @@ class Agent:
             self.model.save(tmp)
         atomic_write_json(
             folder / "agent.json",
-            {**self.meta, "env_id": self.env_id, "n_frames": self.n_frames},
+            {
+                **self.meta,
+                "env_id": self.env_id,
+                "n_frames": self.n_frames,
+                "feedforward": self.feedforward,
+            },
         )
         return folder / "model.zip"
 
@@ -207,9 +233,12 @@ def _positive_frames(where: Path, value: Any) -> int:
 def _load_project(model_path: Path, meta_path: Path, variant: str | None, device: str) -> Agent:
     meta, algo, env_id, n_frames, kwargs = _validated_meta(meta_path)
     _check_variant(meta_path, env_id, variant, "agent.json")
+    feedforward = meta.get("feedforward", False)
+    if not isinstance(feedforward, bool):
+        raise ValueError(f"{meta_path}: feedforward {feedforward!r} is not true or false")
     model = load_sb3_model(model_path, algo, algo_kwargs=kwargs, device=device)
     _check_shape(model_path, model, env_id, n_frames)
-    return Agent(model, env_id, n_frames, dict(meta))
+    return Agent(model, env_id, n_frames, dict(meta), feedforward)
 
 
 def _load_zoo(run_folder: Path, model_path: Path, variant: str | None, device: str) -> Agent:
@@ -228,6 +257,10 @@ def _load_zoo(run_folder: Path, model_path: Path, variant: str | None, device: s
     n_frames = _positive_frames(
         run.config_folder / "config.yml", run.env_kwargs.get("n_frames", 8)
     )
+    try:  # the run's env_kwargs, else the id's default (what gym.make(id) trained with)
+        feedforward = feedforward_of(env_id, run.env_kwargs.get("feedforward"))
+    except ValueError as exc:
+        raise ValueError(f"{run.config_folder}: {exc}") from None
     model = load_sb3_model(model_path, run.algo, algo_kwargs=run.algo_kwargs, device=device)
     _check_shape(model_path, model, env_id, n_frames)
     meta = {
@@ -244,7 +277,7 @@ def _load_zoo(run_folder: Path, model_path: Path, variant: str | None, device: s
             "policy": run.algo_kwargs["policy"],
         },
     }
-    return Agent(model, env_id, n_frames, meta)
+    return Agent(model, env_id, n_frames, meta, feedforward)
 
 
 def _bare_variant(path: Path, shape: tuple[int, ...], variant: str | None) -> tuple[str, int, str]:
@@ -282,7 +315,8 @@ def _load_bare(model_path: Path, variant: str | None, device: str) -> Agent:
     model = load_sb3_model(model_path, info.algo, device=device)
     _check_shape(model_path, model, env_id, n_frames)
     meta = {"algo": info.algo, "source": "sb3-zip", "variant_from": source}
-    return Agent(model, env_id, n_frames, meta)
+    # nothing in a bare zip says it: the id's default, what gym.make(id) trains with
+    return Agent(model, env_id, n_frames, meta, feedforward_of(env_id, None))
 
 
 def load_agent(path: str | Path, device: str = "cpu", *, variant: str | None = None) -> Agent:

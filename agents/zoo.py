@@ -18,14 +18,16 @@ trains from them, and :mod:`agents.training` reads the same files through
   only the entry of the env it trains, so it never sees that section.
 
 RL-Zoo's evaluation env (``--eval-freq``, and every trial of ``--optimize``) is built
-from ``--eval-env-kwargs`` only: without it, the registered defaults (20 s episodes,
-reward width 1.0) instead of the entry's ``env_kwargs``. RL-Zoo (2.9) reads no
+from ``--eval-env-kwargs`` only, not from the entry's ``env_kwargs``: without it, from
+the id's defaults (its training settings, :data:`agents.envs.ids.TRAINING_DEFAULTS`,
+shaping included, whatever a user's file sets). RL-Zoo (2.9) reads no
 ``eval_env_kwargs`` from a hyperparameter file; an entry key of that name would be passed
 to the algorithm (``PPO(eval_env_kwargs=...)``, a ``TypeError``), so the files hold none
 and :func:`check_algo_kwargs` refuses one. :func:`eval_env_kwargs` gives the evaluation
-arguments that match an entry's training (its ``env_kwargs`` without the training-only
-:data:`TRAINING_ONLY_ENV_KWARGS`) and :func:`zoo_eval_env_args` the same as the
-``--eval-env-kwargs`` values of ``rl_zoo3.train``.
+arguments that match an entry's training (its ``env_kwargs``, with the training-only
+:data:`TRAINING_ONLY_ENV_KWARGS` at their evaluation values: no shaping) and
+:func:`zoo_eval_env_args` the same as the ``--eval-env-kwargs`` values of
+``rl_zoo3.train``.
 
 The names of the files resolve to classes here too: an algorithm name (:data:`ALGOS`,
 the file names) to its SB3 class (:func:`algo_class`), a ``policy_kwargs`` activation
@@ -54,6 +56,7 @@ from agents.envs import policy_env_id
 
 __all__ = [
     "ALGOS",
+    "CONFIGURED_ALGOS",
     "TRAINER_KEYS",
     "TRAINER_SECTION",
     "TRAINING_ONLY_ENV_KWARGS",
@@ -71,19 +74,27 @@ __all__ = [
 #: Top-level section of the files read by :mod:`agents.training` only.
 TRAINER_SECTION = "agents.training"
 #: Keys of :data:`TRAINER_SECTION` (an env entry may override them).
-TRAINER_KEYS = ("eval_freq", "checkpoint_freq", "eval_suite")
+TRAINER_KEYS = (
+    "eval_freq", "checkpoint_freq", "eval_suite", "parity_suite", "parity_ratio", "parity_freq",
+)  # fmt: skip
 #: Keys of an env entry that RL-Zoo consumes itself (not algorithm arguments).
 ZOO_KEYS = (
     "n_timesteps", "n_envs", "policy", "env_kwargs", "normalize", "frame_stack",
     "env_wrapper", "vec_env_wrapper", "callback", "monitor_kwargs",
 )  # fmt: skip
-#: Algorithms with a hyperparameter file (lower case, the file names).
+#: Algorithms the project builds, trains and loads (lower case; the hyperparameter file
+#: names). A run needs an entry for its env id in ``agents/hyperparams/<algo>.yml`` or in a
+#: file of the user's (``hyperparams_path``).
 ALGOS = ("ppo", "sac", "td3", "a2c")
-#: ``env_kwargs`` that only training uses: the weight of the dense shaping term
-#: (:class:`agents.envs.features.TrackingShaping`). An evaluation env takes the rest, so
-#: that its episodes (length, set-point draws, observation) and its reward are those of
-#: training without the shaping.
-TRAINING_ONLY_ENV_KWARGS = ("shaping",)
+#: The algorithms with a shipped configuration (``agents/hyperparams/<algo>.yml``), the
+#: ones ``rotor-gym train --algo`` offers.
+CONFIGURED_ALGOS = ("ppo", "sac")
+#: ``env_kwargs`` that only training uses, with their evaluation value: the weight of the
+#: dense shaping term (:class:`agents.envs.features.TrackingShaping`), 0 in evaluation.
+#: An evaluation env takes the rest of an entry's ``env_kwargs`` as they are, so that its
+#: episodes (length, set-point draws, observation) and its reward are those of training
+#: without the shaping.
+TRAINING_ONLY_ENV_KWARGS: dict[str, Any] = {"shaping": 0.0}
 
 
 def read_hyperparams_file(algo: str, path: str | Path | None = None) -> tuple[dict[str, Any], str]:
@@ -163,7 +174,8 @@ def load_hyperparams(algo: str, env: str, path: str | Path | None = None) -> dic
 
 def eval_env_kwargs(algo: str, env: str, path: str | Path | None = None) -> dict[str, Any]:
     """The keyword arguments of an evaluation env that matches the training of an entry:
-    its ``env_kwargs`` without :data:`TRAINING_ONLY_ENV_KWARGS`.
+    its ``env_kwargs``, the keys of :data:`TRAINING_ONLY_ENV_KWARGS` set to their
+    evaluation values (``shaping=0.0``: the benchmark's reward, whatever the id's default).
 
     Parameters
     ----------
@@ -178,13 +190,13 @@ def eval_env_kwargs(algo: str, env: str, path: str | Path | None = None) -> dict
     ekw = load_hyperparams(algo, env, path).get("env_kwargs") or {}
     if not isinstance(ekw, Mapping):
         raise ValueError(f"env_kwargs of {policy_env_id(env)!r} must be a mapping, got {ekw!r}")
-    return {k: copy.deepcopy(v) for k, v in ekw.items() if k not in TRAINING_ONLY_ENV_KWARGS}
+    return {**copy.deepcopy(dict(ekw)), **TRAINING_ONLY_ENV_KWARGS}
 
 
 def zoo_eval_env_args(algo: str, env: str, path: str | Path | None = None) -> list[str]:
     """:func:`eval_env_kwargs` as the values of ``rl_zoo3.train --eval-env-kwargs``
     (RL-Zoo's ``key:value`` form, each value a Python literal), e.g.
-    ``["horizon:10.0", "reward_width:0.15", "randomize:{'low': 1.5, ...}"]``.
+    ``["horizon:10.0", "reward_width:0.15", "randomize:{'low': 1.5, ...}", "shaping:0.0"]``.
 
     Raises
     ------

@@ -5,21 +5,23 @@ Entry points are strings, so registering imports nothing: ``rotor_gym`` never im
 module named by an entry point is imported only when ``gym.make`` builds that id.
 
 Episode length. Every env truncates itself after ``round(horizon / dt)`` steps (2000 at
-the defaults, 20 s at 10 ms), and ``horizon`` and ``dt`` are ``gym.make`` arguments. The
+the plant's defaults, 20 s at 10 ms; 1000 for the policy ids, whose defaults are their
+10 s training episodes), and ``horizon`` and ``dt`` are ``gym.make`` arguments. The
 spec that ``gym.make`` / ``gym.make_vec`` puts on the env reports that length,
 ``env.spec.max_episode_steps`` (:class:`rotor_gym.envs.episode_spec.EpisodeSpec`), also
 for ``horizon=30.0`` (3000). The registry's own ``max_episode_steps`` stays ``None``
 (:data:`REGISTERED_MAX_EPISODE_STEPS`): Gymnasium turns a registered value into a
 ``TimeLimit`` around every ``gym.make`` (and a ``max_episode_steps`` argument of the
 vector entry point), which would cut a longer ``horizon`` or a shorter ``dt`` at the
-default 2000 steps. ``gym.make(id, max_episode_steps=n)`` still adds a ``TimeLimit(n)``.
+default length. ``gym.make(id, max_episode_steps=n)`` still adds a ``TimeLimit(n)``.
 
 Reward threshold. ``reward_threshold`` is ``None`` for every id
 (:data:`REWARD_THRESHOLD`), as for Gymnasium's ``Pendulum-v1``: the return is a sum of
 ``exp(-((x3 - omega_ref)/reward_width)^2/2) - effort_weight a^2`` over the episode, so
 it scales with ``horizon / dt`` and depends on ``reward_width``, ``effort_weight``,
 ``omega_ref`` and the start state, all arguments of every id (the policy ids add a
-training-only shaping term): no single number means "solved" across them. The project
+training-only shaping term, on by default): no single number means "solved" across them.
+The project
 measures success by the harness' stick-slip metrics (stuck fraction, tracking RMS,
 settled) on versioned scenario suites (``agents.evaluate``).
 """

@@ -8,9 +8,9 @@
 # the paper's start x(0) = 0), shaping (weight of the training-only dense term
 # -|x3 - omega_ref|/speed, agents.envs.TrackingShaping), n_frames, observer_kwargs.
 # RL-Zoo builds its evaluation env (--eval-freq, --optimize) from --eval-env-kwargs only,
-# else from the registered defaults (20 s episodes): pass the entry's env_kwargs without
-# the training-only shaping, agents.zoo.zoo_eval_env_args("ppo", <id>) (docs/agents.md).
-# RL-Zoo reads no eval_env_kwargs key from this file (it would reach PPO() and fail).
+# else from the id's defaults (shaping included): pass the entry's env_kwargs with
+# shaping 0, agents.zoo.zoo_eval_env_args("ppo", <id>) (docs/agents.md). RL-Zoo reads no
+# eval_env_kwargs key from this file (it would reach PPO() and fail).
 RotorFrictionObservedTracking-v0: &observer
   n_timesteps: 500000
   policy: MlpPolicy
@@ -60,3 +60,8 @@ agents.training:
   eval_freq: 100000
   checkpoint_freq: 50000
   eval_suite: smoke-v1
+  # stop at the first quick evaluation at parity with the LQI (agents.parity): stick-slip
+  # free on every scenario of parity-v1 and mean RMS <= parity_ratio x the LQI's there
+  parity_suite: parity-v1
+  parity_ratio: 1.05
+  parity_freq: 50000

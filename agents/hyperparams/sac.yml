@@ -31,8 +31,14 @@ RotorFrictionState-v0:
 
 RotorFrictionObservedIntegral-v0:
   <<: *observer
+  env_kwargs:
+    <<: *env
+    reward_width: 0.15
 
 agents.training:
   eval_freq: 25000
   checkpoint_freq: 10000
   eval_suite: smoke-v1
+  parity_suite: parity-v1
+  parity_ratio: 1.05
+  parity_freq: 10000

@@ -4,10 +4,11 @@ Every env of the project truncates itself after ``max_steps = round(horizon / dt
 steps, and ``horizon`` and ``dt`` are keyword arguments of ``gym.make``. A
 ``max_episode_steps`` in the registry would not follow them: Gymnasium's ``make`` wraps
 every env of a spec with ``max_episode_steps=N`` in ``TimeLimit(N)`` (and passes ``N`` to
-a vector entry point), which would cut ``gym.make(id, horizon=30.0)`` at the default 20 s.
+a vector entry point), which would cut ``gym.make(id, horizon=30.0)`` at the default
+length.
 So the ids are registered without it (``rotor_gym.registration``), no ``TimeLimit`` is
 added, and the spec that ``gym.make`` sets on the env reports the env's own length
-instead: ``gym.make(id).spec.max_episode_steps == 2000``,
+instead: ``gym.make("RotorFriction-v0").spec.max_episode_steps == 2000``,
 ``gym.make(id, horizon=30.0).spec.max_episode_steps == 3000``, and ``gym.make(env.spec)``
 rebuilds an env with a ``TimeLimit`` that agrees with its own truncation. A
 ``TimeLimit`` the caller asks for (``gym.make(id, max_episode_steps=n)``) reports its

@@ -90,7 +90,7 @@ def test_loader_errors_name_the_problem(tmp_path: Path) -> None:
 
 
 def test_rl_zoo_trains_from_the_file_outside_the_repo(tmp_path: Path) -> None:
-    """The command of the README, from a folder outside the repository (installed
+    """The command of docs/agents.md, from a folder outside the repository (installed
     package; the file found through importlib.resources)."""
     env_id = "RotorFrictionObservedIntegral-v0"
     cmd = [
@@ -127,19 +127,19 @@ def test_eval_env_kwargs_are_the_training_ones_without_the_training_only_terms(
     algo: str,
 ) -> None:
     """For every entry (whatever its values): the evaluation env gets the entry's
-    env_kwargs minus TRAINING_ONLY_ENV_KWARGS, and so has training's episodes, observations
-    and reward without the shaping term."""
+    env_kwargs with the training-only terms at their evaluation values (shaping 0), and so
+    has training's episodes, observations and reward without the shaping term."""
     import numpy as np
 
     from agents.zoo import TRAINING_ONLY_ENV_KWARGS, eval_env_kwargs
 
-    assert TRAINING_ONLY_ENV_KWARGS == ("shaping",)
+    assert TRAINING_ONLY_ENV_KWARGS == {"shaping": 0.0}
     data = yaml.safe_load(_file(algo).read_text())
     for env_id in POLICY_ENVS:
         train = load_hyperparams(algo, env_id)["env_kwargs"]
         assert "eval_env_kwargs" not in data[env_id]  # RL-Zoo would pass it to the algorithm
         ev = eval_env_kwargs(algo, env_id)
-        assert ev == {k: v for k, v in train.items() if k not in TRAINING_ONLY_ENV_KWARGS}
+        assert ev == {**train, **TRAINING_ONLY_ENV_KWARGS}
         a, b = gym.make(env_id, **train), gym.make(env_id, **ev)
         assert a.spec.max_episode_steps == b.spec.max_episode_steps
         assert a.spec.max_episode_steps == round(train.get("horizon", 20.0) / 0.01)

@@ -9,9 +9,16 @@ import numpy as np
 import pytest
 
 import rotor_gym  # noqa: F401  (registers the ids)
+from agents.envs.ids import TRAINING_DEFAULTS
 from rotor_gym.registration import ENV_SPECS
 
 IDS = list(ENV_SPECS)
+
+
+def _default_steps(env_id: str) -> int:
+    """The episode length of ``gym.make(env_id)``: the plant's 20 s, or a policy id's
+    training horizon, at 10 ms."""
+    return round(TRAINING_DEFAULTS.get(env_id, {}).get("horizon", 20.0) / 0.01)
 
 
 def _steps_to_truncation(env: gym.Env, limit: int) -> int:
@@ -40,7 +47,8 @@ def test_spec_reports_the_envs_own_episode_length(env_id: str) -> None:
     assert registered.reward_threshold is None  # no return means "solved" (registration)
     env = gym.make(env_id)
     assert not _has_time_limit(env)
-    assert env.spec is not None and env.spec.max_episode_steps == 2000  # 20 s at 10 ms
+    assert env.spec is not None and env.spec.max_episode_steps == _default_steps(env_id)
+    assert _default_steps(env_id) == (2000 if env_id not in TRAINING_DEFAULTS else 1000)
     assert env.spec.id == env_id
     # a longer horizon or a shorter period is not cut at the default length
     assert gym.make(env_id, horizon=30.0).spec.max_episode_steps == 3000
