@@ -203,7 +203,7 @@ def test_what_the_zoo_tuner_needs_is_installed_and_in_dev(tmp_path: Path) -> Non
 @pytest.mark.slow
 def test_rl_zoo_optimize_runs_one_trial(tmp_path: Path) -> None:
     """One tiny trial of ``rl_zoo3.train --optimize`` on the shipped file (random sampler,
-    no pruner, 1 s episodes, one sub-env): 1 to 3 min on 2 shared cores (50 s CPU)."""
+    no pruner, 1 s episodes, one sub-env): 25 s to 3 min on 2 shared cores, by load."""
     env_id = "RotorFrictionObservedTracking-v0"
     cmd = [
         sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", env_id,

@@ -369,7 +369,7 @@ def test_zoo_linear_schedule_loads_as_the_same_function(tmp_path: Path) -> None:
 def test_a_zoo_trained_run_evaluates(tmp_path: Path) -> None:
     """``python -m rl_zoo3.train`` with the shipped file and the evaluation arguments of
     agents.zoo.zoo_eval_env_args (RL-Zoo's eval episodes as long as training's), then
-    ``rotor-gym evaluate --load <run>``: about 70 s on 2 shared cores."""
+    ``rotor-gym evaluate --load <run>``: 26 to 75 s on 2 shared cores, by load."""
     from agents.zoo import zoo_eval_env_args
 
     logs = tmp_path / "logs"
