@@ -71,7 +71,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=Path,
         metavar="AGENT",
         help="a trained agent: a shipped name (ppo-observer-integral, ...), a run folder of "
-        "'rotor-gym train', an agent folder or a model.zip; repeatable",
+        "'rotor-gym train', an agent folder, a model.zip, an RL-Zoo run folder or any SB3 "
+        "zip; repeatable",
+    )
+    p.add_argument(
+        "--variant",
+        default=None,
+        metavar="ID",
+        help="what a --load agent observes where its files do not say (a bare SB3 zip): a "
+        "policy env id or alias (observer, observer-integral, framestack, state); checked "
+        "against the files where they do",
     )
     p.add_argument(
         "--suite",
@@ -124,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
         from agents.training import load_agent
 
         for path in args.load:
-            agent = load_agent(path)
+            agent = load_agent(path, variant=args.variant)
             policies.append((agent, agent.name))
             steps, wall = agent.meta.get("num_timesteps"), agent.meta.get("train_wall_time_s")
             if steps is not None and wall is not None:
