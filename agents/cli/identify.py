@@ -22,7 +22,7 @@ DESCRIPTION = describe(
 The plot needs the [plots] extra (matplotlib); --no-plot runs on the core install.""",
 )
 EPILOG = """examples:
-  rotor-gym identify data.csv                          # table; plot data_friction.png
+  rotor-gym identify data.csv              # the table; plot data_friction.png
   rotor-gym identify data.csv --out results/ident --json results/ident/fit.json
   rotor-gym identify data.csv --free Tsl,T1,T2,w1,w2,bl,Jl --initial my_rig.json
   rotor-gym identify data.csv --plot friction.png --segment 1.5

@@ -53,6 +53,17 @@ def _ppo(out: str, folder: Path) -> None:
     assert math.isfinite(stuck)
 
 
+def _identify(stdout: str, folder: Path) -> None:
+    """The fitted curve within 3 % of Tsl and the period within 2 % (the stated accuracy)."""
+    curve = re.search(r"on \[0.01, 10\] rad/s: ([0-9.]+) % of Tsl", stdout)
+    period = re.search(r"fitted ([0-9.]+) s, true ([0-9.]+) s", stdout)
+    assert curve is not None and float(curve.group(1)) < 3.0, stdout
+    assert period is not None, stdout
+    fit, true = float(period.group(1)), float(period.group(2))
+    assert abs(fit - true) <= 0.02 * true
+    assert (folder / "out" / "staircase.csv").is_file()
+
+
 def _short_suite(folder: Path) -> None:
     """A suite of two 2 s scenarios (the default smoke-v1 runs 20 s episodes)."""
     suite = {"name": "short", "defaults": {"horizon": 2.0, "t_transient": 1.0},
@@ -71,7 +82,8 @@ CHECKS: dict[str, tuple[list[str], Callable[[str, Path], None], Callable[[Path],
         _plots,
         _short_suite,
     ),
-    # 2 iterations of 2 sub-envs, 1 s episodes (the default budget runs 20 s episodes)
+    "identify_from_csv.py": (["out"], _identify, None),
+    # 2 iterations of 2 sub-envs, 1 s episodes (the default budget runs 10 s episodes)
     "cleanrl_ppo.py": (["--steps", "400", "--num-envs", "2", "--horizon", "1"], _ppo, None),
 }
 
