@@ -3,8 +3,9 @@
 A Gaussian actor and a critic (two tanh MLPs), rollouts from
 ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` with the registered
 defaults (10 s episodes, random set-points, the set-point feed-forward), generalized
-advantage estimation, the clipped surrogate objective and a value loss. Actions are Gaussian samples clipped to
-the action box [-1, 1]; observations are used as the env gives them.
+advantage estimation, the clipped surrogate objective and a value loss. Actions are
+Gaussian samples clipped to the action box [-1, 1]; observations are used as the env
+gives them.
 
 The env restarts a finished sub-env on the *next* step (Gymnasium's NEXT_STEP autoreset):
 that step's transition is left out of the loss, and a truncated episode bootstraps from
