@@ -1,7 +1,10 @@
 # SAC hyperparameters in the RL-Baselines3-Zoo layout (see ppo.yml for the keys and for
 # RL-Zoo's evaluation env: --eval-env-kwargs, agents.zoo.zoo_eval_env_args("sac", <id>)).
+# Not yet shown to reach parity (docs/agents.md): the budget is an upper bound, training
+# stops at parity with the LQI (agents.training: parity_*). gamma 0.998 for the same
+# reason as PPO's: a 5 s horizon against the 4.2 s stick-slip mode.
 RotorFrictionObservedTracking-v0: &observer
-  n_timesteps: 50000
+  n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 1
   learning_rate: 0.001
@@ -9,7 +12,7 @@ RotorFrictionObservedTracking-v0: &observer
   learning_starts: 1000
   batch_size: 256
   tau: 0.02
-  gamma: 0.99
+  gamma: 0.998
   train_freq: 8
   gradient_steps: 8
   ent_coef: auto

@@ -44,7 +44,7 @@ def segment_bounds(exp: Experiment, segment: float) -> tuple[I64, I64]:
     """First sample and length (in samples) of each shooting segment.
 
     Segments are between ``segment/2`` and ``segment`` seconds long (at least 2 samples);
-    one ends at the last change of ``u`` in that range where there is one (a staircase
+    one ends at the final step of ``u`` in that range where there is one (a staircase
     then restarts at every step), else after ``segment``. A remainder shorter than half a
     segment joins the last segment.
     """
