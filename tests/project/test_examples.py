@@ -121,8 +121,8 @@ def test_example_runs(path: Path, tmp_path: Path) -> None:
         check(proc.stdout, tmp_path)
 
 
-def test_cleanrl_train_is_importable_and_returns_the_rest_policy_baseline() -> None:
-    """``train`` is a plain function: per-iteration returns and the stuck policy's return."""
+def _cleanrl_module():
+    """examples/cleanrl_ppo.py imported as a module (needs torch)."""
     pytest.importorskip("torch")
     spec = importlib.util.spec_from_file_location(
         "cleanrl_ppo", ROOT / "examples" / "cleanrl_ppo.py"
@@ -130,6 +130,12 @@ def test_cleanrl_train_is_importable_and_returns_the_rest_policy_baseline() -> N
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    return module
+
+
+def test_cleanrl_train_is_importable_and_returns_the_rest_policy_baseline() -> None:
+    """``train`` is a plain function: per-iteration returns and the stuck policy's return."""
+    module = _cleanrl_module()
     out = module.train(total_steps=1, seed=3, num_envs=2, env_kwargs={"horizon": 0.5},
                        verbose=False)  # fmt: skip
     assert out["episode_steps"] == 50
@@ -142,13 +148,7 @@ def test_cleanrl_train_is_importable_and_returns_the_rest_policy_baseline() -> N
 def test_cleanrl_ppo_on_the_registered_defaults_rises_clearly_above_the_stuck_policy() -> None:
     """A plain-torch PPO loop over ``gym.make_vec`` with the registered defaults: its
     returns rise well above the stuck policy's (``u = 0``) within a small budget."""
-    pytest.importorskip("torch")
-    spec = importlib.util.spec_from_file_location(
-        "cleanrl_ppo", ROOT / "examples" / "cleanrl_ppo.py"
-    )
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _cleanrl_module()
     out = module.train(total_steps=40_000, seed=0, num_envs=8, verbose=False)
     returns = out["iteration_returns"]
     assert len(returns) == 5 and all(math.isfinite(r) for r in returns)
