@@ -12,12 +12,20 @@ slip/stick cases, the full algorithm for the rest); in plain Python
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams
 from rotor_gym.plant_kernel import BoundStepper
-from rotor_gym.stepper import DEFAULT_MAX_STEP, check_substeps
+from rotor_gym.stepper import (
+    _HMAX,
+    DEFAULT_MAX_STEP,
+    N_COEF,
+    check_substeps,
+    stepper_coefficients,
+)
 from rotor_gym.validation import real_array, real_number
 
 __all__ = ["BatchedRotorStepper", "batched_transition"]
@@ -61,8 +69,17 @@ class BatchedRotorStepper(BoundStepper):
     #: ``True``: the compiled fast pass takes the common cases (see the class notes)
     fast_pass = True
     _flag = np.zeros(0)  # work buffer, replaced by a large enough one on first use
+    _tiled = np.zeros((0, N_COEF))  # this stepper's row per rotor (advance_each)
+    _zeros = np.zeros((2, 0))  # no torques (advance_each)
 
-    def advance(self, X: F64, u: F64, dt: float) -> None:
+    def advance(
+        self,
+        X: F64,
+        u: F64,
+        dt: float,
+        coefficients: F64 | None = None,
+        torques: F64 | None = None,
+    ) -> None:
         """Advance all rotors in place by the control period ``dt`` with ``u`` [V] held.
 
         Parameters
@@ -74,6 +91,12 @@ class BatchedRotorStepper(BoundStepper):
             Motor input of each rotor [V].
         dt : float
             Control period [s], split into sub-steps of at most ``max_step``.
+        coefficients : ndarray, shape (N, N_COEF), float64, read-only, optional
+            One coefficient row per rotor (:meth:`coefficient_rows`): rotors with
+            parameters of their own. ``None``: this stepper's parameters for all.
+        torques : ndarray, shape (2, N), float64, optional
+            Torques [N m] on the upper (row 0) and lower (row 1) disc of each rotor, held
+            over the period (:func:`rotor_gym.stepper.step_torques`). ``None``: none.
 
         Raises
         ------
@@ -84,35 +107,83 @@ class BatchedRotorStepper(BoundStepper):
         Notes
         -----
         No validation (hot path); :func:`batched_transition` is the checked entry point.
+        Without ``coefficients`` and ``torques`` the rotors take the vectorised fast pass
+        (:func:`rotor_gym.stepper.advance`); with either, each rotor runs the one-rotor
+        algorithm on its row (:func:`rotor_gym.stepper.advance_each`): the same numbers.
         """
         k = self.kernel
+        each = coefficients is not None or torques is not None
         if k.compiled:
             n = X.shape[1]
-            if self._flag.size < n:
-                self._flag = np.zeros(n)
             before = X.copy()  # all or nothing: a failed rotor restores the batch
-            bad = k.advance(self._c, X, u, float(dt), self.fast_pass, self._flag)
+            if each:
+                C = self._rows(n) if coefficients is None else coefficients
+                D = self._no_torques(n) if torques is None else torques
+                bad = k.advance_each(C, X, u, D, float(dt))
+            else:
+                if self._flag.size < n:
+                    self._flag = np.zeros(n)
+                bad = k.advance(self._c, X, u, float(dt), self.fast_pass, self._flag)
             if bad >= 0:
                 X[:] = before
                 raise self.failure(X[:3, bad], f"rotor {bad}: ")
             return
-        c, step, dtf = self._c, k.step, float(dt)
+        dtf = float(dt)
         rows = X[:3].tolist()
-        out = [step(c, a, b, s, v, dtf) for a, b, s, v in zip(*rows, u.tolist(), strict=True)]
+        if each:
+            n = X.shape[1]
+            cs = [self._c] * n if coefficients is None else coefficients.tolist()
+            d = [[0.0] * n, [0.0] * n] if torques is None else torques.tolist()
+            st = k.step_torques
+            out = [
+                st(c, a, b, s, v, tu, tl, dtf)
+                for c, a, b, s, v, tu, tl in zip(cs, *rows, u.tolist(), *d, strict=True)
+            ]
+        else:
+            c, step = self._c, k.step
+            out = [step(c, a, b, s, v, dtf) for a, b, s, v in zip(*rows, u.tolist(), strict=True)]
         for i, r in enumerate(out):
             if not r[4]:
                 raise self.failure(X[:3, i], f"rotor {i}: ")
         if out:
             X[:] = np.array(out, dtype=np.float64).T[:4]
 
+    def coefficient_rows(self, params: Sequence[RotorParams]) -> F64:
+        """The read-only ``(len(params), N_COEF)`` coefficient rows of parameter sets at
+        this stepper's ``max_step``, for :meth:`advance` (``coefficients=``).
+
+        Raises
+        ------
+        ValueError
+            If an entry is not a :class:`RotorParams`.
+        """
+        C = np.array([stepper_coefficients(p, self.max_step) for p in params], dtype=np.float64)
+        C = C.reshape(len(params), N_COEF)
+        C.setflags(write=False)
+        return C
+
+    def _rows(self, n: int) -> F64:
+        """This stepper's coefficient row for ``n`` rotors (cached)."""
+        C = self._tiled
+        if C.shape[0] != n:
+            C = self._tiled = self.coefficient_rows([self.params] * n)
+        return C
+
+    def _no_torques(self, n: int) -> F64:
+        D = self._zeros
+        if D.shape[1] != n:
+            D = self._zeros = np.zeros((2, n))
+        return D
+
 
 def batched_transition(
     states: ArrayLike,
     u: ArrayLike,
     dt: float,
-    params: RotorParams = DEFAULT_PARAMS,
+    params: RotorParams | Sequence[RotorParams] = DEFAULT_PARAMS,
     max_step: float = DEFAULT_MAX_STEP,
     stepper: BatchedRotorStepper | None = None,
+    torques: ArrayLike | None = None,
 ) -> tuple[F64, F64]:
     """Exact states of N rotors after ``dt`` with inputs ``u`` [V] held (checked API).
 
@@ -124,10 +195,15 @@ def batched_transition(
         Finite motor inputs [V] (a scalar applies to all rotors).
     dt : float
         Control period [s], finite and > 0.
-    params, max_step
+    params : RotorParams or sequence of N RotorParams
+        Parameters of all rotors, or one set per rotor.
+    max_step : float
         As for :class:`BatchedRotorStepper` (ignored when ``stepper`` is given).
     stepper : BatchedRotorStepper, optional
-        Reuse an existing stepper (and its work buffers).
+        Reuse an existing stepper (and its work buffers); ``params`` must then be one set.
+    torques : array_like, shape (N, 2) or (2,), optional
+        Torques [N m] on the upper and lower disc of each rotor (``(2,)``: all rotors),
+        held over ``dt`` (:func:`rotor_gym.stepper.step_torques`).
 
     Returns
     -------
@@ -139,7 +215,7 @@ def batched_transition(
     Raises
     ------
     ValueError
-        On a wrong shape or non-finite values.
+        On a wrong shape, non-finite values, or a bad parameter set.
     """
     x = real_array("states", states)
     if x.ndim != 2 or x.shape[1] != 3:
@@ -151,9 +227,34 @@ def batched_transition(
     if uu.shape != (n,):
         raise ValueError(f"u must be finite with shape ({n},) or scalar, got shape {uu.shape}")
     dtf = real_number("dt", dt, positive=True)
-    st = stepper if stepper is not None else BatchedRotorStepper(params, max_step)
-    check_substeps(dtf, st.h_max)
+    D = None
+    if torques is not None:
+        d = real_array("torques", torques)
+        if d.shape == (2,):
+            d = np.broadcast_to(d, (n, 2))
+        if d.shape != (n, 2):
+            raise ValueError(f"torques must be finite with shape ({n}, 2) or (2,), got {d.shape}")
+        D = np.ascontiguousarray(d.T, dtype=np.float64)
+    C = None
+    if isinstance(params, RotorParams):
+        st = stepper if stepper is not None else BatchedRotorStepper(params, max_step)
+        check_substeps(dtf, st.h_max)
+    else:
+        if stepper is not None:
+            raise ValueError("give one RotorParams with stepper=, not a sequence")
+        if isinstance(params, (str, bytes)) or not isinstance(params, Sequence):
+            raise ValueError(
+                f"params must be a RotorParams or a sequence of {n}, got {type(params).__name__}"
+            )
+        if len(params) != n:
+            raise ValueError(
+                f"params must hold one RotorParams per rotor ({n}), got {len(params)}"
+            )
+        st = BatchedRotorStepper(DEFAULT_PARAMS, max_step)
+        C = st.coefficient_rows(params)
+        for row in C:
+            check_substeps(dtf, float(row[_HMAX]))
     X = np.zeros((4, n))
     X[:3] = x.T
-    st.advance(X, np.ascontiguousarray(uu), dtf)
+    st.advance(X, np.ascontiguousarray(uu), dtf, C, D)
     return np.ascontiguousarray(X[:3].T), X[3].copy()

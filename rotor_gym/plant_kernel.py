@@ -39,7 +39,7 @@ _FUNCS = (
     "fast_tanh", "hermite_root", "stuck", "mode", "_rk4", "_rk4_inline", "_slip_fast",
     "_pieces", "_slip", "_stick_eval", "_stick_root", "_extremum_clear", "_stick",
     "_period_events", "_period", "step", "_slip_rows", "_stick_end", "_gather_slip",
-    "_stick_rows", "advance",
+    "_stick_rows", "advance", "step_torques", "advance_each",
 )  # fmt: skip
 _INLINE = frozenset(("fast_tanh", "stuck", "_rk4_inline", "_slip_fast", "_stick_end"))
 
@@ -47,19 +47,32 @@ _INLINE = frozenset(("fast_tanh", "stuck", "_rk4_inline", "_slip_fast", "_stick_
 class Kernel(NamedTuple):
     """The stepper's entry points on one executor.
 
-    ``step(c, x1, x2, x3, u, dt) -> (x1, x2, x3, dtheta_l, ok)`` and
-    ``advance(c, X, u, dt, fast, flag) -> int`` (see :mod:`rotor_gym.stepper`), with
+    ``step(c, x1, x2, x3, u, dt) -> (x1, x2, x3, dtheta_l, ok)``,
+    ``advance(c, X, u, dt, fast, flag) -> int``,
+    ``step_torques(c, x1, x2, x3, u, tu, tl, dt) -> (x1, x2, x3, dtheta_l, ok)`` and
+    ``advance_each(C, X, u, D, dt) -> int`` (see :mod:`rotor_gym.stepper`), with
     ``c = coefficients(stepper_coefficients(...))``: the vector as this executor reads it
-    fastest (an array compiled, a list of floats in Python).
+    fastest (an array compiled, a list of floats in Python); ``C`` a read-only
+    ``(N, N_COEF)`` array of such vectors (compiled executor only: in Python the shells
+    loop over ``step_torques``).
     """
 
     step: Callable[..., tuple[float, float, float, float, bool]]
     advance: Callable[..., int]
     coefficients: Callable[[np.ndarray], Any]
     compiled: bool
+    step_torques: Callable[..., tuple[float, float, float, float, bool]]
+    advance_each: Callable[..., int]
 
 
-_PYTHON = Kernel(stepper.step, stepper.advance, lambda c: c.tolist(), False)
+_PYTHON = Kernel(
+    stepper.step,
+    stepper.advance,
+    lambda c: c.tolist(),
+    False,
+    stepper.step_torques,
+    stepper.advance_each,
+)
 _COMPILED: Kernel | None = None
 _JIT: bool | None = None  # None: not decided yet
 
@@ -107,7 +120,9 @@ def _compile() -> Kernel | None:
         copy = types.FunctionType(f.__code__, ns, f.__name__, f.__defaults__, f.__closure__)
         copy.__qualname__ = f.__qualname__
         ns[name] = jit(copy, name in _INLINE)
-    return Kernel(ns["step"], ns["advance"], lambda c: c, True)
+    return Kernel(
+        ns["step"], ns["advance"], lambda c: c, True, ns["step_torques"], ns["advance_each"]
+    )
 
 
 def kernel(jit: bool | None = None) -> Kernel:
@@ -171,6 +186,7 @@ class BoundStepper:
         self.kernel = kernel(jit)
         self._c = self.kernel.coefficients(coef)
         self._kernel_step = self.kernel.step  # (one attribute load on the hot path)
+        self._kernel_step_torques = self.kernel.step_torques
 
     @staticmethod
     def failure(state: Any, where: str = "") -> RuntimeError:

@@ -29,30 +29,35 @@ def _reference_interval(
     p: RotorParams,
     rtol: float,
     atol: float,
+    tu: float = 0.0,
+    tl: float = 0.0,
 ) -> NDArray[np.float64]:
-    """Event-driven high-accuracy integration over ``[t0, t1]`` with constant ``u``.
+    """Event-driven high-accuracy integration over ``[t0, t1]`` with constant ``u`` and
+    constant torques ``tu`` (upper disc), ``tl`` (lower disc) [N m] added to (12).
 
     The mode is read off the state once, at ``t0``; inside the interval every switch is
     an explicit transition, so round-off at a switching instant cannot re-trigger it.
-    ``x`` is ``(x1, x2, x3, theta_l)``: the lower-disc angle is integrated alongside.
+    ``x`` is ``(x1, x2, x3, theta_l)``: the lower-disc angle is integrated alongside. The
+    lower disc sticks while the torque on it, ``k_theta x1 + tl``, is within ``Tsl``.
     """
     x = x.astype(np.float64).copy()
     t = t0
     kt, tsl = p.k_theta, p.Tsl
     hump = stribeck_coefficients(p).hump
-    if x[2] == 0.0 and abs(kt * x[0]) <= tsl:
+    drive = p.km * u + tu  # torque on the upper disc besides the string and bup
+    if x[2] == 0.0 and abs(kt * x[0] + tl) <= tsl:
         mode = 0.0
     elif x[2] != 0.0:
         mode = math.copysign(1.0, x[2])
     else:
-        mode = math.copysign(1.0, x[0])
+        mode = math.copysign(1.0, kt * x[0] + tl)
     lead_in = x[2] == 0.0 and mode != 0.0
 
     def stick_rhs(_t: float, z: NDArray[np.float64]) -> list[float]:
-        return [z[1], (p.km * u - kt * z[0] - p.bup * z[1]) / p.Ju]
+        return [z[1], (drive - kt * z[0] - p.bup * z[1]) / p.Ju]
 
     def stick_event(_t: float, z: NDArray[np.float64]) -> float:
-        return abs(kt * z[0]) - tsl
+        return abs(kt * z[0] + tl) - tsl
 
     stick_event.terminal = True  # type: ignore[attr-defined]
     stick_event.direction = 1.0  # type: ignore[attr-defined]
@@ -73,7 +78,7 @@ def _reference_interval(
             if sol.status == 1 and sol.t_events[0].size:
                 t = float(sol.t_events[0][0])
                 x[:2] = sol.y_events[0][0]
-                mode = math.copysign(1.0, x[0])  # breakaway
+                mode = math.copysign(1.0, kt * x[0] + tl)  # breakaway
                 lead_in = True
             else:
                 x[:2] = sol.y[:, -1]
@@ -86,8 +91,8 @@ def _reference_interval(
             tf = hump(s * z[2]) * s  # (13) on the branch sign(x3) = s, less bl x3
             return [
                 z[1] - z[2],
-                (p.km * u - kt * z[0] - p.bup * z[1]) / p.Ju,
-                (kt * z[0] - tf - p.bl * z[2]) / p.Jl,
+                (drive - kt * z[0] - p.bup * z[1]) / p.Ju,
+                (kt * z[0] + tl - tf - p.bl * z[2]) / p.Jl,
                 z[2],  # theta_l' = x3
             ]
 
@@ -117,10 +122,10 @@ def _reference_interval(
             t = float(sol.t_events[0][0])
             x = np.array(sol.y_events[0][0], dtype=np.float64)
             x[2] = 0.0
-            if abs(kt * x[0]) <= tsl:
+            if abs(kt * x[0] + tl) <= tsl:
                 mode = 0.0  # stick
             else:
-                mode = math.copysign(1.0, x[0])  # reversal through zero speed
+                mode = math.copysign(1.0, kt * x[0] + tl)  # reversal through zero speed
                 lead_in = True
         else:
             x = np.array(sol.y[:, -1], dtype=np.float64)
@@ -135,12 +140,15 @@ def reference_step(
     params: RotorParams = DEFAULT_PARAMS,
     rtol: float = 1e-12,
     atol: float = 1e-13,
+    torques: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[NDArray[np.float64], float]:
     """One control period of :func:`simulate_reference`: the state after ``dt`` and the
-    increment of the lower-disc angle ``theta_l`` (integrated with the state)."""
+    increment of the lower-disc angle ``theta_l`` (integrated with the state);
+    ``torques`` = ``(tu, tl)`` [N m] on the upper and lower disc over the period."""
     x = np.zeros(4)
     x[:3] = np.asarray(state, dtype=np.float64).reshape(3)
-    x = _reference_interval(x, float(u), 0.0, float(dt), params, rtol, atol)
+    tu, tl = (float(v) for v in torques)
+    x = _reference_interval(x, float(u), 0.0, float(dt), params, rtol, atol, tu, tl)
     return x[:3].copy(), float(x[3])
 
 
@@ -151,20 +159,26 @@ def simulate_reference(
     params: RotorParams = DEFAULT_PARAMS,
     rtol: float = 1e-12,
     atol: float = 1e-13,
+    torques: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
     """High-accuracy event-driven reference: ``solve_ivp`` (DOP853) per mode with terminal
-    events for stick -> slip (``|k_theta x1| = Tsl``) and slip -> stop (``x3 = 0``).
+    events for stick -> slip (``|k_theta x1 + tl| = Tsl``) and slip -> stop (``x3 = 0``).
 
-    ``u`` holds one input per control period (zero-order hold). Returns the states at the
-    control instants, shape ``(len(u) + 1, 3)``. Slow (milliseconds per period); for
-    validation, and the env's ``integrator="accurate"`` mode (:func:`reference_step`).
+    ``u`` holds one input per control period (zero-order hold), ``torques`` (optional,
+    shape ``(len(u), 2)``) the torques ``(tu, tl)`` [N m] on the upper and lower disc per
+    period. Returns the states at the control instants, shape ``(len(u) + 1, 3)``. Slow
+    (milliseconds per period); for validation, and the env's ``integrator="accurate"``
+    mode (:func:`reference_step`).
     """
     x = np.zeros(4)
     x[:3] = np.asarray(x0, dtype=np.float64).reshape(3)
     uu = np.asarray(u, dtype=np.float64).reshape(-1)
+    d = np.zeros((uu.size, 2)) if torques is None else np.asarray(torques, dtype=np.float64)
+    d = d.reshape(uu.size, 2)
     out = np.empty((uu.size + 1, 3))
     out[0] = x[:3]
     for i, ui in enumerate(uu):
-        x = _reference_interval(x, float(ui), i * dt, (i + 1) * dt, params, rtol, atol)
+        tu, tl = float(d[i, 0]), float(d[i, 1])
+        x = _reference_interval(x, float(ui), i * dt, (i + 1) * dt, params, rtol, atol, tu, tl)
         out[i + 1] = x[:3]
     return out

@@ -96,6 +96,25 @@ class RotorStepper(BoundStepper):
             raise self.failure((x1, x2, x3))
         return x1, x2, x3, dth
 
+    def step_torques(
+        self, x1: float, x2: float, x3: float, u: float, tu: float, tl: float, dt: float
+    ) -> tuple[float, float, float, float]:
+        """:meth:`step` with the torques ``tu`` on the upper and ``tl`` on the lower disc
+        [N m] added to (12), held over ``dt`` like ``u``
+        (:func:`rotor_gym.stepper.step_torques`; zero torques: :meth:`step` bit for bit).
+
+        Raises
+        ------
+        RuntimeError
+            As :meth:`step`.
+        """
+        x1, x2, x3, dth, ok = self._kernel_step_torques(
+            self._c, float(x1), float(x2), float(x3), float(u), float(tu), float(tl), float(dt)
+        )
+        if not ok:
+            raise self.failure((x1, x2, x3))
+        return x1, x2, x3, dth
+
 
 @lru_cache(maxsize=64)
 def get_stepper(
@@ -111,17 +130,21 @@ def transition(
     dt: float,
     params: RotorParams = DEFAULT_PARAMS,
     max_step: float = DEFAULT_MAX_STEP,
+    torques: ArrayLike = (0.0, 0.0),
 ) -> NDArray[np.float64]:
-    """Pure transition function: the exact state after ``dt`` with input ``u`` [V] held.
+    """Pure transition function: the exact state after ``dt`` with input ``u`` [V] and
+    the torques ``torques = (tu, tl)`` [N m] on the upper and lower disc held.
 
     Raises ``ValueError`` (naming the argument) for a state that is not a finite
-    ``(3,)`` array of real numbers, a non-real or non-finite ``u``, or ``dt <= 0``."""
+    ``(3,)`` array of real numbers, a non-real or non-finite ``u`` or torque, or
+    ``dt <= 0``."""
     x = real_array("state", state, (3,))
     uf = real_number("u", u)
+    tu, tl = (float(v) for v in real_array("torques", torques, (2,)))
     dtf = real_number("dt", dt, positive=True)
     st = get_stepper(check_params(params), real_number("max_step", max_step, positive=True))
     check_substeps(dtf, st.h_max)
-    return np.array(st.step(float(x[0]), float(x[1]), float(x[2]), uf, dtf)[:3])
+    return np.array(st.step_torques(float(x[0]), float(x[1]), float(x[2]), uf, tu, tl, dtf)[:3])
 
 
 def simulate(
@@ -131,19 +154,27 @@ def simulate(
     params: RotorParams = DEFAULT_PARAMS,
     method: Method = "event",
     max_step: float = DEFAULT_MAX_STEP,
+    torques: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
     """Simulate from ``x0`` with inputs ``u[k]`` [V] held over ``[k dt, (k+1) dt)``.
 
     Returns the states at the control instants, shape ``(len(u) + 1, 3)``.
     ``method="event"`` is the fast exact event-driven stepper, ``"accurate"`` the
-    :func:`simulate_reference` integrator.
+    :func:`simulate_reference` integrator. ``torques`` (optional, shape ``(len(u), 2)``):
+    the torques ``(tu, tl)`` [N m] on the upper and lower disc, held over each period
+    like ``u`` (:func:`rotor_gym.stepper.step_torques`).
     """
     dt = real_number("dt", dt, positive=True)
     x = real_array("x0", x0, (3,))
     uu = real_array("u", u).reshape(-1)
     params = check_params(params)
+    d = None
+    if torques is not None:
+        d = real_array("torques", torques)
+        if d.shape != (uu.size, 2):
+            raise ValueError(f"torques must have shape ({uu.size}, 2), got {d.shape}")
     if method == "accurate":
-        return simulate_reference(x, uu, dt, params)
+        return simulate_reference(x, uu, dt, params, torques=d)
     if method != "event":
         raise ValueError(f"unknown method {method!r}; use 'event' or 'accurate'")
     st = get_stepper(params, real_number("max_step", max_step, positive=True))
@@ -151,7 +182,12 @@ def simulate(
     out = np.empty((uu.size + 1, 3))
     out[0] = x
     a, b, c = float(x[0]), float(x[1]), float(x[2])
-    for i, ui in enumerate(uu):
-        a, b, c, _ = st.step(a, b, c, float(ui), dt)
+    if d is None:
+        for i, ui in enumerate(uu):
+            a, b, c, _ = st.step(a, b, c, float(ui), dt)
+            out[i + 1] = (a, b, c)
+        return out
+    for i, (ui, (tu, tl)) in enumerate(zip(uu.tolist(), d.tolist(), strict=True)):
+        a, b, c, _ = st.step_torques(a, b, c, ui, tu, tl, dt)
         out[i + 1] = (a, b, c)
     return out

@@ -55,12 +55,14 @@ __all__ = [
     "STEEP_TOL",
     "STIFFNESS_STEP",
     "advance",
+    "advance_each",
     "check_substeps",
     "fast_tanh",
     "h_max",
     "hermite_root",
     "mode",
     "step",
+    "step_torques",
     "stepper_coefficients",
     "stuck",
 ]
@@ -94,7 +96,8 @@ _STEEP, _W1, _W2 = 12, 13, 14  # the steepness rule (_pieces)
 _L1R, _L1I, _L2R, _L2I = 15, 16, 17, 18  # stick eigenvalues lam1, lam2
 _REP, _REAL = 19, 20  # 1.0: repeated eigenvalue; 1.0: real distinct eigenvalues
 _HMAX = 21  # largest sub-step [s]
-N_COEF = 22
+_KM = 22  # motor constant km (the added torques of step_torques as a voltage)
+N_COEF = 23
 
 
 def h_max(params: RotorParams, max_step: float) -> float:
@@ -133,6 +136,7 @@ def stepper_coefficients(params: RotorParams, max_step: float = DEFAULT_MAX_STEP
     c[[_L1R, _L1I, _L2R, _L2I]] = (lam1.real, lam1.imag, lam2.real, lam2.imag)
     c[[_REP, _REAL]] = (float(repeated), float(real))
     c[_HMAX] = h_max(p, ms)
+    c[_KM] = p.km
     c.setflags(write=False)
     return c
 
@@ -574,6 +578,28 @@ def step(
     return _period_events(c, x1, x2, x3, u, n_sub, h)
 
 
+def step_torques(
+    c: Any, x1: float, x2: float, x3: float, u: float, tu: float, tl: float, dt: float
+) -> tuple[float, float, float, float, bool]:
+    """:func:`step` with the torques ``tu`` on the upper and ``tl`` on the lower disc
+    [N m] added to (12), held over the period like ``u``::
+
+        x2' = (km u + tu - k_theta x1 - bup x2) / Ju
+        x3' in (k_theta x1 + tl - Tfl(x3)) / Jl        (stick while |k_theta x1 + tl| <= Tsl)
+
+    In the twist coordinate ``z1 = x1 + tl/k_theta`` this is (12) itself with the input
+    ``u + (tu + tl)/km`` (``z1' = x1'``, ``k_theta x1 + tl = k_theta z1``): the string
+    carries the lower-disc torque, so the stick test, the breakaway level and the slip
+    dynamics all include it, and :func:`step` in ``z1`` is exact over the period (stick
+    in closed form, switches located to round-off). Zero torques are :func:`step` itself,
+    bit for bit."""
+    if tu == 0.0 and tl == 0.0:
+        return step(c, x1, x2, x3, u, dt)
+    shift = tl / c[_K]
+    n1, n2, n3, dth, ok = step(c, x1 + shift, x2, x3, u + (tu + tl) / c[_KM], dt)
+    return n1 - shift, n2, n3, dth, ok
+
+
 def _slip_rows(
     c: Any, x1r: Any, x2r: Any, x3r: Any, u: Any, thr: Any, flag: Any, h: float,
     fast_t: float,
@@ -701,4 +727,27 @@ def advance(c: Any, X: Any, u: Any, dt: float, fast: bool, flag: Any) -> int:
             X[1, i] = x2
             X[2, i] = x3
             X[3, i] = dth
+    return -1
+
+
+def advance_each(C: Any, X: Any, u: Any, D: Any, dt: float) -> int:
+    """:func:`advance` for rotors with parameters of their own and added torques: rotor
+    ``i`` (column ``i`` of ``X``) runs :func:`step_torques` with the coefficient row
+    ``C[i]`` and the torques ``D[0, i]`` (upper disc), ``D[1, i]`` (lower disc) [N m], so
+    it gets the numbers of the one-rotor stepper on those coefficients (and, for zero
+    torques, of :func:`advance`). Row 3 of ``X`` := the lower-disc angle increment.
+
+    Returns -1, or the index of the first rotor whose period failed; that rotor and the
+    ones after it are then not advanced."""
+    n = X.shape[1]
+    for i in range(n):
+        x1, x2, x3, dth, ok = step_torques(
+            C[i], X[0, i], X[1, i], X[2, i], u[i], D[0, i], D[1, i], dt
+        )
+        if not ok:
+            return i
+        X[0, i] = x1
+        X[1, i] = x2
+        X[2, i] = x3
+        X[3, i] = dth
     return -1

@@ -35,33 +35,41 @@ def reference_run(
     dt: float,
     p: dict[str, float] | None = None,
     tol: float = 1e-12,
+    torques: np.ndarray | None = None,
 ) -> np.ndarray:
-    """States at the control instants for inputs ``u[k]`` held over each period."""
+    """States at the control instants for inputs ``u[k]`` held over each period.
+
+    ``torques[k] = (T_upper, T_lower)`` [N m]: external torques on the two discs, held
+    over period ``k`` (written into the equations of motion directly: the drive torque
+    ``km u + T_upper`` and the torque ``k_theta x1 + T_lower`` that the lower disc's
+    friction has to hold)."""
     p = dict(TABLE_I if p is None else p)
     x = np.array(x0, dtype=float)
+    ext = np.zeros((len(u), 2)) if torques is None else np.asarray(torques, dtype=float)
     out = [x.copy()]
     for k, uk in enumerate(u):
         t, t_end = k * dt, (k + 1) * dt
+        tq_u, tq_l = float(ext[k][0]), float(ext[k][1])
         # mode: 0 stick, +-1 slip direction; switching inside the period is explicit
         if x[2] != 0.0:
             mode = math.copysign(1.0, x[2])
-        elif abs(p["k_theta"] * x[0]) <= p["Tsl"]:
+        elif abs(p["k_theta"] * x[0] + tq_l) <= p["Tsl"]:
             mode = 0.0
         else:
-            mode = math.copysign(1.0, x[0])
+            mode = math.copysign(1.0, p["k_theta"] * x[0] + tq_l)
         fresh = x[2] == 0.0 and mode != 0.0
         while t < t_end:
             if mode == 0.0:
 
-                def f_stick(_t, z, uk=uk):
+                def f_stick(_t, z, uk=uk, tq_u=tq_u):
                     return [
                         z[1],
-                        (p["km"] * uk - p["k_theta"] * z[0] - p["bup"] * z[1]) / p["Ju"],
+                        (p["km"] * uk + tq_u - p["k_theta"] * z[0] - p["bup"] * z[1]) / p["Ju"],
                         0.0,
                     ]
 
-                def breakaway(_t, z):
-                    return p["k_theta"] * abs(z[0]) - p["Tsl"]
+                def breakaway(_t, z, tq_l=tq_l):
+                    return abs(p["k_theta"] * z[0] + tq_l) - p["Tsl"]
 
                 breakaway.terminal, breakaway.direction = True, 1.0
                 sol = solve_ivp(
@@ -69,18 +77,18 @@ def reference_run(
                 )
                 if sol.t_events[0].size:
                     t, x = float(sol.t_events[0][0]), sol.y_events[0][0].copy()
-                    mode, fresh = math.copysign(1.0, x[0]), True
+                    mode, fresh = math.copysign(1.0, p["k_theta"] * x[0] + tq_l), True
                 else:
                     t, x = t_end, sol.y[:, -1].copy()
                 x[2] = 0.0
                 continue
             d = mode
 
-            def f_slip(_t, z, d=d, uk=uk):
+            def f_slip(_t, z, d=d, uk=uk, tq_u=tq_u, tq_l=tq_l):
                 return [
                     z[1] - z[2],
-                    (p["km"] * uk - p["k_theta"] * z[0] - p["bup"] * z[1]) / p["Ju"],
-                    (p["k_theta"] * z[0] - tfl_slip(z[2], d, p)) / p["Jl"],
+                    (p["km"] * uk + tq_u - p["k_theta"] * z[0] - p["bup"] * z[1]) / p["Ju"],
+                    (p["k_theta"] * z[0] + tq_l - tfl_slip(z[2], d, p)) / p["Jl"],
                 ]
 
             if fresh:  # leave zero speed without events (x3 ~ t^2 cannot return in 1 us)
@@ -99,10 +107,10 @@ def reference_run(
             if sol.t_events[0].size:
                 t, x = float(sol.t_events[0][0]), sol.y_events[0][0].copy()
                 x[2] = 0.0
-                if abs(p["k_theta"] * x[0]) <= p["Tsl"]:
+                if abs(p["k_theta"] * x[0] + tq_l) <= p["Tsl"]:
                     mode = 0.0
                 else:
-                    mode, fresh = math.copysign(1.0, x[0]), True
+                    mode, fresh = math.copysign(1.0, p["k_theta"] * x[0] + tq_l), True
             else:
                 t, x = t_end, sol.y[:, -1].copy()
         out.append(x.copy())
