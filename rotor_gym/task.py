@@ -32,7 +32,9 @@ from typing import Any, overload
 import numpy as np
 from numpy.typing import NDArray
 
+from rotor_gym.disturbance import DISCS, Disturbance, check_disturbance
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams, check_params
+from rotor_gym.randomization import ParamRanges, check_box, check_param_ranges
 from rotor_gym.rewards import stick_slip_reward
 from rotor_gym.stepper import DEFAULT_MAX_STEP, check_substeps, h_max
 from rotor_gym.validation import flag, real_array, real_number
@@ -104,6 +106,13 @@ class RotorTask:
         Largest internal sub-step of the stepper [s], > 0.
     observe_encoders : bool
         Also observe both encoder angles.
+    param_ranges : mapping or ParamRanges or None
+        Randomised physics: ``{field: (low, high)}``, factors ``U(low, high)`` on those
+        fields of ``params`` drawn at every reset (:mod:`rotor_gym.randomization`); every
+        corner of the box must give valid parameters (checked here). ``None``: ``params``.
+    disturbance : mapping or Disturbance or None
+        Torques on the discs (:mod:`rotor_gym.disturbance`), each parameter at most the
+        motor's torque at full voltage ``km u_max`` in magnitude. ``None``: none.
 
     Raises
     ------
@@ -121,6 +130,8 @@ class RotorTask:
     effort_weight: float = 0.01
     max_step: float = DEFAULT_MAX_STEP
     observe_encoders: bool = False
+    param_ranges: ParamRanges | None = None
+    disturbance: Disturbance | None = None
     #: derived: episode length in steps, ``max(1, round(horizon / dt))``
     max_steps: int = dataclasses.field(init=False)
     #: derived: the observation is the saturated ``x1`` alone (no noise, encoders)
@@ -137,8 +148,22 @@ class RotorTask:
         put(self, "reward_width", real_number("reward_width", self.reward_width, positive=True))
         put(self, "effort_weight", real_number("effort_weight", self.effort_weight, nonneg=True))
         put(self, "max_step", real_number("max_step", self.max_step, positive=True))
+        put(self, "param_ranges", check_param_ranges(self.param_ranges))
+        stiffest = self.params
+        if self.param_ranges is not None:  # every draw valid: all corners of the box are
+            stiffest = check_box(self.params, self.param_ranges)
         # bounded work per step: refuse a period of too many sub-steps here, not in step()
-        check_substeps(self.dt, h_max(self.params, self.max_step))
+        check_substeps(self.dt, h_max(stiffest, self.max_step))
+        put(self, "disturbance", check_disturbance(self.disturbance))
+        if self.disturbance is not None:
+            bound = self.params.km * self.params.u_max
+            for disc, spec in zip(DISCS, self.disturbance.specs, strict=True):
+                if spec is not None and spec.magnitude > bound:
+                    raise ValueError(
+                        f"disturbance[{disc!r}]: {spec.magnitude:.4g} N m exceeds the motor's "
+                        f"torque at full voltage, km u_max = {bound:.4g} N m, the largest "
+                        "torque parameter allowed"
+                    )
         put(self, "observe_encoders", flag("observe_encoders", self.observe_encoders))
         steps = self.horizon / self.dt
         if not steps <= MAX_EPISODE_STEPS:

@@ -15,9 +15,11 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from rotor_gym.disturbance import DisturbanceProcess
 from rotor_gym.envs.accessors import TaskAccessors
+from rotor_gym.params import RotorParams
 from rotor_gym.reference import reference_step
-from rotor_gym.simulation import get_stepper
+from rotor_gym.simulation import RotorStepper, get_stepper
 from rotor_gym.task import (
     THETA_MAX,
     Y_MAX,
@@ -99,7 +101,8 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
     gym.make("RotorFriction-v0", params=RotorParams(), dt=0.01, omega_ref=3.5,
              horizon=20.0, noise_std=0.0, quantization=0.0, reward_width=1.0,
              effort_weight=0.01, integrator="event", max_step=0.01,
-             observe_encoders=False, render_mode=None)
+             observe_encoders=False, param_ranges=None, disturbance=None,
+             render_mode=None)
     gym.make("RotorFriction-v0", task=RotorTask(...))  # or the task itself
     ```
 
@@ -120,13 +123,29 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
       incremental encoders, each disc angle is floored to whole increments and
       ``y = theta_u_q - theta_l_q``.
     * ``observe_encoders``: also observe both (quantized) encoder angles.
+    * ``param_ranges``: randomised physics, ``{field: (low, high)}`` with
+      :class:`~rotor_gym.RotorParams` field names (all but ``u_max``): at every reset each
+      named field of ``params`` is multiplied by a factor ``U(low, high)`` drawn from the
+      env's ``np_random`` (after the start state), ``0 < low <= high``; every corner of the
+      box must give valid parameters (checked when the env is made). ``params`` stays the
+      nominal model (what observers and controllers are designed on); the episode's
+      parameters are ``env.unwrapped.plant_params`` and ``info["params"]`` at reset.
+      See :mod:`rotor_gym.randomization`.
+    * ``disturbance``: torques on the discs, added to (12) and held over each period,
+      e.g. ``{"upper": {"kind": "constant", "value": 0.1}, "lower": {"kind": "noise",
+      "std": 0.05, "tau": 0.5}}`` (constant, a constant drawn per episode from
+      ``"range": [low, high]``, or low-pass filtered noise); random parts from a generator
+      seeded at each reset by the env's ``np_random``. See :mod:`rotor_gym.disturbance`.
     * ``reward_width``, ``effort_weight``: reward shape, see Rewards.
     * ``integrator``: ``"event"`` (fast, exact event-driven RK4) or ``"accurate"``
       (reference DOP853 with event location, slow, for validation).
     * ``render_mode``: ``"rgb_array"`` or ``"human"`` (needs a display; pygame).
 
     ``info`` after ``reset`` and every ``step``: ``"state"`` (true state, float64, (3,)),
-    ``"stuck"`` (``x3 == 0``), ``"u"`` (applied voltage), ``"time"`` [s]. The exact disc
+    ``"stuck"`` (``x3 == 0``), ``"u"`` (applied voltage), ``"time"`` [s]; with a
+    ``disturbance``, ``"disturbance"`` (the torques ``(upper, lower)`` [N m] over the last
+    step, zeros at reset); with ``param_ranges``, at reset only, ``"params"`` (the
+    episode's parameters as a dict of floats, ``RotorParams.as_dict``). The exact disc
     angles are ``env.unwrapped.angles``.
 
     ## Version History
@@ -161,6 +180,11 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
         self.observation_space = spaces.Box(-high, high, shape=high.shape, dtype=np.float64)
 
         self._stepper = get_stepper(task.params, task.max_step)
+        self._plant = task.params  # the parameters of this episode
+        self._dist = (
+            None if task.disturbance is None else DisturbanceProcess(task.disturbance, task.dt, 1)
+        )
+        self._applied = (0.0, 0.0)  # disturbance torques over the last step
         self._x1 = self._x2 = self._x3 = 0.0
         self._theta_l = 0.0
         self._u = 0.0
@@ -187,14 +211,37 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
         """Episode time [s]."""
         return self._steps * self.task.dt
 
+    @property
+    def plant_params(self) -> RotorParams:
+        """The parameters simulated in this episode: ``params``, or with ``param_ranges``
+        those drawn at the last reset (``params`` stays the nominal model, the one
+        observers and controllers are designed on)."""
+        return self._plant
+
     # ----------------------------------------------------------------- gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
         req = reset_options(self.task, options)  # validated as a whole: raises, changes nothing
+        ranges = req.task.param_ranges
+        if ranges is not None:  # restored if the draw fails: a refused reset changes nothing
+            before = self._rng_state()
         super().reset(seed=seed)
-        self._task = req.task
         x = req.state if req.state is not None else initial_state(self.np_random)
+        if ranges is not None:
+            try:
+                plant = ranges.draw(req.task.params, self.np_random)
+            except ValueError as exc:
+                self._restore_rng(before)
+                raise ValueError(
+                    f"param_ranges: the draw of this reset is invalid: {exc}"
+                ) from None
+            self._plant = plant
+            self._stepper = RotorStepper(plant, req.task.max_step)
+        if self._dist is not None:
+            self._dist.reset([0], [self.np_random])
+            self._applied = (0.0, 0.0)
+        self._task = req.task
         self._x1, self._x2, self._x3 = float(x[0]), float(x[1]), float(x[2])
         self._theta_l = 0.0
         self._u = 0.0
@@ -204,7 +251,10 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
             self._trace.append((0.0, self._x2, self._x3, 0.0))
         if self.render_mode == "human":
             self.render()
-        return self._observe(), self._info()
+        info = self._info()
+        if ranges is not None:
+            info["params"] = self._plant.as_dict()
+        return self._observe(), info
 
     def step(
         self, action: NDArray[np.float32]
@@ -212,14 +262,28 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
         a = action_value(action)  # NaN/inf or a wrong shape raise here, before any change
         task = self._task
         u = task.params.u_max * a
-        if self.integrator == "event":
-            x1, x2, x3, dth = self._stepper.step(self._x1, self._x2, self._x3, u, task.dt)
+        dist = self._dist
+        if dist is None:
+            if self.integrator == "event":
+                x1, x2, x3, dth = self._stepper.step(self._x1, self._x2, self._x3, u, task.dt)
+            else:
+                x, dth = reference_step(self.state, u, task.dt, self._plant)
+                x1, x2, x3 = float(x[0]), float(x[1]), float(x[2])
         else:
-            x, dth = reference_step(self.state, u, task.dt, task.params)
-            x1, x2, x3 = float(x[0]), float(x[1]), float(x[2])
+            tu, tl = float(dist.torques[0, 0]), float(dist.torques[1, 0])
+            if self.integrator == "event":
+                x1, x2, x3, dth = self._stepper.step_torques(
+                    self._x1, self._x2, self._x3, u, tu, tl, task.dt
+                )
+            else:
+                x, dth = reference_step(self.state, u, task.dt, self._plant, torques=(tu, tl))
+                x1, x2, x3 = float(x[0]), float(x[1]), float(x[2])
         sx = x1 + x2 + x3  # inf/NaN if a component is; then the exact check raises
         if sx - sx != 0.0:
             check_finite_state(x1, x2, x3)  # before anything changes
+        if dist is not None:
+            dist.advance()
+            self._applied = (tu, tl)
         self._theta_l += dth
         self._x1, self._x2, self._x3 = x1, x2, x3
         self._u = u
@@ -267,12 +331,26 @@ class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.fl
         return observation(task, self._x1, self._theta_l, normal)
 
     def _info(self) -> dict[str, Any]:
-        return {
+        info = {
             "state": np.array([self._x1, self._x2, self._x3]),  # list: faster than a tuple
             "stuck": self._x3 == 0.0,
             "u": self._u,
             "time": self._steps * self.task.dt,
         }
+        if self._dist is not None:
+            info["disturbance"] = np.array(self._applied)
+        return info
+
+    def _rng_state(self) -> tuple[Any, Any, Any]:
+        """The generator, its seed and its state (to restore after a refused reset)."""
+        rng = self._np_random
+        return rng, self._np_random_seed, None if rng is None else rng.bit_generator.state
+
+    def _restore_rng(self, saved: tuple[Any, Any, Any]) -> None:
+        rng, seed, state = saved
+        self._np_random, self._np_random_seed = rng, seed
+        if rng is not None:
+            rng.bit_generator.state = state
 
     def __getstate__(self) -> dict[str, Any]:
         d = self.__dict__.copy()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -28,7 +29,9 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from rotor_gym.batched import BatchedRotorStepper
+from rotor_gym.disturbance import DisturbanceProcess
 from rotor_gym.envs.accessors import TaskAccessors
+from rotor_gym.params import RotorParams
 from rotor_gym.task import (
     RotorTask,
     action_values,
@@ -45,6 +48,44 @@ __all__ = ["RotorFrictionVectorEnv"]
 F64 = NDArray[np.float64]
 _EXECUTORS = {"auto": None, "compiled": True, "python": False}  # stepper= -> jit
 _NOISE_BUDGET = 1 << 22  # doubles in the pre-drawn noise blocks of all sub-envs (32 MiB)
+_PARAM_FIELDS = tuple(RotorParams().as_dict())
+
+
+def _check_plant_params(
+    plant_params: Any, n: int, task: RotorTask
+) -> tuple[RotorParams, ...] | None:
+    """``plant_params`` as a tuple of ``n`` parameter sets, each valid with the task's
+    other arguments (``None`` stays ``None``).
+
+    Raises
+    ------
+    ValueError
+        Naming ``plant_params`` or ``plant_params[i]``.
+    """
+    if plant_params is None:
+        return None
+    if isinstance(plant_params, (str, bytes, RotorParams)) or not isinstance(
+        plant_params, Sequence
+    ):
+        raise ValueError(
+            f"plant_params must be a sequence of num_envs={n} RotorParams (one per sub-env), "
+            f"got {type(plant_params).__name__}"
+        )
+    if len(plant_params) != n:
+        raise ValueError(
+            f"plant_params must hold one RotorParams per sub-env ({n}), got {len(plant_params)}"
+        )
+    checked: set[RotorParams] = set()
+    for i, p in enumerate(plant_params):
+        if not isinstance(p, RotorParams):
+            raise ValueError(f"plant_params[{i}] must be a RotorParams, got {type(p).__name__}")
+        if p not in checked:
+            try:
+                task.replace(params=p)  # its sub-steps, param_ranges box, disturbance bound
+            except ValueError as exc:
+                raise ValueError(f"plant_params[{i}]: {exc}") from None
+            checked.add(p)
+    return tuple(plant_params)
 
 
 class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], NDArray[Any]]):
@@ -81,6 +122,13 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         compiled one when numba is available (and ``ROTOR_GYM_JIT`` is not 0), else plain
         Python; ``"compiled"`` or ``"python"`` to choose (the same numbers; ``"compiled"``
         raises ``RuntimeError`` without numba).
+    plant_params : sequence of RotorParams, optional
+        One parameter set per sub-env: sub-env ``i`` simulates ``plant_params[i]`` (with
+        ``param_ranges``: draws its factors around it), i.e. it is ``RotorFrictionEnv``
+        made with ``params=plant_params[i]``. ``params`` (the task's) stays the nominal
+        model that :attr:`params` returns and observed envs design their observers on.
+        Each set is checked with the task's other arguments (``ValueError`` naming
+        ``plant_params[i]``).
 
     Notes
     -----
@@ -103,7 +151,18 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
     * ``info`` (``reset`` and ``step``): dict of arrays ``"state"`` ``(N, 3)``, ``"stuck"``
       ``(N,)`` bool, ``"u"`` ``(N,)`` applied voltage [V], ``"time"`` ``(N,)`` [s], each with a
       Gymnasium ``"_key"`` mask (all True after ``step``; the reset sub-envs after a
-      masked ``reset``). ``SAME_STEP`` adds ``"final_obs"`` / ``"final_info"``.
+      masked ``reset``). ``SAME_STEP`` adds ``"final_obs"`` / ``"final_info"``. With a
+      ``disturbance``: ``"disturbance"`` ``(N, 2)``, the torques ``(upper, lower)`` [N m]
+      over the last step (zeros at a reset). With ``param_ranges`` or ``plant_params``:
+      ``"params"``, a dict of ``(N,)`` arrays per :class:`~rotor_gym.RotorParams` field
+      (each with its ``"_field"`` mask, as Gymnasium nests a dict), the episode's
+      parameters, at ``reset`` and at a ``step`` that (auto)reset sub-envs, its mask
+      ``"_params"`` the sub-envs (re)started; :attr:`plant_params` at any time.
+    * Randomised physics (``param_ranges``) and disturbances: sub-env ``i`` draws its
+      factors and disturbance seed from its own generator as the single env does, so it
+      equals ``RotorFrictionEnv`` seeded ``s + i`` also then; the rotors then run the
+      one-rotor stepper on their own coefficient rows
+      (:func:`rotor_gym.stepper.advance_each`, the same numbers).
     * For batched observers: ``obs[:, 0]`` is ``y`` and ``info["u"]`` (or
       :attr:`applied_voltage`) the input that produced it; :attr:`states` and
       :attr:`angles` give the true state for evaluation.
@@ -127,6 +186,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         max_episode_steps: int | None = None,
         stepper: str = "auto",
+        plant_params: Sequence[RotorParams] | None = None,
         **task_kwargs: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
@@ -174,6 +234,21 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         if stepper not in _EXECUTORS:
             raise ValueError(f"stepper must be one of {list(_EXECUTORS)}, got {stepper!r}")
         self._stepper = BatchedRotorStepper(task.params, task.max_step, _EXECUTORS[stepper])
+        self._base = _check_plant_params(plant_params, n, task)  # per sub-env (or None)
+        #: the parameters of each sub-env's episode
+        self._plant: list[RotorParams] = (
+            [task.params] * n if self._base is None else list(self._base)
+        )
+        # per-rotor coefficients and torques only where needed: else the fast pass
+        self._each = (
+            self._base is not None or task.param_ranges is not None or task.disturbance is not None
+        )
+        self._randomised = self._base is not None or task.param_ranges is not None
+        self._C = self._stepper.coefficient_rows(self._plant) if self._each else None
+        self._dist = (
+            None if task.disturbance is None else DisturbanceProcess(task.disturbance, task.dt, n)
+        )
+        self._applied = np.zeros((2, n))  # the disturbance torques over the last step
         # (4, N): x1, x2, x3 and the period's lower-disc angle increment
         self._X = np.zeros((4, n))
         self._theta_l = np.zeros(n)
@@ -231,6 +306,12 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         return np.asarray(self._steps * self.dt, dtype=np.float64)
 
     @property
+    def plant_params(self) -> tuple[RotorParams, ...]:
+        """The parameters of each sub-env's episode (``params``, ``plant_params[i]``, or
+        with ``param_ranges`` those drawn at its last reset)."""
+        return tuple(self._plant)
+
+    @property
     def np_random_seed(self) -> tuple[int | None, ...]:  # type: ignore[override]
         """Seeds of the sub-envs' generators (as ``SyncVectorEnv``); ``None`` if not reset."""
         return tuple(self._seeds)
@@ -282,6 +363,8 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
             info = self._info()
         else:
             info = self._info(mask.copy())
+        if self._randomised:
+            self._add_params(info, idx)
         return self._obs.copy(), info
 
     def step(
@@ -309,12 +392,19 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         u = self._u
         task = self.task
         np.multiply(a, task.params.u_max, out=u)
-        self._stepper.advance(X, u, task.dt)
+        dist = self._dist
+        if self._each:
+            self._stepper.advance(X, u, task.dt, self._C, None if dist is None else dist.torques)
+        else:
+            self._stepper.advance(X, u, task.dt)
         if not math.isfinite(float(np.add.reduce(X[:3].ravel()))) and not np.isfinite(X).all():
             bad = np.flatnonzero(~np.isfinite(X[:3]).all(axis=0)).tolist()
             raise FloatingPointError(
                 f"the simulated states of sub-envs {bad} became non-finite; reset the env"
             )
+        if dist is not None:  # (before the autoresets below restart theirs)
+            np.copyto(self._applied, dist.torques)
+            dist.advance()
         self._theta_l += X[3]
         self._steps += 1
         r = reward(task, X[2], a)
@@ -349,6 +439,12 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
             self._trace.append((self._steps[0] * self.dt, X[1, 0], X[2, 0], u[0]))
         info = self._info()
         info.update(extra)
+        if self._randomised:  # the parameters of the sub-envs (auto)reset in this step
+            started = [] if resetting is None else [resetting]
+            if extra:
+                started.append(np.flatnonzero(extra["_final_obs"]))
+            if started and sum(len(i) for i in started):
+                self._add_params(info, np.concatenate(started))
         return self._obs.copy(), r, terminated, truncated, info
 
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
@@ -415,6 +511,9 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
     ) -> None:
         """Reset sub-envs ``idx`` (seeds per entry; ``states (len(idx), 3)`` or draw)."""
         noise = self.noise_std > 0.0
+        task, base = self.task, self._base
+        ranges = task.param_ranges
+        drawn: list[RotorParams] = []
         x = np.empty((idx.size, 2)) if states is None else None
         for j, i in enumerate(idx.tolist()):
             s = seeds[j]
@@ -434,9 +533,25 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
                     rng.standard_normal(int(self._npos[i]))
             if x is not None:
                 x[j] = initial_state(rng)[:2]
+            # then, as the single env: the parameter factors, the disturbance's seed
+            if ranges is not None:
+                drawn.append(ranges.draw(task.params if base is None else base[i], rng))
+            if self._dist is not None:
+                self._dist.reset([i], [rng])
             if noise:
                 self._nleft[i] = self.max_steps + 1  # one normal at reset, one per step
                 self._refill(i)
+        if drawn:
+            C = self._C
+            assert C is not None
+            rows = self._stepper.coefficient_rows(drawn)
+            C.setflags(write=True)
+            C[idx] = rows
+            C.setflags(write=False)
+            for i, p in zip(idx.tolist(), drawn, strict=True):
+                self._plant[i] = p
+        if self._dist is not None:
+            self._applied[:, idx] = 0.0
         X = self._X
         if states is None:
             assert x is not None
@@ -500,7 +615,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         X = self._X
         m = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask
         # one (read-only by convention) mask array for all keys, as Gymnasium's "_key"
-        return {
+        info = {
             "state": self._state_rows(),
             "_state": m,
             "stuck": X[2] == 0.0,
@@ -510,6 +625,23 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
             "time": self._steps * self.dt,
             "_time": m,
         }
+        if self._dist is not None:
+            info["disturbance"] = np.ascontiguousarray(self._applied.T)
+            info["_disturbance"] = m
+        return info
+
+    def _add_params(self, info: dict[str, Any], idx: NDArray[np.intp]) -> None:
+        """``info["params"]``: the episode parameters of every sub-env as ``(N,)`` arrays
+        per field, masked (``"_params"``) to the sub-envs ``idx`` (re)started now."""
+        plant = self._plant
+        m = np.zeros(self.num_envs, dtype=np.bool_)
+        m[idx] = True
+        params: dict[str, Any] = {}
+        for f in _PARAM_FIELDS:  # nested as Gymnasium's vector envs nest a dict: "_key" masks
+            params[f] = np.array([getattr(p, f) for p in plant])
+            params[f"_{f}"] = m
+        info["params"] = params
+        info["_params"] = m
 
     def __getstate__(self) -> dict[str, Any]:
         d = self.__dict__.copy()
