@@ -70,7 +70,11 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
     autoreset_mode : AutoresetMode or str
         ``"NextStep"`` (default) or ``"Disabled"``.
     **env_kwargs
-        Keyword arguments of ``RotorFriction-v0`` (the plant), shared by all sub-envs.
+        Keyword arguments of ``RotorFriction-v0`` (the plant), shared by all sub-envs
+        (``param_ranges`` and ``disturbance`` included), and ``plant_params`` (one
+        :class:`~rotor_gym.RotorParams` per sub-env) of
+        :class:`~rotor_gym.envs.vector.RotorFrictionVectorEnv`; the observer and the scales
+        stay on ``nominal_params`` (default: ``params``).
 
     Attributes
     ----------
@@ -134,8 +138,10 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self.autoreset_mode = mode
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
 
-        # the plant's arguments, validated by one single env (also the model's constants)
-        probe: Any = gym.make(BASE_ENV_ID, **env_kwargs).unwrapped
+        # the plant's arguments, validated by one single env (also the model's constants;
+        # plant_params, one parameter set per sub-env, is the vector env's alone)
+        single_kwargs = {k: v for k, v in env_kwargs.items() if k != "plant_params"}
+        probe: Any = gym.make(BASE_ENV_ID, **single_kwargs).unwrapped
         self.params, self.dt = probe.params, float(probe.dt)
         self.reward_width, self.effort_weight = (
             float(probe.reward_width),
@@ -344,13 +350,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         obs2, info2 = self.inner.reset(options=opts)
         obs = np.array(obs, copy=True)
         obs[rest] = np.asarray(obs2)[rest]
-        for key, value in info2.items():
-            if key.startswith("_") or key not in info:
-                continue
-            arr = np.array(info[key], copy=True)
-            arr[rest] = np.asarray(value)[rest]
-            info[key] = arr
-        return obs, info
+        return obs, _merge_rows(info, info2, rest)
 
     def _estimate(
         self,
@@ -418,3 +418,20 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self.z[new] = 0.0
         self._err = f[:, 4].astype(np.float64) * s.speed
         return np.concatenate((f, (self.z / s.twist).astype(np.float32)[:, None]), axis=1)
+
+
+def _merge_rows(
+    info: dict[str, Any], new: dict[str, Any], rows: NDArray[np.bool_]
+) -> dict[str, Any]:
+    """``info`` with the ``rows`` of every key of ``new`` it has (nested dicts, such as
+    ``"params"``, key by key); the ``"_key"`` masks stay ``info``'s."""
+    for key, value in new.items():
+        if key.startswith("_") or key not in info:
+            continue
+        if isinstance(value, dict):
+            info[key] = _merge_rows(dict(info[key]), value, rows)
+            continue
+        arr = np.array(info[key], copy=True)
+        arr[rows] = np.asarray(value)[rows]
+        info[key] = arr
+    return info
