@@ -153,7 +153,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
       Gymnasium ``"_key"`` mask (all True after ``step``; the reset sub-envs after a
       masked ``reset``). ``SAME_STEP`` adds ``"final_obs"`` / ``"final_info"``. With a
       ``disturbance``: ``"disturbance"`` ``(N, 2)``, the torques ``(upper, lower)`` [N m]
-      over the last step (zeros at a reset). With ``param_ranges`` or ``plant_params``:
+      over the last step (zeros at a reset). With ``param_ranges`` (as the single env):
       ``"params"``, a dict of ``(N,)`` arrays per :class:`~rotor_gym.RotorParams` field
       (each with its ``"_field"`` mask, as Gymnasium nests a dict), the episode's
       parameters, at ``reset`` and at a ``step`` that (auto)reset sub-envs, its mask
@@ -243,7 +243,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         self._each = (
             self._base is not None or task.param_ranges is not None or task.disturbance is not None
         )
-        self._randomised = self._base is not None or task.param_ranges is not None
+        self._randomised = task.param_ranges is not None  # info["params"] at resets
         self._C = self._stepper.coefficient_rows(self._plant) if self._each else None
         self._dist = (
             None if task.disturbance is None else DisturbanceProcess(task.disturbance, task.dt, n)
