@@ -25,6 +25,11 @@ noise_std, quantization : float
 plant_scale : {field: factor}
     Plant parameters = nominal (Table I) with these :class:`RotorParams` fields multiplied
     (parameter mismatch; the controller and observer keep the nominal model).
+disturbance : {"upper": {...}, "lower": {...}} or null
+    Torques on the discs (the env's ``disturbance``, :mod:`rotor_gym.disturbance`:
+    ``{"kind": "constant", "value": c}``, ``{"kind": "constant", "range": [lo, hi]}`` or
+    ``{"kind": "noise", "std": s, "tau": T, "mean": m}``), drawn from ``seed``; unknown to
+    the controller and observer.
 settle_tol : float
     Tracking RMS [rad/s] below which the speed counts as settled at the set-point.
 """
@@ -40,13 +45,14 @@ from typing import Any
 
 from agents.io import parse_json, read_json
 from rotor_gym import DEFAULT_PARAMS, RotorParams
+from rotor_gym.disturbance import Disturbance, check_disturbance
 from rotor_gym.validation import real_number
 
 __all__ = ["Scenario", "Suite", "list_suites", "load_suite", "make_suite"]
 
 _FIELDS = (
     "name", "omega_ref", "dt", "horizon", "t_transient", "seed", "x0", "x0_hat",
-    "noise_std", "quantization", "plant_scale", "settle_tol",
+    "noise_std", "quantization", "plant_scale", "settle_tol", "disturbance",
 )  # fmt: skip
 _PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(RotorParams))
 
@@ -82,6 +88,10 @@ class Scenario:
     quantization: float = 0.0
     plant_scale: Mapping[str, float] = field(default_factory=dict)
     settle_tol: float = 0.1
+    disturbance: Disturbance | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "disturbance", check_disturbance(self.disturbance))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "scenario") -> Scenario:
@@ -109,6 +119,10 @@ class Scenario:
                     f"({list(_PARAM_FIELDS)})"
                 )
             _real(where, f"plant_scale[{k!r}]", v, nonneg=True)
+        try:
+            dist = check_disturbance(data.get("disturbance"))
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
         sc = cls(
             name=data["name"],
             omega_ref=_real(where, "omega_ref", data["omega_ref"]),
@@ -122,6 +136,7 @@ class Scenario:
             quantization=_real(where, "quantization", data.get("quantization", 0.0), nonneg=True),
             plant_scale={k: float(v) for k, v in scale.items()},
             settle_tol=_real(where, "settle_tol", data.get("settle_tol", 0.1), positive=True),
+            disturbance=dist,
         )
         if sc.t_transient >= sc.horizon:
             raise ValueError(
@@ -137,7 +152,7 @@ class Scenario:
 
     def env_kwargs(self, nominal: RotorParams = DEFAULT_PARAMS) -> dict[str, Any]:
         """Keyword arguments of ``gym.make("RotorFriction-v0", ...)`` for this scenario."""
-        return {
+        kwargs: dict[str, Any] = {
             "params": self.plant_params(nominal),
             "dt": self.dt,
             "omega_ref": self.omega_ref,
@@ -145,6 +160,9 @@ class Scenario:
             "noise_std": self.noise_std,
             "quantization": self.quantization,
         }
+        if self.disturbance is not None:
+            kwargs["disturbance"] = self.disturbance
+        return kwargs
 
     def reset_options(self) -> dict[str, Any]:
         """``options`` of ``env.reset`` (the initial state, unless random)."""
@@ -154,6 +172,7 @@ class Scenario:
         """JSON-friendly dict of the fields."""
         d = dataclasses.asdict(self)
         d["plant_scale"] = dict(self.plant_scale)
+        d["disturbance"] = None if self.disturbance is None else self.disturbance.as_dict()
         d["x0"] = None if self.x0 is None else list(self.x0)
         d["x0_hat"] = None if self.x0_hat is None else list(self.x0_hat)
         return d

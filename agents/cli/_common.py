@@ -9,6 +9,7 @@ import sys
 from typing import Any
 
 __all__ = [
+    "BENCH_RANDOMISED",
     "CommandError",
     "HelpFormatter",
     "describe",
@@ -39,6 +40,21 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
         ):
             return text
         return super()._get_help_string(action)
+
+
+#: The randomised case of both benchmarks (``gym.make`` keyword arguments): every field
+#: that can be randomised x U(0.9, 1.1), drawn per reset, and filtered noise torques on
+#: both discs (the vector env's rotors then run on coefficient rows of their own).
+BENCH_RANDOMISED: dict[str, Any] = {
+    "param_ranges": {
+        f: (0.9, 1.1)
+        for f in ("Ju", "km", "bup", "k_theta", "Jl", "Tsl", "T1", "T2", "w1", "w2", "bl")
+    },
+    "disturbance": {
+        "upper": {"kind": "noise", "std": 0.05, "tau": 0.5},
+        "lower": {"kind": "noise", "std": 0.01, "tau": 0.5},
+    },
+}
 
 
 class CommandError(Exception):

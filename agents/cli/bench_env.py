@@ -1,12 +1,12 @@
 """``rotor-gym bench env``: single-env throughput beside Pendulum-v1, and accuracy.
 
 The envs of ``CASES`` (``RotorFriction-v0``; ``RotorFrictionObserved-v0``, the SPR
-observer in the loop) and ``Pendulum-v1`` are made with ``gym.make`` (the same wrapper
-stack) and stepped in the same process, interleaved over several rounds; the ratio of the
-medians is printed (machines are noisy: absolute steps/s are not comparable across runs,
-the ratio is). Then the
-simulator's largest state error at every control instant of the paper's 20 s stick-slip
-run (u = 2 V, x(0) = 0, dt = 0.01 s) against the DOP853 reference (rtol 1e-12).
+observer in the loop; ``RotorFriction-v0`` with randomised physics and disturbance
+torques) and ``Pendulum-v1`` are made with ``gym.make`` (the same wrapper stack) and
+stepped in the same process, interleaved over several rounds; the ratio of the medians is
+printed (machines are noisy: absolute steps/s are not comparable across runs, the ratio
+is). Then the simulator's largest state error at every control instant of the paper's 20 s
+stick-slip run (u = 2 V, x(0) = 0, dt = 0.01 s) against the DOP853 reference (rtol 1e-12).
 """
 
 from __future__ import annotations
@@ -17,14 +17,17 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents.cli._common import describe, positive_int
+from agents.cli._common import BENCH_RANDOMISED, describe, positive_int
 
-#: The envs measured beside Pendulum-v1: id -> keyword arguments of ``gym.make``. Every
-#: case is stepped in the same rounds (interleaved with Pendulum) and gets its own ratio.
-CASES: dict[str, dict[str, Any]] = {
-    "RotorFriction-v0": {},
+#: The envs measured beside Pendulum-v1: label -> (id, keyword arguments of ``gym.make``).
+#: Every case is stepped in the same rounds (interleaved with Pendulum) and gets its own
+#: ratio.
+CASES: dict[str, tuple[str, dict[str, Any]]] = {
+    "RotorFriction-v0": ("RotorFriction-v0", {}),
     # the SPR observer in the loop, 10 sub-steps (required ratio >= 0.3 to Pendulum-v1, goal >= 1)
-    "RotorFrictionObserved-v0": {},
+    "RotorFrictionObserved-v0": ("RotorFrictionObserved-v0", {}),
+    # randomised physics and noise torques on both discs (agents.cli._common)
+    "RotorFriction-v0, randomised physics + torques": ("RotorFriction-v0", BENCH_RANDOMISED),
 }
 
 HELP = "single-env steps/s as a ratio to Pendulum-v1, and accuracy vs the reference"
@@ -72,11 +75,11 @@ def run(args: argparse.Namespace) -> int:
     steps, rounds = (2000, 2) if args.quick else (args.steps, args.rounds)
     rates: dict[str, list[float]] = {name: [] for name in CASES}
     pend = []
-    for name, kwargs in CASES.items():  # warm-up: compiled kernels load (or compile) here
-        steps_per_second(name, 10, **kwargs)
+    for env_id, kwargs in CASES.values():  # warm-up: compiled kernels load (or compile) here
+        steps_per_second(env_id, 10, **kwargs)
     for _ in range(rounds):
-        for name, kwargs in CASES.items():
-            rates[name].append(steps_per_second(name, steps, **kwargs))
+        for name, (env_id, kwargs) in CASES.items():
+            rates[name].append(steps_per_second(env_id, steps, **kwargs))
         pend.append(steps_per_second("Pendulum-v1", steps))
     med = {name: float(np.median(v)) for name, v in rates.items()}
     r, p = med["RotorFriction-v0"], float(np.median(pend))

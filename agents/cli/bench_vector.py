@@ -37,7 +37,7 @@ import gymnasium as gym
 import numpy as np
 
 import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
-from agents.cli._common import describe, positive_float, positive_int
+from agents.cli._common import BENCH_RANDOMISED, describe, positive_float, positive_int
 
 HELP = "vector-env env-steps/s for several N as ratios to single-env Pendulum-v1"
 DESCRIPTION = describe(__doc__)
@@ -101,6 +101,9 @@ def _make(num_envs: int, mode: str) -> gym.vector.VectorEnv:
 #: ``num_envs -> VectorEnv`` (stepped with ``(N, 1)`` actions in ``[-1, 1]``).
 IMPLEMENTATIONS: dict[str, Any] = {
     "native vector env": lambda n: _make(n, "vector_entry_point"),
+    "native vector env, randomised physics + torques": lambda n: gym.make_vec(
+        "RotorFriction-v0", num_envs=n, vectorization_mode="vector_entry_point", **BENCH_RANDOMISED
+    ),
     # N plants + N SPR observers (10 sub-steps, compiled kernel; goal: ratio >= 30 at N = 1024),
     # with the default observer_threads (blocks of >= 2048 on worker threads), then with
     # the observers split over every CPU whatever N

@@ -22,19 +22,37 @@ EPILOG = """examples:
       --n-jobs 2
   rotor-gym evaluate --policy lqi --sweep setpoint --out runs/sweeps
   rotor-gym evaluate --policy lqi --measurement encoders --out runs/eval-encoders
+  rotor-gym evaluate --suite mismatch-v1 --policy lqi --policy lqi-encoders \
+      --policy lqi-numdiff --load ppo-observer-integral --n-jobs 2 --no-plots \
+      --out runs/mismatch-v1
 """
 
-_BUILTIN = ("open-loop", "lqi", "lqi-state")
+_BUILTIN = ("open-loop", "lqi", "lqi-encoders", "lqi-numdiff", "lqi-state")
+#: The estimator behind the x_hat of a built-in LQI (evaluate's keyword arguments).
+_ESTIMATOR_KWARGS: dict[str, dict[str, Any]] = {
+    # the encoder observer on both encoder angles (observers.rotor.encoders)
+    "lqi-encoders": {
+        "env_kwargs": {"observe_encoders": True},
+        "observer_kwargs": {"measurement": "encoders"},
+    },
+    # differentiated encoder angles, 10 Hz Butterworth (observers.rotor.numdiff)
+    "lqi-numdiff": {"observer_kwargs": {"estimator": "numdiff"}},
+}
 
 
-def _builtin(name: str) -> tuple[Any, str]:
+def _builtin(name: str) -> tuple[Any, str, dict[str, Any]]:
+    """A built-in policy, its label and the ``evaluate`` arguments it needs."""
     from agents.baselines import LQIController, OpenLoopController
 
     if name == "open-loop":
-        return OpenLoopController(), "open-loop"
+        return OpenLoopController(), "open-loop", {}
     if name == "lqi":
-        return LQIController(), "LQI (x_hat)"
-    return LQIController(observation="state"), "LQI (true state)"
+        return LQIController(), "LQI (x_hat)", {}
+    if name == "lqi-encoders":
+        return LQIController(), "LQI (x_hat, encoder observer)", _ESTIMATOR_KWARGS[name]
+    if name == "lqi-numdiff":
+        return LQIController(), "LQI (x_hat, numerical differentiation)", _ESTIMATOR_KWARGS[name]
+    return LQIController(observation="state"), "LQI (true state)", {}
 
 
 def _slug(label: str) -> str:
@@ -51,7 +69,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         choices=_BUILTIN,
-        help="built-in controller; repeatable",
+        help="built-in controller (lqi: on the SPR observer's x_hat; lqi-encoders: on the "
+        "encoder observer's; lqi-numdiff: on differentiated encoder angles); repeatable",
     )
     p.add_argument(
         "--load",
@@ -96,22 +115,26 @@ def run(args: argparse.Namespace) -> int:
     suite = sweep_suite(args.sweep) if args.sweep else args.suite
     results = []
     training: dict[str, str] = {}
-    policies: list[tuple[Any, str]] = [_builtin(p) for p in args.policy]
+    policies: list[tuple[Any, str, dict[str, Any]]] = [_builtin(p) for p in args.policy]
     if args.load:
         from agents.training import load_agent
 
         for path in args.load:
             agent = load_agent(path)
-            policies.append((agent, agent.name))
+            policies.append((agent, agent.name, {}))
             steps, wall = agent.meta.get("num_timesteps"), agent.meta.get("train_wall_time_s")
             if steps is not None and wall is not None:
                 training[agent.name] = f"{steps} steps, {wall / 60:.1f} min"
-    extra: dict[str, Any] = {}
     if args.measurement == "encoders":  # the encoder observer behind every x_hat
-        extra = {"env_kwargs": {"observe_encoders": True}}
-        extra["observer_kwargs"] = {"measurement": "encoders"}
-        policies = [(p, f"{label}, encoders") for p, label in policies]
-    for policy, label in policies:
+        own = [p for p in args.policy if p in _ESTIMATOR_KWARGS]
+        if own:
+            raise CommandError(
+                f"--measurement encoders sets the estimator of every policy; {own} choose "
+                "their own (leave one of the two out)"
+            )
+        extra = _ESTIMATOR_KWARGS["lqi-encoders"]
+        policies = [(p, f"{label}, encoders", extra) for p, label, _ in policies]
+    for policy, label, kwargs in policies:
         res = evaluate(
             policy,
             suite,
@@ -119,9 +142,10 @@ def run(args: argparse.Namespace) -> int:
             n_jobs=args.n_jobs,
             record=not args.no_plots,
             name=label,
-            **extra,
+            **kwargs,
         )
         print_table(f"{res.policy} on {res.suite}\n\n{res.table()}\n", res.rich_table())
+        print(f"{res.policy}: {len(res.results)} scenarios in {res.wall_time:.1f} s")
         res.save(args.out / _slug(label), plots=not args.no_plots)
         results.append(res)
     table = compare_table(results, training or None)
