@@ -69,8 +69,9 @@ class BatchedRotorStepper(BoundStepper):
     #: ``True``: the compiled fast pass takes the common cases (see the class notes)
     fast_pass = True
     _flag = np.zeros(0)  # work buffer, replaced by a large enough one on first use
-    _tiled = np.zeros((0, N_COEF))  # this stepper's row per rotor (advance_each)
+    _tiled = np.zeros((N_COEF, 0))  # this stepper's column per rotor (advance_each)
     _zeros = np.zeros((2, 0))  # no torques (advance_each)
+    _work = np.zeros((4, 0))  # work space of advance_each
 
     def advance(
         self,
@@ -91,8 +92,8 @@ class BatchedRotorStepper(BoundStepper):
             Motor input of each rotor [V].
         dt : float
             Control period [s], split into sub-steps of at most ``max_step``.
-        coefficients : ndarray, shape (N, N_COEF), float64, read-only, optional
-            One coefficient row per rotor (:meth:`coefficient_rows`): rotors with
+        coefficients : ndarray, shape (N_COEF, N), float64, read-only, optional
+            One coefficient column per rotor (:meth:`coefficient_columns`): rotors with
             parameters of their own. ``None``: this stepper's parameters for all.
         torques : ndarray, shape (2, N), float64, optional
             Torques [N m] on the upper (row 0) and lower (row 1) disc of each rotor, held
@@ -107,9 +108,10 @@ class BatchedRotorStepper(BoundStepper):
         Notes
         -----
         No validation (hot path); :func:`batched_transition` is the checked entry point.
-        Without ``coefficients`` and ``torques`` the rotors take the vectorised fast pass
-        (:func:`rotor_gym.stepper.advance`); with either, each rotor runs the one-rotor
-        algorithm on its row (:func:`rotor_gym.stepper.advance_each`): the same numbers.
+        Without ``coefficients`` and ``torques`` the rotors run
+        :func:`rotor_gym.stepper.advance`; with either,
+        :func:`rotor_gym.stepper.advance_each` (a fast pass of its own over the
+        coefficient columns): the same numbers as the one-rotor stepper either way.
         """
         k = self.kernel
         each = coefficients is not None or torques is not None
@@ -117,9 +119,11 @@ class BatchedRotorStepper(BoundStepper):
             n = X.shape[1]
             before = X.copy()  # all or nothing: a failed rotor restores the batch
             if each:
-                C = self._rows(n) if coefficients is None else coefficients
+                C = self._columns(n) if coefficients is None else coefficients
                 D = self._no_torques(n) if torques is None else torques
-                bad = k.advance_each(C, X, u, D, float(dt))
+                if self._work.shape[1] < n:
+                    self._work = np.zeros((4, n))
+                bad = k.advance_each(C, X, u, D, float(dt), self.fast_pass, self._work)
             else:
                 if self._flag.size < n:
                     self._flag = np.zeros(n)
@@ -132,7 +136,7 @@ class BatchedRotorStepper(BoundStepper):
         rows = X[:3].tolist()
         if each:
             n = X.shape[1]
-            cs = [self._c] * n if coefficients is None else coefficients.tolist()
+            cs = [self._c] * n if coefficients is None else coefficients.T.tolist()
             d = [[0.0] * n, [0.0] * n] if torques is None else torques.tolist()
             st = k.step_torques
             out = [
@@ -148,25 +152,26 @@ class BatchedRotorStepper(BoundStepper):
         if out:
             X[:] = np.array(out, dtype=np.float64).T[:4]
 
-    def coefficient_rows(self, params: Sequence[RotorParams]) -> F64:
-        """The read-only ``(len(params), N_COEF)`` coefficient rows of parameter sets at
-        this stepper's ``max_step``, for :meth:`advance` (``coefficients=``).
+    def coefficient_columns(self, params: Sequence[RotorParams]) -> F64:
+        """The read-only ``(N_COEF, len(params))`` coefficient vectors of parameter sets
+        (one column each) at this stepper's ``max_step``, for :meth:`advance`
+        (``coefficients=``).
 
         Raises
         ------
         ValueError
             If an entry is not a :class:`RotorParams`.
         """
-        C = np.array([stepper_coefficients(p, self.max_step) for p in params], dtype=np.float64)
-        C = C.reshape(len(params), N_COEF)
+        rows = [stepper_coefficients(p, self.max_step) for p in params]
+        C = np.ascontiguousarray(np.array(rows, dtype=np.float64).reshape(len(rows), N_COEF).T)
         C.setflags(write=False)
         return C
 
-    def _rows(self, n: int) -> F64:
-        """This stepper's coefficient row for ``n`` rotors (cached)."""
+    def _columns(self, n: int) -> F64:
+        """This stepper's coefficient column for ``n`` rotors (cached)."""
         C = self._tiled
-        if C.shape[0] != n:
-            C = self._tiled = self.coefficient_rows([self.params] * n)
+        if C.shape[1] != n:
+            C = self._tiled = self.coefficient_columns([self.params] * n)
         return C
 
     def _no_torques(self, n: int) -> F64:
@@ -251,9 +256,9 @@ def batched_transition(
                 f"params must hold one RotorParams per rotor ({n}), got {len(params)}"
             )
         st = BatchedRotorStepper(DEFAULT_PARAMS, max_step)
-        C = st.coefficient_rows(params)
-        for row in C:
-            check_substeps(dtf, float(row[_HMAX]))
+        C = st.coefficient_columns(params)
+        for h in C[_HMAX]:
+            check_substeps(dtf, float(h))
     X = np.zeros((4, n))
     X[:3] = x.T
     st.advance(X, np.ascontiguousarray(uu), dtf, C, D)

@@ -39,7 +39,8 @@ _FUNCS = (
     "fast_tanh", "hermite_root", "stuck", "mode", "_rk4", "_rk4_inline", "_slip_fast",
     "_pieces", "_slip", "_stick_eval", "_stick_root", "_extremum_clear", "_stick",
     "_period_events", "_period", "step", "_slip_rows", "_stick_end", "_gather_slip",
-    "_stick_rows", "advance", "step_torques", "advance_each",
+    "_stick_rows", "advance", "step_torques", "_slip_rows_each", "_stick_rows_each",
+    "advance_each",
 )  # fmt: skip
 _INLINE = frozenset(("fast_tanh", "stuck", "_rk4_inline", "_slip_fast", "_stick_end"))
 
@@ -50,11 +51,11 @@ class Kernel(NamedTuple):
     ``step(c, x1, x2, x3, u, dt) -> (x1, x2, x3, dtheta_l, ok)``,
     ``advance(c, X, u, dt, fast, flag) -> int``,
     ``step_torques(c, x1, x2, x3, u, tu, tl, dt) -> (x1, x2, x3, dtheta_l, ok)`` and
-    ``advance_each(C, X, u, D, dt) -> int`` (see :mod:`rotor_gym.stepper`), with
+    ``advance_each(CT, X, u, D, dt, fast, W) -> int`` (see :mod:`rotor_gym.stepper`), with
     ``c = coefficients(stepper_coefficients(...))``: the vector as this executor reads it
-    fastest (an array compiled, a list of floats in Python); ``C`` a read-only
-    ``(N, N_COEF)`` array of such vectors (compiled executor only: in Python the shells
-    loop over ``step_torques``).
+    fastest (an array compiled, a list of floats in Python); ``CT`` a read-only
+    ``(N_COEF, N)`` array of such vectors as columns (compiled executor only: in Python
+    the shells loop over ``step_torques``).
     """
 
     step: Callable[..., tuple[float, float, float, float, bool]]

@@ -730,24 +730,89 @@ def advance(c: Any, X: Any, u: Any, dt: float, fast: bool, flag: Any) -> int:
     return -1
 
 
-def advance_each(C: Any, X: Any, u: Any, D: Any, dt: float) -> int:
-    """:func:`advance` for rotors with parameters of their own and added torques: rotor
-    ``i`` (column ``i`` of ``X``) runs :func:`step_torques` with the coefficient row
-    ``C[i]`` and the torques ``D[0, i]`` (upper disc), ``D[1, i]`` (lower disc) [N m], so
-    it gets the numbers of the one-rotor stepper on those coefficients (and, for zero
-    torques, of :func:`advance`). Row 3 of ``X`` := the lower-disc angle increment.
+def _slip_rows_each(
+    CT: Any, x1r: Any, x2r: Any, x3r: Any, u: Any, thr: Any, flag: Any, h: float, ft: Any
+) -> None:
+    """:func:`_slip_rows` with a coefficient column ``CT[:, i]`` and a bound ``ft[i]`` per
+    rotor (the column views of the ``(N_COEF, N)`` layout load contiguously across rotors,
+    so the loop vectorises as :func:`_slip_rows` does)."""
+    for i in range(x1r.size):
+        n1, n2, n3, dth, ok = _slip_fast(CT[:, i], x1r[i], x2r[i], x3r[i], u[i], h, ft[i])
+        x1r[i] = n1
+        x2r[i] = n2
+        x3r[i] = n3
+        thr[i] = dth
+        flag[i] = 0.0 if ok else 1.0
 
-    Returns -1, or the index of the first rotor whose period failed; that rotor and the
-    ones after it are then not advanced."""
+
+def _stick_rows_each(CT: Any, X: Any, u: Any, h: float, ft: Any, flag: Any) -> None:
+    """:func:`_stick_rows` with a coefficient column per rotor: every stuck rotor of a
+    one-sub-step period (``ft[i] > 0``) with real distinct eigenvalues whose stick step
+    cannot reach the static level is advanced (``flag = 0``); ``exp(lambda h)`` per rotor."""
+    x1r, x2r, x3r = X[0], X[1], X[2]
+    for i in range(x1r.size):
+        if flag[i] == 0.0 or x3r[i] != 0.0 or not ft[i] > 0.0 or CT[_REAL, i] == 0.0:
+            continue
+        c = CT[:, i]
+        x1 = x1r[i]
+        x2 = x2r[i]
+        if not stuck(c, x1):
+            continue
+        l1, l2 = c[_L1R], c[_L2R]
+        E1, E2 = cmath.exp(complex(l1) * h).real, cmath.exp(complex(l2) * h).real
+        x1eq, mc1, mc2, e1, e2 = _stick_end(c[_B2], c[_A21], l1, l2, l1 - l2, E1, E2, x1, x2, u[i])
+        if not stuck(c, e1):
+            continue
+        if x2 * e2 >= 0.0 or _extremum_clear(
+            c, complex(l1), complex(l2), x1eq, complex(mc1), complex(mc2), h
+        ):
+            x1r[i] = e1
+            x2r[i] = e2
+            flag[i] = 0.0
+
+
+def advance_each(CT: Any, X: Any, u: Any, D: Any, dt: float, fast: bool, W: Any) -> int:
+    """:func:`advance` for rotors with parameters of their own and added torques: rotor
+    ``i`` (column ``i`` of ``X``) runs :func:`step_torques` with the coefficient column
+    ``CT[:, i]`` (``CT`` of shape ``(N_COEF, N)``: the coefficient vectors as columns) and
+    the torques ``D[0, i]`` (upper disc), ``D[1, i]`` (lower disc) [N m]. Row 3 of ``X`` :=
+    the lower-disc angle increment. ``fast`` enables the fast pass (one-sub-step slip and
+    stick, :func:`_slip_rows_each`, :func:`_stick_rows_each`), which never changes a
+    number: rotor ``i`` gets the one-rotor stepper's numbers on its coefficients.
+    ``W`` (at least ``(4, N)``) is work space.
+
+    Returns -1, or the index of the first rotor whose period failed; ``X`` is then partly
+    advanced (the shell restores it)."""
     n = X.shape[1]
+    ue, shift, ft, flag = W[0], W[1], W[2], W[3]
+    for i in range(n):  # the twist coordinate of the torques (step_torques); the bound
+        tu = D[0, i]
+        tl = D[1, i]
+        if tu == 0.0 and tl == 0.0:
+            shift[i] = 0.0
+            ue[i] = u[i]
+        else:
+            sh = tl / CT[_K, i]
+            shift[i] = sh
+            X[0, i] = X[0, i] + sh
+            ue[i] = u[i] + (tu + tl) / CT[_KM, i]
+        fast_t = _period(CT[:, i], dt)[2]
+        ft[i] = fast_t if fast else 0.0
+    # one-sub-step periods have h = dt / 1 = dt; others fail the bound ft = 0
+    _slip_rows_each(CT, X[0], X[1], X[2], ue, X[3], flag, dt, ft)
+    _stick_rows_each(CT, X, ue, dt, ft, flag)
     for i in range(n):
-        x1, x2, x3, dth, ok = step_torques(
-            C[i], X[0, i], X[1, i], X[2, i], u[i], D[0, i], D[1, i], dt
-        )
-        if not ok:
-            return i
-        X[0, i] = x1
-        X[1, i] = x2
-        X[2, i] = x3
-        X[3, i] = dth
+        if flag[i] != 0.0:
+            c = CT[:, i]
+            n_sub, h, _ = _period(c, dt)
+            x1, x2, x3, dth, ok = _period_events(c, X[0, i], X[1, i], X[2, i], ue[i], n_sub, h)
+            if not ok:
+                return i
+            X[0, i] = x1
+            X[1, i] = x2
+            X[2, i] = x3
+            X[3, i] = dth
+    for i in range(n):
+        if shift[i] != 0.0:
+            X[0, i] = X[0, i] - shift[i]
     return -1

@@ -44,7 +44,7 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
 
 #: The randomised case of both benchmarks (``gym.make`` keyword arguments): every field
 #: that can be randomised x U(0.9, 1.1), drawn per reset, and filtered noise torques on
-#: both discs (the vector env's rotors then run on coefficient rows of their own).
+#: both discs (the vector env's rotors then run on coefficient columns of their own).
 BENCH_RANDOMISED: dict[str, Any] = {
     "param_ranges": {
         f: (0.9, 1.1)

@@ -161,7 +161,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
     * Randomised physics (``param_ranges``) and disturbances: sub-env ``i`` draws its
       factors and disturbance seed from its own generator as the single env does, so it
       equals ``RotorFrictionEnv`` seeded ``s + i`` also then; the rotors then run the
-      one-rotor stepper on their own coefficient rows
+      one-rotor stepper's algorithm on their own coefficients
       (:func:`rotor_gym.stepper.advance_each`, the same numbers).
     * For batched observers: ``obs[:, 0]`` is ``y`` and ``info["u"]`` (or
       :attr:`applied_voltage`) the input that produced it; :attr:`states` and
@@ -244,7 +244,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
             self._base is not None or task.param_ranges is not None or task.disturbance is not None
         )
         self._randomised = task.param_ranges is not None  # info["params"] at resets
-        self._C = self._stepper.coefficient_rows(self._plant) if self._each else None
+        self._C = self._stepper.coefficient_columns(self._plant) if self._each else None
         self._dist = (
             None if task.disturbance is None else DisturbanceProcess(task.disturbance, task.dt, n)
         )
@@ -544,9 +544,9 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         if drawn:
             C = self._C
             assert C is not None
-            rows = self._stepper.coefficient_rows(drawn)
+            cols = self._stepper.coefficient_columns(drawn)
             C.setflags(write=True)
-            C[idx] = rows
+            C[:, idx] = cols
             C.setflags(write=False)
             for i, p in zip(idx.tolist(), drawn, strict=True):
                 self._plant[i] = p

@@ -164,3 +164,75 @@ def test_reset_options_accepted_or_refused_atomically(options: dict[str, Any]) -
 
 # ------------------------------------------------------------------------------ files
 # (artifact and checkpoint fuzzing: appended by the agents' loading work)
+
+
+# ------------------------------------------------- randomised physics and disturbances
+_FIELDS = ("Ju", "km", "bup", "k_theta", "Jl", "Tsl", "T1", "T2", "w1", "w2", "bl")
+
+
+@FAST
+@given(
+    st.dictionaries(
+        st.sampled_from((*_FIELDS, "u_max", "tsl")),
+        st.one_of(
+            st.tuples(_log_uniform(1e-3, 1e3), _log_uniform(1e-3, 1e3)),
+            st.tuples(st.floats(allow_nan=True), st.floats(allow_nan=True)),
+            st.floats(),
+            st.text(max_size=3),
+        ),
+        min_size=1,
+        max_size=4,
+    ),
+    st.integers(0, 2**31),
+)
+def test_param_ranges_refused_by_name_or_every_draw_finite(ranges: dict, seed: int) -> None:
+    try:
+        env = RotorFrictionEnv(param_ranges=ranges, horizon=0.1)
+    except ValueError as e:
+        assert "param_ranges" in str(e)
+        return
+    for _ in range(3):
+        _, info = env.reset(seed=seed)
+        seed += 1
+        p = env.plant_params
+        assume(p.stiffness <= 2e3)  # keep the default run fast
+        assert RotorParams(**info["params"]) == p
+        for _ in range(5):
+            obs, *_ = env.step(np.array([0.7], dtype=np.float32))
+            assert np.all(np.isfinite(obs)) and np.all(np.isfinite(env.state))
+
+
+_NUM = st.one_of(st.floats(-30.0, 30.0), st.just(math.nan), st.booleans(), st.text(max_size=2))
+
+
+@FAST
+@given(
+    st.dictionaries(
+        st.sampled_from(("upper", "lower", "middle")),
+        st.one_of(
+            st.none(),
+            st.fixed_dictionaries(
+                {"kind": st.sampled_from(("constant", "noise", "sine"))},
+                optional={
+                    "value": _NUM,
+                    "range": st.lists(_NUM, max_size=3),
+                    "std": _NUM,
+                    "tau": _NUM,
+                    "mean": _NUM,
+                },
+            ),
+            st.floats(),
+        ),
+        max_size=3,
+    )
+)
+def test_disturbance_refused_by_name_or_finite(dist: dict) -> None:
+    try:
+        env = RotorFrictionEnv(disturbance=dist, horizon=0.1)
+    except ValueError as e:
+        assert "disturbance" in str(e)
+        return
+    env.reset(seed=0)
+    for _ in range(10):
+        obs, _, _, _, info = env.step(np.array([0.4], dtype=np.float32))
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(info["disturbance"]))

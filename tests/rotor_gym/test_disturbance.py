@@ -105,9 +105,11 @@ def test_zero_torques_are_the_plain_step_and_upper_torque_is_an_input() -> None:
 @pytest.mark.parametrize("jit", [None, False])
 def test_batched_torques_equal_the_one_rotor_stepper(jit: bool | None) -> None:
     """advance_each (per-rotor coefficients and torques) gives the one-rotor numbers bit
-    for bit, on both executors."""
+    for bit, on both executors, with and without its fast pass: slipping and stuck rotors,
+    zero and non-zero torques, real, complex and repeated stick eigenvalues, rotors of one
+    and of several sub-steps per period."""
     rng = np.random.default_rng(5)
-    n = 40
+    n = 60
     X = np.column_stack(
         [
             rng.uniform(-3, 3, n),
@@ -116,15 +118,35 @@ def test_batched_torques_equal_the_one_rotor_stepper(jit: bool | None) -> None:
         ]
     )
     u = rng.uniform(-5, 5, n)
-    d = rng.normal(0.0, 0.1, (n, 2))
-    ps = [P.replace(Tsl=P.Tsl * f, Jl=P.Jl * g) for f, g in rng.uniform(0.8, 1.2, (n, 2))]
+    d = np.where(rng.uniform(size=(n, 1)) < 0.3, 0.0, rng.normal(0.0, 0.1, (n, 2)))
+    kinds = [
+        {},
+        {"bup": 0.1},  # complex stick eigenvalues
+        {"bup": math.sqrt(4.0 * P.k_theta * P.Ju)},  # repeated
+        {"Jl": 3e-3},  # stiff: several sub-steps per 10 ms
+    ]
+    ps = [
+        P.replace(Tsl=P.Tsl * f, **kinds[i % len(kinds)])
+        for i, f in enumerate(rng.uniform(0.8, 1.2, n))
+    ]
     got, dth = batched_transition(X, u, 0.01, ps, torques=d)
     k = kernel(jit)
     for i in range(n):
         c = k.coefficients(stepper_coefficients(ps[i]))
         r = k.step_torques(c, *map(float, X[i]), float(u[i]), float(d[i, 0]), float(d[i, 1]), 0.01)
-        assert r[4] and r[:3] == tuple(got[i]) and r[3] == dth[i]
-    # zero torques and the nominal parameters for all: the vectorised fast pass's numbers
+        assert r[4] and r[:3] == tuple(got[i]) and r[3] == dth[i], i
+    from rotor_gym.batched import BatchedRotorStepper
+
+    st_ = BatchedRotorStepper(P, jit=jit)
+    C = st_.coefficient_columns(ps)
+    for fast in (True, False):
+        st_.fast_pass = fast
+        Y = np.zeros((4, n))
+        Y[:3] = X.T
+        st_.advance(Y, u.copy(), 0.01, C, np.ascontiguousarray(d.T))
+        np.testing.assert_array_equal(Y[:3].T, got)
+        np.testing.assert_array_equal(Y[3], dth)
+    # zero torques and the nominal parameters for all: advance's numbers
     a0, b0 = batched_transition(X, u, 0.01)
     a1, b1 = batched_transition(X, u, 0.01, [P] * n, torques=(0.0, 0.0))
     np.testing.assert_array_equal(a0, a1)
