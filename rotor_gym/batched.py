@@ -71,7 +71,7 @@ class BatchedRotorStepper(BoundStepper):
     _flag = np.zeros(0)  # work buffer, replaced by a large enough one on first use
     _tiled = np.zeros((N_COEF, 0))  # this stepper's column per rotor (advance_each)
     _zeros = np.zeros((2, 0))  # no torques (advance_each)
-    _work = np.zeros((4, 0))  # work space of advance_each
+    _work = np.zeros((3, 0))  # work space of advance_each
 
     def advance(
         self,
@@ -80,6 +80,7 @@ class BatchedRotorStepper(BoundStepper):
         dt: float,
         coefficients: F64 | None = None,
         torques: F64 | None = None,
+        periods: F64 | None = None,
     ) -> None:
         """Advance all rotors in place by the control period ``dt`` with ``u`` [V] held.
 
@@ -98,6 +99,9 @@ class BatchedRotorStepper(BoundStepper):
         torques : ndarray, shape (2, N), float64, optional
             Torques [N m] on the upper (row 0) and lower (row 1) disc of each rotor, held
             over the period (:func:`rotor_gym.stepper.step_torques`). ``None``: none.
+        periods : ndarray, shape (3, N), optional
+            :meth:`period_columns` of ``coefficients`` for this ``dt`` (computed here
+            when not given: pass it to step the same rotors many times).
 
         Raises
         ------
@@ -121,9 +125,10 @@ class BatchedRotorStepper(BoundStepper):
             if each:
                 C = self._columns(n) if coefficients is None else coefficients
                 D = self._no_torques(n) if torques is None else torques
+                P = self.period_columns(C, dt) if periods is None else periods
                 if self._work.shape[1] < n:
-                    self._work = np.zeros((4, n))
-                bad = k.advance_each(C, X, u, D, float(dt), self.fast_pass, self._work)
+                    self._work = np.zeros((3, n))
+                bad = k.advance_each(C, P, X, u, D, float(dt), self.fast_pass, self._work)
             else:
                 if self._flag.size < n:
                     self._flag = np.zeros(n)
@@ -166,6 +171,14 @@ class BatchedRotorStepper(BoundStepper):
         C = np.ascontiguousarray(np.array(rows, dtype=np.float64).reshape(len(rows), N_COEF).T)
         C.setflags(write=False)
         return C
+
+    def period_columns(self, coefficients: F64, dt: float) -> F64:
+        """The ``(3, N)`` per-rotor quantities of the period ``dt`` that
+        :meth:`advance` needs with ``coefficients`` (``periods=``;
+        :func:`rotor_gym.stepper.period_columns`)."""
+        P = np.zeros((3, coefficients.shape[1]))
+        self.kernel.period_columns(coefficients, float(dt), P)
+        return P
 
     def _columns(self, n: int) -> F64:
         """This stepper's coefficient column for ``n`` rotors (cached)."""

@@ -59,7 +59,7 @@ KINDS: dict[str, tuple[str, ...]] = {
     "constant": ("value", "range"),
     "noise": ("std", "tau", "mean"),
 }
-_BLOCK_DOUBLES = 1 << 20  # pre-drawn normals of all envs together (8 MiB)
+_BLOCK_DOUBLES = 1 << 21  # pre-drawn normals of all envs together (16 MiB, twice)
 
 F64 = NDArray[np.float64]
 
@@ -265,8 +265,13 @@ class DisturbanceProcess:
                 self.torques[i] = s.mean if s.kind == "noise" else fixed
         self._gens: list[np.random.Generator | None] = [None] * n
         self._block = max(1, min(4096, _BLOCK_DOUBLES // max(1, n * m))) if m else 0
-        self._buf = np.zeros((n, self._block, m))
+        # each env's block is drawn into its contiguous row of _stage (env, period, noise
+        # row), then copied to _buf (period, env, noise row), where a period's draws of
+        # all envs lie together
+        self._stage = np.zeros((n, self._block, m))
+        self._buf = np.zeros((self._block, n, m))
         self._pos = np.zeros(n, dtype=np.int64)  # next unused entry of each env's block
+        self._envs = np.arange(n)
 
     def reset(self, idx: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
         """Start the episodes of envs ``idx``: a seed from each env's generator (when the
@@ -295,8 +300,8 @@ class DisturbanceProcess:
         pos = self._pos
         if self.n == 1:  # the single env: the same arithmetic on Python floats (faster)
             if pos[0] >= self._block:
-                self._refill(0)
-                self._rows0 = self._buf[0].tolist()
+                self._refill([0])
+                self._rows0 = self._stage[0].tolist()
             normal0 = self._rows0[int(pos[0])]
             pos[0] += 1
             t = self.torques
@@ -304,18 +309,29 @@ class DisturbanceProcess:
                 m, a, b = self._coef[j]
                 t[row, 0] = m + (a * (float(t[row, 0]) - m) + b * normal0[j])
             return
-        for i in np.flatnonzero(pos >= self._block).tolist():
-            self._refill(i)
-        normal = self._buf[np.arange(self.n), pos].T  # (m, n): this period's draws
+        empty = np.flatnonzero(pos >= self._block).tolist()
+        if empty:
+            self._refill(empty)
+        p0 = int(pos[0])
+        if bool((pos == p0).all()):  # (the envs reset together: one contiguous row)
+            normal = self._buf[p0].T
+        else:
+            normal = self._buf[pos, self._envs].T  # (m, n): this period's draws
         pos += 1
         rows = self._noise
         e = self.torques[rows] - self._mean
         self.torques[rows] = self._mean + (self._a * e + self._b * normal)
 
-    def _refill(self, i: int) -> None:
-        """The next block of standard normals of env ``i`` (rows: periods)."""
-        gen = self._gens[i]
-        if gen is None:  # pragma: no cover - reset() comes first
-            raise RuntimeError("DisturbanceProcess.advance before reset")
-        self._buf[i] = gen.standard_normal((self._block, len(self._noise)))
-        self._pos[i] = 0
+    def _refill(self, envs: list[int]) -> None:
+        """The next blocks of standard normals of ``envs`` (rows: periods)."""
+        for i in envs:
+            gen = self._gens[i]
+            if gen is None:  # pragma: no cover - reset() comes first
+                raise RuntimeError("DisturbanceProcess.advance before reset")
+            gen.standard_normal(out=self._stage[i])
+        if len(envs) == self.n:  # all at once: one transposing copy
+            np.copyto(self._buf, self._stage.transpose(1, 0, 2))
+        else:
+            for i in envs:
+                self._buf[:, i] = self._stage[i]
+        self._pos[envs] = 0

@@ -39,8 +39,8 @@ _FUNCS = (
     "fast_tanh", "hermite_root", "stuck", "mode", "_rk4", "_rk4_inline", "_slip_fast",
     "_pieces", "_slip", "_stick_eval", "_stick_root", "_extremum_clear", "_stick",
     "_period_events", "_period", "step", "_slip_rows", "_stick_end", "_gather_slip",
-    "_stick_rows", "advance", "step_torques", "_slip_rows_each", "_stick_rows_each",
-    "advance_each",
+    "_stick_rows", "advance", "step_torques", "period_columns", "_slip_rows_each",
+    "_gather_slip_each", "_stick_rows_each", "advance_each",
 )  # fmt: skip
 _INLINE = frozenset(("fast_tanh", "stuck", "_rk4_inline", "_slip_fast", "_stick_end"))
 
@@ -51,7 +51,8 @@ class Kernel(NamedTuple):
     ``step(c, x1, x2, x3, u, dt) -> (x1, x2, x3, dtheta_l, ok)``,
     ``advance(c, X, u, dt, fast, flag) -> int``,
     ``step_torques(c, x1, x2, x3, u, tu, tl, dt) -> (x1, x2, x3, dtheta_l, ok)`` and
-    ``advance_each(CT, X, u, D, dt, fast, W) -> int`` (see :mod:`rotor_gym.stepper`), with
+    ``period_columns(CT, dt, P)`` and ``advance_each(CT, P, X, u, D, dt, fast, W) -> int``
+    (see :mod:`rotor_gym.stepper`), with
     ``c = coefficients(stepper_coefficients(...))``: the vector as this executor reads it
     fastest (an array compiled, a list of floats in Python); ``CT`` a read-only
     ``(N_COEF, N)`` array of such vectors as columns (compiled executor only: in Python
@@ -63,6 +64,7 @@ class Kernel(NamedTuple):
     coefficients: Callable[[np.ndarray], Any]
     compiled: bool
     step_torques: Callable[..., tuple[float, float, float, float, bool]]
+    period_columns: Callable[..., None]
     advance_each: Callable[..., int]
 
 
@@ -72,6 +74,7 @@ _PYTHON = Kernel(
     lambda c: c.tolist(),
     False,
     stepper.step_torques,
+    stepper.period_columns,
     stepper.advance_each,
 )
 _COMPILED: Kernel | None = None
@@ -122,7 +125,13 @@ def _compile() -> Kernel | None:
         copy.__qualname__ = f.__qualname__
         ns[name] = jit(copy, name in _INLINE)
     return Kernel(
-        ns["step"], ns["advance"], lambda c: c, True, ns["step_torques"], ns["advance_each"]
+        ns["step"],
+        ns["advance"],
+        lambda c: c,
+        True,
+        ns["step_torques"],
+        ns["period_columns"],
+        ns["advance_each"],
     )
 
 

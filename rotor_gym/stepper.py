@@ -730,6 +730,24 @@ def advance(c: Any, X: Any, u: Any, dt: float, fast: bool, flag: Any) -> int:
     return -1
 
 
+def period_columns(CT: Any, dt: float, P: Any) -> None:
+    """What :func:`advance_each` needs per rotor for the control period ``dt``, computed
+    once per coefficient column ``CT[:, i]``: ``P[0, i]`` the bound ``fast_t`` of
+    :func:`_period` (0: several sub-steps, no fast pass), ``P[1, i]``, ``P[2, i]`` the
+    stick step's ``exp(lam1 dt)``, ``exp(lam2 dt)`` of :func:`_stick_rows` (real distinct
+    eigenvalues and one sub-step; else 0)."""
+    for i in range(CT.shape[1]):
+        c = CT[:, i]
+        ft = _period(c, dt)[2]
+        P[0, i] = ft
+        if ft > 0.0 and c[_REAL] != 0.0:  # one sub-step: h = dt / 1 = dt
+            P[1, i] = cmath.exp(complex(c[_L1R]) * dt).real
+            P[2, i] = cmath.exp(complex(c[_L2R]) * dt).real
+        else:
+            P[1, i] = 0.0
+            P[2, i] = 0.0
+
+
 def _slip_rows_each(
     CT: Any, x1r: Any, x2r: Any, x3r: Any, u: Any, thr: Any, flag: Any, h: float, ft: Any
 ) -> None:
@@ -745,13 +763,68 @@ def _slip_rows_each(
         flag[i] = 0.0 if ok else 1.0
 
 
-def _stick_rows_each(CT: Any, X: Any, u: Any, h: float, ft: Any, flag: Any) -> None:
-    """:func:`_stick_rows` with a coefficient column per rotor: every stuck rotor of a
-    one-sub-step period (``ft[i] > 0``) with real distinct eigenvalues whose stick step
-    cannot reach the static level is advanced (``flag = 0``); ``exp(lambda h)`` per rotor."""
+def _gather_slip_each(CT: Any, P: Any, X: Any, u: Any, h: float, flag: Any) -> None:
+    """:func:`_gather_slip` with a coefficient column per rotor (gathered with the states
+    when the slipping rotors are fewer than half)."""
+    n = X.shape[1]
+    x1r, x2r, x3r, thr = X[0], X[1], X[2], X[3]
+    slipping = 0
+    for i in range(n):
+        slipping += 0 if x3r[i] == 0.0 else 1
+    if 2 * slipping >= n:
+        _slip_rows_each(CT, x1r, x2r, x3r, u, thr, flag, h, P[0])
+        return
+    idx = np.empty(slipping, dtype=np.int64)
+    j = 0
+    for i in range(n):
+        thr[i] = 0.0
+        flag[i] = 1.0
+        if x3r[i] != 0.0:
+            idx[j] = i
+            j += 1
+    G = np.empty((7, slipping))
+    GC = np.empty((CT.shape[0], slipping))
+    for j in range(slipping):
+        i = idx[j]
+        G[0, j] = x1r[i]
+        G[1, j] = x2r[i]
+        G[2, j] = x3r[i]
+        G[3, j] = u[i]
+        G[6, j] = P[0, i]
+        for k in range(CT.shape[0]):
+            GC[k, j] = CT[k, i]
+    _slip_rows_each(GC, G[0], G[1], G[2], G[3], G[4], G[5], h, G[6])
+    for j in range(slipping):
+        i = idx[j]
+        x1r[i] = G[0, j]
+        x2r[i] = G[1, j]
+        x3r[i] = G[2, j]
+        thr[i] = G[4, j]
+        flag[i] = G[5, j]
+
+
+def _stick_rows_each(CT: Any, P: Any, X: Any, u: Any, h: float, flag: Any) -> None:
+    """:func:`_stick_rows` with a coefficient column and the stick step's exponentials
+    (:func:`period_columns`) per rotor: every stuck rotor of a one-sub-step period with
+    real distinct eigenvalues whose stick step cannot reach the static level is advanced
+    (``flag = 0``), branch-free; the rotors with an extremum inside in a scalar loop."""
     x1r, x2r, x3r = X[0], X[1], X[2]
-    for i in range(x1r.size):
-        if flag[i] == 0.0 or x3r[i] != 0.0 or not ft[i] > 0.0 or CT[_REAL, i] == 0.0:
+    n = x1r.size
+    for i in range(n):
+        c = CT[:, i]
+        x1 = x1r[i]
+        x2 = x2r[i]
+        l1, l2 = c[_L1R], c[_L2R]
+        _, _, _, e1, e2 = _stick_end(
+            c[_B2], c[_A21], l1, l2, l1 - l2, P[1, i], P[2, i], x1, x2, u[i]
+        )
+        ok = (flag[i] != 0.0) & (x3r[i] == 0.0) & (P[0, i] > 0.0) & (c[_REAL] != 0.0)
+        ok &= stuck(c, x1) & stuck(c, e1) & (x2 * e2 >= 0.0)
+        x1r[i] = e1 if ok else x1
+        x2r[i] = e2 if ok else x2
+        flag[i] = 0.0 if ok else flag[i]
+    for i in range(n):
+        if flag[i] == 0.0 or x3r[i] != 0.0 or not P[0, i] > 0.0 or CT[_REAL, i] == 0.0:
             continue
         c = CT[:, i]
         x1 = x1r[i]
@@ -759,48 +832,46 @@ def _stick_rows_each(CT: Any, X: Any, u: Any, h: float, ft: Any, flag: Any) -> N
         if not stuck(c, x1):
             continue
         l1, l2 = c[_L1R], c[_L2R]
-        E1, E2 = cmath.exp(complex(l1) * h).real, cmath.exp(complex(l2) * h).real
-        x1eq, mc1, mc2, e1, e2 = _stick_end(c[_B2], c[_A21], l1, l2, l1 - l2, E1, E2, x1, x2, u[i])
-        if not stuck(c, e1):
-            continue
-        if x2 * e2 >= 0.0 or _extremum_clear(
-            c, complex(l1), complex(l2), x1eq, complex(mc1), complex(mc2), h
-        ):
-            x1r[i] = e1
-            x2r[i] = e2
-            flag[i] = 0.0
+        x1eq, mc1, mc2, e1, e2 = _stick_end(
+            c[_B2], c[_A21], l1, l2, l1 - l2, P[1, i], P[2, i], x1, x2, u[i]
+        )
+        if stuck(c, e1) and x2 * e2 < 0.0:
+            if _extremum_clear(c, complex(l1), complex(l2), x1eq, complex(mc1), complex(mc2), h):
+                x1r[i] = e1
+                x2r[i] = e2
+                flag[i] = 0.0
 
 
-def advance_each(CT: Any, X: Any, u: Any, D: Any, dt: float, fast: bool, W: Any) -> int:
+def advance_each(CT: Any, P: Any, X: Any, u: Any, D: Any, dt: float, fast: bool, W: Any) -> int:
     """:func:`advance` for rotors with parameters of their own and added torques: rotor
     ``i`` (column ``i`` of ``X``) runs :func:`step_torques` with the coefficient column
     ``CT[:, i]`` (``CT`` of shape ``(N_COEF, N)``: the coefficient vectors as columns) and
-    the torques ``D[0, i]`` (upper disc), ``D[1, i]`` (lower disc) [N m]. Row 3 of ``X`` :=
-    the lower-disc angle increment. ``fast`` enables the fast pass (one-sub-step slip and
-    stick, :func:`_slip_rows_each`, :func:`_stick_rows_each`), which never changes a
-    number: rotor ``i`` gets the one-rotor stepper's numbers on its coefficients.
-    ``W`` (at least ``(4, N)``) is work space.
+    the torques ``D[0, i]`` (upper disc), ``D[1, i]`` (lower disc) [N m]; ``P`` is
+    :func:`period_columns` of ``CT`` for this ``dt``. Row 3 of ``X`` := the lower-disc
+    angle increment. ``fast`` enables the fast pass (one-sub-step slip and stick,
+    :func:`_gather_slip_each`, :func:`_stick_rows_each`), which never changes a number:
+    rotor ``i`` gets the one-rotor stepper's numbers on its coefficients. ``W`` (at least
+    ``(3, N)``) is work space.
 
     Returns -1, or the index of the first rotor whose period failed; ``X`` is then partly
     advanced (the shell restores it)."""
     n = X.shape[1]
-    ue, shift, ft, flag = W[0], W[1], W[2], W[3]
-    for i in range(n):  # the twist coordinate of the torques (step_torques); the bound
+    ue, shift, flag = W[0], W[1], W[2]
+    for i in range(n):  # the twist coordinate of the torques (step_torques), branch-free
         tu = D[0, i]
         tl = D[1, i]
-        if tu == 0.0 and tl == 0.0:
-            shift[i] = 0.0
-            ue[i] = u[i]
-        else:
-            sh = tl / CT[_K, i]
-            shift[i] = sh
-            X[0, i] = X[0, i] + sh
-            ue[i] = u[i] + (tu + tl) / CT[_KM, i]
-        fast_t = _period(CT[:, i], dt)[2]
-        ft[i] = fast_t if fast else 0.0
-    # one-sub-step periods have h = dt / 1 = dt; others fail the bound ft = 0
-    _slip_rows_each(CT, X[0], X[1], X[2], ue, X[3], flag, dt, ft)
-    _stick_rows_each(CT, X, ue, dt, ft, flag)
+        on = (tu != 0.0) | (tl != 0.0)
+        sh = tl / CT[_K, i]
+        x1 = X[0, i]
+        X[0, i] = x1 + sh if on else x1
+        ue[i] = u[i] + (tu + tl) / CT[_KM, i] if on else u[i]
+        shift[i] = sh if on else 0.0
+    if fast:  # one-sub-step periods have h = dt / 1 = dt; the others fail the bound 0
+        _gather_slip_each(CT, P, X, ue, dt, flag)
+        _stick_rows_each(CT, P, X, ue, dt, flag)
+    else:
+        for i in range(n):
+            flag[i] = 1.0
     for i in range(n):
         if flag[i] != 0.0:
             c = CT[:, i]

@@ -245,6 +245,7 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         )
         self._randomised = task.param_ranges is not None  # info["params"] at resets
         self._C = self._stepper.coefficient_columns(self._plant) if self._each else None
+        self._P = None if self._C is None else self._stepper.period_columns(self._C, task.dt)
         self._dist = (
             None if task.disturbance is None else DisturbanceProcess(task.disturbance, task.dt, n)
         )
@@ -394,7 +395,8 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
         np.multiply(a, task.params.u_max, out=u)
         dist = self._dist
         if self._each:
-            self._stepper.advance(X, u, task.dt, self._C, None if dist is None else dist.torques)
+            D = None if dist is None else dist.torques
+            self._stepper.advance(X, u, task.dt, self._C, D, self._P)
         else:
             self._stepper.advance(X, u, task.dt)
         if not math.isfinite(float(np.add.reduce(X[:3].ravel()))) and not np.isfinite(X).all():
@@ -548,6 +550,8 @@ class RotorFrictionVectorEnv(TaskAccessors, VectorEnv[F64, NDArray[np.float32], 
             C.setflags(write=True)
             C[:, idx] = cols
             C.setflags(write=False)
+            assert self._P is not None
+            self._P[:, idx] = self._stepper.period_columns(cols, task.dt)
             for i, p in zip(idx.tolist(), drawn, strict=True):
                 self._plant[i] = p
         if self._dist is not None:
