@@ -1,8 +1,9 @@
 """The high-accuracy reference integrator of the rotor (12)-(13), scipy DOP853 per mode.
 
 Event driven like the fast stepper, but every smooth phase is integrated by ``solve_ivp``
-(DOP853, tolerance 1e-12) with terminal events for stick -> slip (``|k_theta x1| = Tsl``)
-and slip -> stop (``x3 = 0``). It is slow (milliseconds per control period): the
+(DOP853, tolerance 1e-12) with terminal events for stick -> slip (``|k_theta x1 + tl| =
+Tsl``, ``tl`` an optional torque on the lower disc, ``tu`` one on the upper disc, both
+written into (12)) and slip -> stop (``x3 = 0``). It is slow (milliseconds per control period): the
 validation reference of :mod:`rotor_gym.simulation` and the env's ``integrator="accurate"``
 mode. ``rotor_gym.simulation.simulate_reference`` and ``reference_step`` re-export it.
 """

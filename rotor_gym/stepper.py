@@ -33,6 +33,12 @@ rotors in branch-free loops that vectorise, then runs every other rotor through 
 algorithm (:func:`_period_events`). Both use the same functions, so the pass a rotor takes
 never changes its numbers. ``tanh`` of the Stribeck terms is :func:`fast_tanh` (pure
 arithmetic, so those loops vectorise; a ``libm`` call keeps LLVM from vectorising them).
+
+Torques on the discs and rotors with parameters of their own: :func:`step_torques` adds
+torques on either disc, held over the period, exactly (the lower-disc torque moves the
+twist coordinate, :func:`step_torques`); :func:`advance_each` advances N rotors each with
+its own coefficient vector (the columns of one ``(N_COEF, N)`` array, so that its fast
+pass vectorises too) and torques, with the numbers of :func:`step_torques`.
 """
 
 from __future__ import annotations

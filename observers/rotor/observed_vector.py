@@ -93,7 +93,10 @@ class ObservedRotorVectorEnv(ObservedVectorEnvBase):
       :class:`~rotor_gym.envs.vector.RotorFrictionVectorEnv`.
     * ``**env_kwargs``: of ``RotorFriction-v0`` as the plant vector env takes them
       (``params``, ``dt``, ``omega_ref``, ``horizon``, ``noise_std``, ``quantization``,
-      ``reward_width``, ``effort_weight``, ``max_step``, ``render_mode="rgb_array"``).
+      ``reward_width``, ``effort_weight``, ``max_step``, ``param_ranges``,
+      ``disturbance``, ``plant_params``, ``render_mode="rgb_array"``). The observers are
+      designed on ``params`` (or ``observer_kwargs["nominal_params"]``), never on a
+      sub-env's drawn or given plant parameters.
 
     ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (a list: one seed each).
     ``reset(options=...)``: ``"x0_hat"`` ``(N, 3)`` or ``(3,)`` initial estimates for this

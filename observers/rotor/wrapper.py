@@ -398,7 +398,8 @@ class ObservedRotorEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         ``x0_hat``, ``substeps``, ``method``, ``y_interp``, ``decay_rate``).
     **env_kwargs
         Keyword arguments of ``RotorFriction-v0`` (``params``, ``dt``, ``omega_ref``, ...,
-        ``render_mode``).
+        ``param_ranges``, ``disturbance``, ``render_mode``). The observer is designed once,
+        on ``params`` (or ``nominal_params``), never on an episode's drawn parameters.
     """
 
     metadata: dict[str, Any] = RotorFrictionEnv.metadata
