@@ -37,8 +37,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from agents.envs.factory import _check_x0_hat, split_observer_kwargs
-from agents.envs.features import ObservationScale
+from agents.envs.factory import (
+    _check_x0_hat,
+    feedforward_of,
+    split_observer_kwargs,
+    training_defaults,
+)
+from agents.envs.features import ObservationScale, feedforward_action
 from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS, policy_env_id
 from agents.envs.setpoints import (
     TRAINING_RANDOMIZE,
@@ -46,6 +51,7 @@ from agents.envs.setpoints import (
     randomize_tuple,
     setpoint_rng,
 )
+from rotor_gym.envs.episode_spec import EpisodeSpec
 from rotor_gym.rewards import stick_slip_reward
 from rotor_gym.task import check_option_keys, option_keys
 
@@ -55,7 +61,9 @@ OBSERVED_ENV_ID = "RotorFrictionObserved-v0"
 F64 = NDArray[np.float64]
 
 
-class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
+class PolicyVectorEnv(
+    EpisodeSpec, VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]
+):
     """``num_envs`` policy envs of one id, batched (see the module docstring).
 
     Parameters
@@ -91,6 +99,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         "render_modes": ["rgb_array"],
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
+    max_steps = property(lambda self: self.inner.max_steps, doc="Episode length in steps.")
 
     def __init__(
         self,
@@ -98,10 +107,11 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         *,
         env_id: str | None = None,
         randomize: Mapping[str, float] | Sequence[float] | None = TRAINING_RANDOMIZE,
-        shaping: float = 0.0,
+        shaping: float | None = None,
         n_frames: int = 8,
         observer_kwargs: dict[str, Any] | None = None,
         nominal_params: Any = None,
+        feedforward: bool | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **env_kwargs: Any,
     ) -> None:
@@ -115,6 +125,9 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             raise ValueError("env_id is required: the policy env's registered id or alias")
         self.env_id = policy_env_id(env_id)
         spec = self._spec = POLICY_ENVS[self.env_id]
+        # the id's training settings under the given arguments (as the single env's)
+        shaping, env_kwargs = training_defaults(self.env_id, shaping, env_kwargs)
+        self.feedforward = feedforward_of(self.env_id, feedforward)
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
@@ -151,6 +164,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         default_w = float(probe.omega_ref)
         probe.close()
         nominal = nominal_params if nominal_params is not None else self.params
+        self.nominal = nominal
         self.scale = ObservationScale(nominal)
         self._div = np.array((self.scale.twist, self.scale.speed, self.scale.speed))
         self.shaping = float(shaping)
@@ -279,6 +293,10 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self, actions: Any
     ) -> tuple[NDArray[np.float32], F64, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         """Step all sub-envs; sub-envs that finished last step are reset (NEXT_STEP)."""
+        if self.feedforward:  # the single env's SetpointFeedforward, row by row
+            raw = np.asarray(actions, dtype=np.float64).reshape(self.num_envs)
+            ff = feedforward_action(self.nominal, self.omega_ref)
+            actions = np.clip(raw + ff, -1.0, 1.0).astype(np.float32).reshape(self.num_envs, 1)
         obs, _, terminated, truncated, info = self.inner.step(actions)
         a = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs), -1.0, 1.0)
         pend = self._pending.copy()
@@ -305,7 +323,7 @@ class PolicyVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         return feats, reward, terminated, truncated, info
 
     def render(self) -> Any:
-        """The inner vector env's frames (sub-env 0 for the native ones)."""
+        """The inner vector env's frames, one per sub-env."""
         return self.inner.render()
 
     def close_extras(self, **kwargs: Any) -> None:

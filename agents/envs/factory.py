@@ -22,26 +22,30 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
 from agents.envs.features import (
     FrameStackFeatures,
     IntegralErrorFeature,
     SetpointFeatures,
+    SetpointFeedforward,
     TrackingShaping,
     TrueStateObservation,
     _base,
 )
-from agents.envs.ids import BASE_ENV_ID, policy_env_id, policy_env_spec
+from agents.envs.ids import BASE_ENV_ID, TRAINING_DEFAULTS, policy_env_id, policy_env_spec
 from agents.envs.setpoints import TRAINING_RANDOMIZE, SetpointRandomizer, randomize_tuple
 from rotor_gym import RotorParams
 
 __all__ = [
+    "feedforward_of",
     "make_base_env",
     "make_policy_env",
     "observer_wrapper_class",
     "policy_env",
     "split_observer_kwargs",
+    "training_defaults",
 ]
 
 
@@ -158,14 +162,17 @@ def make_policy_env(
     randomize: tuple[float, float, float] | None = None,
     n_frames: int = 8,
     shaping: float = 0.0,
+    feedforward: bool | None = None,
 ) -> gym.Env[Any, Any]:
     """The env an RL policy of the policy env ``env_id`` sees (:mod:`agents.envs.ids`).
 
     Parameters are those of :func:`make_base_env`, plus ``n_frames`` for
-    ``RotorFrictionFrameStack-v0`` and ``shaping``, the weight of
+    ``RotorFrictionFrameStack-v0``, ``shaping``, the weight of
     :class:`~agents.envs.features.TrackingShaping` (0: the env's reward, as in
-    evaluation). The observation scales are computed from ``nominal_params`` (what the
-    designer knows).
+    evaluation), and ``feedforward`` (:class:`~agents.envs.features.SetpointFeedforward`;
+    ``None``: the id's default, :attr:`~agents.envs.ids.PolicyEnvSpec.feedforward`). The
+    observation scales and the feed-forward are computed from ``nominal_params`` (what
+    the designer knows).
 
     Raises
     ------
@@ -186,6 +193,8 @@ def make_policy_env(
     nominal = nominal_params if nominal_params is not None else _base(env).params
     if shaping > 0.0:
         env = TrackingShaping(env, nominal, shaping)
+    if feedforward_of(env_id, feedforward):
+        env = SetpointFeedforward(env, nominal)
     if spec.features == "framestack":
         return FrameStackFeatures(env, nominal, n_frames)
     if spec.features == "integral":
@@ -193,21 +202,34 @@ def make_policy_env(
     return SetpointFeatures(env, nominal)
 
 
+def feedforward_of(env_id: str, feedforward: Any) -> bool:
+    """``feedforward`` validated (a bool), or the id's default when ``None``."""
+    if feedforward is None:
+        return policy_env_spec(env_id).feedforward
+    if not isinstance(feedforward, (bool, np.bool_)):
+        raise ValueError(f"feedforward must be True, False or None, got {feedforward!r}")
+    return bool(feedforward)
+
+
 def policy_env(
     env_id: str,
     *,
     randomize: Mapping[str, float] | Sequence[float] | None = TRAINING_RANDOMIZE,
-    shaping: float = 0.0,
+    shaping: float | None = None,
     n_frames: int = 8,
     observer_kwargs: dict[str, Any] | None = None,
     nominal_params: RotorParams | None = None,
+    feedforward: bool | None = None,
     **env_kwargs: Any,
 ) -> gym.Env[Any, Any]:
     """Entry point of the registered ids of :data:`~agents.envs.ids.POLICY_ENVS`.
 
-    ``gym.make("RotorFrictionObservedIntegral-v0", horizon=10.0, shaping=1.0)`` is
+    ``gym.make("RotorFrictionObservedIntegral-v0", horizon=20.0)`` is
     :func:`make_policy_env` with the plant's keyword arguments given flat, as RL-Zoo's
-    ``env_kwargs`` are. Imports neither torch nor stable-baselines3.
+    ``env_kwargs`` are, over the id's training settings
+    (:data:`~agents.envs.ids.TRAINING_DEFAULTS`: ``horizon``, ``reward_width``,
+    ``shaping``), which any argument given replaces. Imports neither torch nor
+    stable-baselines3.
 
     Parameters
     ----------
@@ -218,9 +240,9 @@ def policy_env(
         Set-point distribution (:class:`~agents.envs.setpoints.SetpointRandomizer`;
         default :data:`~agents.envs.setpoints.TRAINING_RANDOMIZE`). ``None``: the fixed
         ``omega_ref`` of the plant.
-    shaping : float
+    shaping : float, optional
         Weight of the training-only :class:`~agents.envs.features.TrackingShaping` term
-        (0: the env's reward).
+        (0: the env's reward; default: the id's training setting).
     n_frames : int
         History length of ``RotorFrictionFrameStack-v0``.
     observer_kwargs : dict, optional
@@ -228,18 +250,35 @@ def policy_env(
         estimator by name (:func:`split_observer_kwargs`).
     nominal_params : RotorParams, optional
         The model the observer and the scales are built on (default: the plant's).
+    feedforward : bool, optional
+        Act around the set-point's steady-state input (default: the id's,
+        :attr:`~agents.envs.ids.PolicyEnvSpec.feedforward`).
     **env_kwargs
         Keyword arguments of ``RotorFriction-v0`` (``horizon``, ``reward_width``, ...).
     """
+    env_id = policy_env_id(env_id)
+    shaping, env_kwargs = training_defaults(env_id, shaping, env_kwargs)
     return make_policy_env(
-        policy_env_id(env_id),
+        env_id,
         env_kwargs=env_kwargs,
         nominal_params=nominal_params,
         observer_kwargs=observer_kwargs,
         randomize=randomize_tuple(randomize),
         n_frames=n_frames,
         shaping=shaping,
+        feedforward=feedforward,
     )
+
+
+def training_defaults(
+    env_id: str, shaping: float | None, env_kwargs: Mapping[str, Any]
+) -> tuple[float, dict[str, Any]]:
+    """``(shaping, env_kwargs)`` of a registered policy id: the given ones over the id's
+    :data:`~agents.envs.ids.TRAINING_DEFAULTS` (the one place both entry points take
+    them from)."""
+    defaults = dict(TRAINING_DEFAULTS[policy_env_id(env_id)])
+    weight = defaults.pop("shaping")
+    return (weight if shaping is None else shaping), {**defaults, **env_kwargs}
 
 
 def _check_x0_hat(value: Any, name: str) -> Any:

@@ -7,6 +7,10 @@
 # reward_width, ...) and the policy env's: randomize (set-point range and probability of
 # the paper's start x(0) = 0), shaping (weight of the training-only dense term
 # -|x3 - omega_ref|/speed, agents.envs.TrackingShaping), n_frames, observer_kwargs.
+# RL-Zoo builds its evaluation env (--eval-freq, --optimize) from --eval-env-kwargs only,
+# else from the id's defaults (shaping included): pass the entry's env_kwargs with
+# shaping 0, agents.zoo.zoo_eval_env_args("ppo", <id>) (docs/agents.md). RL-Zoo reads no
+# eval_env_kwargs key from this file (it would reach PPO() and fail).
 RotorFrictionObservedTracking-v0: &observer
   n_timesteps: 500000
   policy: MlpPolicy
@@ -14,8 +18,10 @@ RotorFrictionObservedTracking-v0: &observer
   n_steps: 512
   batch_size: 256
   n_epochs: 10
-  gamma: 0.99
-  gae_lambda: 0.95
+  # a 5 s horizon: the stick-slip mode's period is 4.2 s (docs/agents.md); with 0.99
+  # (1 s) the value cannot credit its damping and the policy drifts to full voltage
+  gamma: 0.998
+  gae_lambda: 0.98
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
@@ -56,3 +62,8 @@ agents.training:
   eval_freq: 100000
   checkpoint_freq: 50000
   eval_suite: smoke-v1
+  # stop at the first quick evaluation at parity with the LQI (agents.parity): stick-slip
+  # free on every scenario of parity-v1 and mean RMS <= parity_ratio x the LQI's there
+  parity_suite: parity-v1
+  parity_ratio: 1.05
+  parity_freq: 50000

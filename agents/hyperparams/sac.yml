@@ -1,4 +1,5 @@
-# SAC hyperparameters in the RL-Baselines3-Zoo layout (see ppo.yml for the keys).
+# SAC hyperparameters in the RL-Baselines3-Zoo layout (see ppo.yml for the keys and for
+# RL-Zoo's evaluation env: --eval-env-kwargs, agents.zoo.zoo_eval_env_args("sac", <id>)).
 RotorFrictionObservedTracking-v0: &observer
   n_timesteps: 50000
   policy: MlpPolicy
@@ -30,8 +31,14 @@ RotorFrictionState-v0:
 
 RotorFrictionObservedIntegral-v0:
   <<: *observer
+  env_kwargs:
+    <<: *env
+    reward_width: 0.15
 
 agents.training:
   eval_freq: 25000
   checkpoint_freq: 10000
   eval_suite: smoke-v1
+  parity_suite: parity-v1
+  parity_ratio: 1.05
+  parity_freq: 10000

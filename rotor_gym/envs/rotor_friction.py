@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from rotor_gym.disturbance import DisturbanceProcess
 from rotor_gym.envs.accessors import TaskAccessors
+from rotor_gym.envs.episode_spec import EpisodeSpec
 from rotor_gym.params import RotorParams
 from rotor_gym.reference import reference_step
 from rotor_gym.simulation import RotorStepper, get_stepper
@@ -36,7 +37,9 @@ from rotor_gym.task import (
 __all__ = ["THETA_MAX", "Y_MAX", "RotorFrictionEnv"]
 
 
-class RotorFrictionEnv(TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.float32]]):
+class RotorFrictionEnv(
+    EpisodeSpec, TaskAccessors, gym.Env[NDArray[np.float64], NDArray[np.float32]]
+):
     """
     ## Description
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -60,12 +61,114 @@ def test_help_texts_name_the_current_options(capsys: pytest.CaptureFixture[str])
             assert ns._run is not None
 
 
-def test_algorithms_match_the_trainer() -> None:
-    pytest.importorskip("torch")
-    from agents.cli.train import ALGOS
-    from agents.training import ALGOS as TRAINER_ALGOS
+#: Prints every subcommand's --help (COLUMNS=80) as JSON, with every optional module hidden.
+_HELP_ON_CORE = """
+import contextlib, importlib.abc, io, json, sys
+from rotor_gym.extras import EXTRAS
 
-    assert ALGOS == TRAINER_ALGOS
+class NotInstalled(importlib.abc.MetaPathFinder):  # as on the core install
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in EXTRAS:
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return None
+
+sys.meta_path.insert(0, NotInstalled())
+from agents.cli import COMMANDS, main
+texts = {}
+for name in ["", "bench", *COMMANDS]:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        try:
+            main([*name.split(), "--help"])
+        except SystemExit as exc:
+            assert exc.code == 0, (name, exc.code)
+    texts[name] = buf.getvalue()
+assert not set(EXTRAS) & set(sys.modules), set(EXTRAS) & set(sys.modules)
+print(json.dumps(texts))
+"""
+
+
+def _constant_names() -> set[str]:
+    """Every module-level ALL-CAPS name of the three packages (``CASES``, ``SWEEPS``, ...)."""
+    found: set[str] = set()
+    for package in ("rotor_gym", "observers", "agents"):
+        for path in (ROOT / package).rglob("*.py"):
+            text = path.read_text(encoding="utf-8")
+            found |= set(re.findall(r"^_?([A-Z][A-Z0-9_]{2,})\s*(?::[^=\n]*)?=", text, re.M))
+    return found
+
+
+def _metavars() -> set[str]:
+    """The placeholders of every option (``DIR``, ``NAME``, ``KEY:VALUE``, ...)."""
+    import argparse
+
+    found: set[str] = set()
+    parsers = [build_parser()]
+    while parsers:
+        parser = parsers.pop()
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                parsers.extend(action.choices.values())
+            if isinstance(action.metavar, str):
+                found |= set(re.findall(r"[A-Z][A-Z0-9_]+", action.metavar))
+    return found
+
+
+def test_every_help_runs_on_the_core_install_and_speaks_to_users() -> None:
+    """Each --help works without any extra, names no internal constant, fits 80 columns."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _HELP_ON_CORE],
+        capture_output=True, text=True, timeout=120, cwd=ROOT,
+        env={**os.environ, "COLUMNS": "80"},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    texts = json.loads(proc.stdout)
+    assert set(texts) == {"", "bench", *COMMANDS}
+    constants = _constant_names() - _metavars()  # e.g. --policy NAME is a placeholder
+    assert {"CASES", "IMPLEMENTATIONS", "SWEEPS", "POLICY_ENVS"} <= constants  # the scan works
+    for name, text in texts.items():
+        assert text.startswith(f"usage: rotor-gym {name}".rstrip()), name
+        words = set(re.findall(r"\b[A-Z][A-Z0-9_]{2,}\b", text))
+        assert not words & constants, (name, sorted(words & constants))
+        assert "``" not in text and ":mod:" not in text and ":class:" not in text, name
+        for line in text.splitlines():
+            assert len(line) <= 80, (name, line)
+
+
+def test_help_prose_is_refilled_to_the_terminal(capsys: pytest.CaptureFixture[str]) -> None:
+    """Narrow terminals get whole words per line, list items with a hanging indent."""
+    parser = build_parser()
+    import argparse
+
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    demo = sub.choices["demo"]
+    os.environ["COLUMNS"] = "50"
+    try:
+        text = demo.format_help()
+    finally:
+        del os.environ["COLUMNS"]
+    prose = text.split("examples:")[0]
+    assert all(len(line) <= 50 for line in prose.splitlines()), prose
+    assert "\n1. Open loop" in prose and "\n   disc stick-slips" in prose  # hanging indent
+    assert "ppo-\n" not in prose and "set-\n" not in prose  # hyphenated words kept whole
+
+
+def test_train_offers_exactly_the_configured_algorithms() -> None:
+    pytest.importorskip("torch")
+    from importlib import resources
+
+    from agents.cli.train import ALGOS
+    from agents.zoo import ALGOS as BUILT
+    from agents.zoo import CONFIGURED_ALGOS
+
+    assert ALGOS == CONFIGURED_ALGOS
+    shipped = sorted(
+        f.name.removesuffix(".yml")
+        for f in (resources.files("agents") / "hyperparams").iterdir()
+        if f.name.endswith(".yml")
+    )
+    assert sorted(CONFIGURED_ALGOS) == shipped
+    assert set(CONFIGURED_ALGOS) <= set(BUILT)
 
 
 @pytest.mark.parametrize(
@@ -89,6 +192,15 @@ def test_bad_arguments_exit_2_naming_the_argument(
         main(argv)
     assert exc.value.code == 2
     assert fragment in capsys.readouterr().err
+
+
+def test_reproduce_paper_needs_the_summary_window(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "p"
+    assert main(["reproduce-paper", "--t-final", "5", "--out", str(out)]) == 2
+    assert "--t-final must be more than 10 s" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_evaluate_without_policy_is_an_error(
@@ -119,7 +231,7 @@ def test_bench_env_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     res = json.loads(path.read_text())
     assert res["rounds"] == 2 and res["steps"] == 2000
     assert res["ratio"] > 0
-    assert res["max_state_error_paper_run"] <= 1e-6  # README: 7.0e-8
+    assert res["max_state_error_paper_run"] <= 1e-6  # docs/benchmarks.md: 7.0e-8
 
 
 def test_evaluate_table_to_a_pipe_is_not_truncated(tmp_path: Path) -> None:
@@ -131,6 +243,7 @@ def test_evaluate_table_to_a_pipe_is_not_truncated(tmp_path: Path) -> None:
         env={**os.environ, "COLUMNS": "40"},
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""  # no progress bar into a pipe
     assert "| paper-w3.5 |" in proc.stdout
     assert "…" not in proc.stdout
     assert (tmp_path / "summary.md").is_file()
@@ -169,9 +282,10 @@ def test_demo_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     printed = capsys.readouterr().out
     assert "LQI baseline: 5/5 scenarios stick-slip free and settled." in printed
     ol = json.loads((out / "open_loop.json").read_text())
-    assert ol["stuck_fraction_after_10s"] == pytest.approx(0.156, abs=1e-3)  # README: 15.6 %
-    assert ol["stick_slip_period_s"] == pytest.approx(4.47, abs=0.01)  # README: 4.47 s
-    assert ol["max_state_error_vs_reference"] < 1e-6  # README: 7.0e-8
+    # docs/benchmarks.md: 15.6 %, 4.47 s, 7.0e-8
+    assert ol["stuck_fraction_after_10s"] == pytest.approx(0.156, abs=1e-3)
+    assert ol["stick_slip_period_s"] == pytest.approx(4.47, abs=0.01)
+    assert ol["max_state_error_vs_reference"] < 1e-6
     for name in ("open_loop.png", "summary.md", "summary.json", "baseline_overview.png"):
         assert (out / name).is_file(), name
 

@@ -1,4 +1,4 @@
-"""The core install (``pip install rotor-gym``, no extras) in a fresh virtual environment.
+"""The core install (``pip install <source tree>``, no extras) in a fresh virtual environment.
 
 Builds the package from a copy of the source tree into a new venv with pip (packages come
 from the registry pip is configured for), without torch, SB3, matplotlib, pygame or ray,
@@ -131,7 +131,7 @@ def test_core_install_works_without_the_extras(core_venv: Path, tmp_path: Path) 
     assert str(core_venv) in out["rotor_gym_file"]
     assert out["x3_after_2s"] >= 0.0
     assert out["observed_obs_shape"] == [3]
-    assert out["decay_rate"] > 1.0  # README: certified rate 4.20 1/s
+    assert out["decay_rate"] > 1.0  # docs/paper.md: certified rate 4.20 1/s
     assert out["lqi_stuck"] == 0.0 and out["lqi_rms"] < 1e-2
     errors = out["errors"]
     assert "rotor-gym[agents]" in errors["load_agent"]
@@ -149,11 +149,14 @@ def test_core_install_works_without_the_extras(core_venv: Path, tmp_path: Path) 
 def test_core_install_command(core_venv: Path, tmp_path: Path) -> None:
     """``rotor-gym`` runs on the core install; a subcommand needing an extra names it."""
     exe = core_venv / "bin" / "rotor-gym"
-    for argv in (["--help"], ["demo", "--help"], ["train", "--help"], ["ablation", "--help"]):
+    from agents.cli import COMMANDS
+
+    for words in ([], ["bench"], *(name.split() for name in COMMANDS)):  # every --help
         proc = subprocess.run(
-            [str(exe), *argv], cwd=tmp_path, capture_output=True, text=True, timeout=120
-        )
-        assert proc.returncode == 0, (argv, proc.stderr[-2000:])
+            [str(exe), *words, "--help"], cwd=tmp_path, capture_output=True, text=True,
+            timeout=120,
+        )  # fmt: skip
+        assert proc.returncode == 0, (words, proc.stderr[-2000:])
     proc = subprocess.run(
         [str(exe), "bench", "env", "--quick"],
         cwd=tmp_path,
