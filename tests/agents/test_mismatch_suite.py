@@ -1,6 +1,7 @@
 """The versioned robustness suite ``mismatch-v1``: what it covers (tied to its description
-and docs/mismatch.md), the scenario ``disturbance`` field, and a run through the harness
-and the ``evaluate`` command with the three LQI baselines."""
+in docs/mismatch.md and its results in docs/agents.md), the scenario ``disturbance``
+field, and a run through the harness and the ``evaluate`` command with the three LQI
+baselines."""
 
 from __future__ import annotations
 
@@ -55,8 +56,10 @@ def test_mismatch_v1_covers_what_it_says() -> None:
 
     for sc in s.scenarios:
         gym.make("RotorFriction-v0", **sc.env_kwargs(DEFAULT_PARAMS)).close()
-    doc = DOC.read_text()
-    assert "46 scenarios" in doc and "2026-12-21" in doc
+    assert "(46 scenarios)" in DOC.read_text()
+    agents_doc = (DOC.parent / "agents.md").read_text()
+    result = agents_doc[agents_doc.index("## Result on `mismatch-v1` (46 scenarios)") :]
+    assert "2026-12-21" in result and "--suite mismatch-v1" in result
 
 
 def test_scenario_disturbance_field() -> None:
