@@ -215,7 +215,10 @@ def test_bench_vector_bar_on_stderr_rows_on_stdout(
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "\r" not in out
-    assert out.count("N=    1:") == 6  # 3 implementations x 2 workloads, one line each
+    from agents.cli.bench_vector import IMPLEMENTATIONS, WORKLOADS
+
+    # one line per implementation and workload
+    assert out.count("N=    1:") == len(IMPLEMENTATIONS) * len(WORKLOADS)
     assert "| native vector env | random | 1 |" in out
     assert "bench vector" in fake.getvalue()
 
