@@ -33,6 +33,12 @@ rotors in branch-free loops that vectorise, then runs every other rotor through 
 algorithm (:func:`_period_events`). Both use the same functions, so the pass a rotor takes
 never changes its numbers. ``tanh`` of the Stribeck terms is :func:`fast_tanh` (pure
 arithmetic, so those loops vectorise; a ``libm`` call keeps LLVM from vectorising them).
+
+Torques on the discs and rotors with parameters of their own: :func:`step_torques` adds
+torques on either disc, held over the period, exactly (the lower-disc torque moves the
+twist coordinate, :func:`step_torques`); :func:`advance_each` advances N rotors each with
+its own coefficient vector (the columns of one ``(N_COEF, N)`` array, so that its fast
+pass vectorises too) and torques, with the numbers of :func:`step_torques`.
 """
 
 from __future__ import annotations
@@ -55,12 +61,14 @@ __all__ = [
     "STEEP_TOL",
     "STIFFNESS_STEP",
     "advance",
+    "advance_each",
     "check_substeps",
     "fast_tanh",
     "h_max",
     "hermite_root",
     "mode",
     "step",
+    "step_torques",
     "stepper_coefficients",
     "stuck",
 ]
@@ -94,7 +102,8 @@ _STEEP, _W1, _W2 = 12, 13, 14  # the steepness rule (_pieces)
 _L1R, _L1I, _L2R, _L2I = 15, 16, 17, 18  # stick eigenvalues lam1, lam2
 _REP, _REAL = 19, 20  # 1.0: repeated eigenvalue; 1.0: real distinct eigenvalues
 _HMAX = 21  # largest sub-step [s]
-N_COEF = 22
+_KM = 22  # motor constant km (the added torques of step_torques as a voltage)
+N_COEF = 23
 
 
 def h_max(params: RotorParams, max_step: float) -> float:
@@ -133,6 +142,7 @@ def stepper_coefficients(params: RotorParams, max_step: float = DEFAULT_MAX_STEP
     c[[_L1R, _L1I, _L2R, _L2I]] = (lam1.real, lam1.imag, lam2.real, lam2.imag)
     c[[_REP, _REAL]] = (float(repeated), float(real))
     c[_HMAX] = h_max(p, ms)
+    c[_KM] = p.km
     c.setflags(write=False)
     return c
 
@@ -574,6 +584,28 @@ def step(
     return _period_events(c, x1, x2, x3, u, n_sub, h)
 
 
+def step_torques(
+    c: Any, x1: float, x2: float, x3: float, u: float, tu: float, tl: float, dt: float
+) -> tuple[float, float, float, float, bool]:
+    """:func:`step` with the torques ``tu`` on the upper and ``tl`` on the lower disc
+    [N m] added to (12), held over the period like ``u``::
+
+        x2' = (km u + tu - k_theta x1 - bup x2) / Ju
+        x3' in (k_theta x1 + tl - Tfl(x3)) / Jl        (stick while |k_theta x1 + tl| <= Tsl)
+
+    In the twist coordinate ``z1 = x1 + tl/k_theta`` this is (12) itself with the input
+    ``u + (tu + tl)/km`` (``z1' = x1'``, ``k_theta x1 + tl = k_theta z1``): the string
+    carries the lower-disc torque, so the stick test, the breakaway level and the slip
+    dynamics all include it, and :func:`step` in ``z1`` is exact over the period (stick
+    in closed form, switches located to round-off). Zero torques are :func:`step` itself,
+    bit for bit."""
+    if tu == 0.0 and tl == 0.0:
+        return step(c, x1, x2, x3, u, dt)
+    shift = tl / c[_K]
+    n1, n2, n3, dth, ok = step(c, x1 + shift, x2, x3, u + (tu + tl) / c[_KM], dt)
+    return n1 - shift, n2, n3, dth, ok
+
+
 def _slip_rows(
     c: Any, x1r: Any, x2r: Any, x3r: Any, u: Any, thr: Any, flag: Any, h: float,
     fast_t: float,
@@ -701,4 +733,163 @@ def advance(c: Any, X: Any, u: Any, dt: float, fast: bool, flag: Any) -> int:
             X[1, i] = x2
             X[2, i] = x3
             X[3, i] = dth
+    return -1
+
+
+def period_columns(CT: Any, dt: float, P: Any) -> None:
+    """What :func:`advance_each` needs per rotor for the control period ``dt``, computed
+    once per coefficient column ``CT[:, i]``: ``P[0, i]`` the bound ``fast_t`` of
+    :func:`_period` (0: several sub-steps, no fast pass), ``P[1, i]``, ``P[2, i]`` the
+    stick step's ``exp(lam1 dt)``, ``exp(lam2 dt)`` of :func:`_stick_rows` (real distinct
+    eigenvalues and one sub-step; else 0)."""
+    for i in range(CT.shape[1]):
+        c = CT[:, i]
+        ft = _period(c, dt)[2]
+        P[0, i] = ft
+        if ft > 0.0 and c[_REAL] != 0.0:  # one sub-step: h = dt / 1 = dt
+            P[1, i] = cmath.exp(complex(c[_L1R]) * dt).real
+            P[2, i] = cmath.exp(complex(c[_L2R]) * dt).real
+        else:
+            P[1, i] = 0.0
+            P[2, i] = 0.0
+
+
+def _slip_rows_each(
+    CT: Any, x1r: Any, x2r: Any, x3r: Any, u: Any, thr: Any, flag: Any, h: float, ft: Any
+) -> None:
+    """:func:`_slip_rows` with a coefficient column ``CT[:, i]`` and a bound ``ft[i]`` per
+    rotor (the column views of the ``(N_COEF, N)`` layout load contiguously across rotors,
+    so the loop vectorises as :func:`_slip_rows` does)."""
+    for i in range(x1r.size):
+        n1, n2, n3, dth, ok = _slip_fast(CT[:, i], x1r[i], x2r[i], x3r[i], u[i], h, ft[i])
+        x1r[i] = n1
+        x2r[i] = n2
+        x3r[i] = n3
+        thr[i] = dth
+        flag[i] = 0.0 if ok else 1.0
+
+
+def _gather_slip_each(CT: Any, P: Any, X: Any, u: Any, h: float, flag: Any) -> None:
+    """:func:`_gather_slip` with a coefficient column per rotor (gathered with the states
+    when the slipping rotors are fewer than half)."""
+    n = X.shape[1]
+    x1r, x2r, x3r, thr = X[0], X[1], X[2], X[3]
+    slipping = 0
+    for i in range(n):
+        slipping += 0 if x3r[i] == 0.0 else 1
+    if 2 * slipping >= n:
+        _slip_rows_each(CT, x1r, x2r, x3r, u, thr, flag, h, P[0])
+        return
+    idx = np.empty(slipping, dtype=np.int64)
+    j = 0
+    for i in range(n):
+        thr[i] = 0.0
+        flag[i] = 1.0
+        if x3r[i] != 0.0:
+            idx[j] = i
+            j += 1
+    G = np.empty((7, slipping))
+    GC = np.empty((CT.shape[0], slipping))
+    for j in range(slipping):
+        i = idx[j]
+        G[0, j] = x1r[i]
+        G[1, j] = x2r[i]
+        G[2, j] = x3r[i]
+        G[3, j] = u[i]
+        G[6, j] = P[0, i]
+        for k in range(CT.shape[0]):
+            GC[k, j] = CT[k, i]
+    _slip_rows_each(GC, G[0], G[1], G[2], G[3], G[4], G[5], h, G[6])
+    for j in range(slipping):
+        i = idx[j]
+        x1r[i] = G[0, j]
+        x2r[i] = G[1, j]
+        x3r[i] = G[2, j]
+        thr[i] = G[4, j]
+        flag[i] = G[5, j]
+
+
+def _stick_rows_each(CT: Any, P: Any, X: Any, u: Any, h: float, flag: Any) -> None:
+    """:func:`_stick_rows` with a coefficient column and the stick step's exponentials
+    (:func:`period_columns`) per rotor: every stuck rotor of a one-sub-step period with
+    real distinct eigenvalues whose stick step cannot reach the static level is advanced
+    (``flag = 0``), branch-free; the rotors with an extremum inside in a scalar loop."""
+    x1r, x2r, x3r = X[0], X[1], X[2]
+    n = x1r.size
+    for i in range(n):
+        c = CT[:, i]
+        x1 = x1r[i]
+        x2 = x2r[i]
+        l1, l2 = c[_L1R], c[_L2R]
+        _, _, _, e1, e2 = _stick_end(
+            c[_B2], c[_A21], l1, l2, l1 - l2, P[1, i], P[2, i], x1, x2, u[i]
+        )
+        ok = (flag[i] != 0.0) & (x3r[i] == 0.0) & (P[0, i] > 0.0) & (c[_REAL] != 0.0)
+        ok &= stuck(c, x1) & stuck(c, e1) & (x2 * e2 >= 0.0)
+        x1r[i] = e1 if ok else x1
+        x2r[i] = e2 if ok else x2
+        flag[i] = 0.0 if ok else flag[i]
+    for i in range(n):
+        if flag[i] == 0.0 or x3r[i] != 0.0 or not P[0, i] > 0.0 or CT[_REAL, i] == 0.0:
+            continue
+        c = CT[:, i]
+        x1 = x1r[i]
+        x2 = x2r[i]
+        if not stuck(c, x1):
+            continue
+        l1, l2 = c[_L1R], c[_L2R]
+        x1eq, mc1, mc2, e1, e2 = _stick_end(
+            c[_B2], c[_A21], l1, l2, l1 - l2, P[1, i], P[2, i], x1, x2, u[i]
+        )
+        if stuck(c, e1) and x2 * e2 < 0.0:
+            if _extremum_clear(c, complex(l1), complex(l2), x1eq, complex(mc1), complex(mc2), h):
+                x1r[i] = e1
+                x2r[i] = e2
+                flag[i] = 0.0
+
+
+def advance_each(CT: Any, P: Any, X: Any, u: Any, D: Any, dt: float, fast: bool, W: Any) -> int:
+    """:func:`advance` for rotors with parameters of their own and added torques: rotor
+    ``i`` (column ``i`` of ``X``) runs :func:`step_torques` with the coefficient column
+    ``CT[:, i]`` (``CT`` of shape ``(N_COEF, N)``: the coefficient vectors as columns) and
+    the torques ``D[0, i]`` (upper disc), ``D[1, i]`` (lower disc) [N m]; ``P`` is
+    :func:`period_columns` of ``CT`` for this ``dt``. Row 3 of ``X`` := the lower-disc
+    angle increment. ``fast`` enables the fast pass (one-sub-step slip and stick,
+    :func:`_gather_slip_each`, :func:`_stick_rows_each`), which never changes a number:
+    rotor ``i`` gets the one-rotor stepper's numbers on its coefficients. ``W`` (at least
+    ``(3, N)``) is work space.
+
+    Returns -1, or the index of the first rotor whose period failed; ``X`` is then partly
+    advanced (the shell restores it)."""
+    n = X.shape[1]
+    ue, shift, flag = W[0], W[1], W[2]
+    for i in range(n):  # the twist coordinate of the torques (step_torques), branch-free
+        tu = D[0, i]
+        tl = D[1, i]
+        on = (tu != 0.0) | (tl != 0.0)
+        sh = tl / CT[_K, i]
+        x1 = X[0, i]
+        X[0, i] = x1 + sh if on else x1
+        ue[i] = u[i] + (tu + tl) / CT[_KM, i] if on else u[i]
+        shift[i] = sh if on else 0.0
+    if fast:  # one-sub-step periods have h = dt / 1 = dt; the others fail the bound 0
+        _gather_slip_each(CT, P, X, ue, dt, flag)
+        _stick_rows_each(CT, P, X, ue, dt, flag)
+    else:
+        for i in range(n):
+            flag[i] = 1.0
+    for i in range(n):
+        if flag[i] != 0.0:
+            c = CT[:, i]
+            n_sub, h, _ = _period(c, dt)
+            x1, x2, x3, dth, ok = _period_events(c, X[0, i], X[1, i], X[2, i], ue[i], n_sub, h)
+            if not ok:
+                return i
+            X[0, i] = x1
+            X[1, i] = x2
+            X[2, i] = x3
+            X[3, i] = dth
+    for i in range(n):
+        if shift[i] != 0.0:
+            X[0, i] = X[0, i] - shift[i]
     return -1

@@ -10,6 +10,7 @@ import textwrap
 from typing import Any
 
 __all__ = [
+    "BENCH_RANDOMISED",
     "CommandError",
     "HelpFormatter",
     "add_deprecated_alias",
@@ -85,6 +86,21 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         ):
             return text
         return super()._get_help_string(action)
+
+
+#: The randomised case of both benchmarks (``gym.make`` keyword arguments): every field
+#: that can be randomised x U(0.9, 1.1), drawn per reset, and filtered noise torques on
+#: both discs (the vector env's rotors then run on coefficient columns of their own).
+BENCH_RANDOMISED: dict[str, Any] = {
+    "param_ranges": {
+        f: (0.9, 1.1)
+        for f in ("Ju", "km", "bup", "k_theta", "Jl", "Tsl", "T1", "T2", "w1", "w2", "bl")
+    },
+    "disturbance": {
+        "upper": {"kind": "noise", "std": 0.05, "tau": 0.5},
+        "lower": {"kind": "noise", "std": 0.01, "tau": 0.5},
+    },
+}
 
 
 class _DeprecatedAlias(argparse.Action):

@@ -1,12 +1,12 @@
 """``rotor-gym bench env``: single-env speed beside Pendulum-v1, and accuracy.
 
-Steps RotorFriction-v0, RotorFrictionObserved-v0 (the SPR observer in the loop) and
-Gymnasium's Pendulum-v1, each made by gym.make, with random actions, interleaved over
-several rounds in one process. Prints each env's median steps per second and its ratio
-to Pendulum-v1: absolute rates vary with the machine and its load, the ratio compares.
-Then prints the simulator's largest state error over the paper's 20 s stick-slip run
-(u = 2 V from rest, dt = 0.01 s) against a high-accuracy reference (scipy's DOP853,
-rtol 1e-12).
+Steps RotorFriction-v0, RotorFrictionObserved-v0 (the SPR observer in the loop),
+RotorFriction-v0 with randomised physics and disturbance torques, and Gymnasium's
+Pendulum-v1, each made by gym.make, with random actions, interleaved over several rounds
+in one process. Prints each env's median steps per second and its ratio to Pendulum-v1:
+absolute rates vary with the machine and its load, the ratio compares. Then prints the
+simulator's largest state error over the paper's 20 s stick-slip run (u = 2 V from rest,
+dt = 0.01 s) against a high-accuracy reference (scipy's DOP853, rtol 1e-12).
 """
 
 from __future__ import annotations
@@ -17,14 +17,17 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents.cli._common import describe, positive_int
+from agents.cli._common import BENCH_RANDOMISED, describe, positive_int
 
-#: The envs measured beside Pendulum-v1: id -> keyword arguments of ``gym.make``. Every
-#: case is stepped in the same rounds (interleaved with Pendulum) and gets its own ratio.
-CASES: dict[str, dict[str, Any]] = {
-    "RotorFriction-v0": {},
+#: The envs measured beside Pendulum-v1: label -> (id, keyword arguments of ``gym.make``).
+#: Every case is stepped in the same rounds (interleaved with Pendulum) and gets its own
+#: ratio.
+CASES: dict[str, tuple[str, dict[str, Any]]] = {
+    "RotorFriction-v0": ("RotorFriction-v0", {}),
     # the SPR observer in the loop, 10 sub-steps (required ratio >= 0.3 to Pendulum-v1, goal >= 1)
-    "RotorFrictionObserved-v0": {},
+    "RotorFrictionObserved-v0": ("RotorFrictionObserved-v0", {}),
+    # randomised physics and noise torques on both discs (agents.cli._common)
+    "RotorFriction-v0, randomised physics + torques": ("RotorFriction-v0", BENCH_RANDOMISED),
 }
 
 HELP = "single-env steps per second as a ratio to Pendulum-v1, and accuracy"
@@ -82,12 +85,12 @@ def run(args: argparse.Namespace) -> int:
     # one bar step per measurement (between the timed loops, never inside one)
     total = len(CASES) + rounds * (len(CASES) + 1) + 1
     with progress(total, "bench env", unit="run") as bar:
-        for name, kwargs in CASES.items():  # warm-up: compiled kernels load (or compile) here
-            steps_per_second(name, 10, **kwargs)
+        for env_id, kwargs in CASES.values():  # warm-up: compiled kernels load (or compile)
+            steps_per_second(env_id, 10, **kwargs)
             bar.update()
         for _ in range(rounds):
-            for name, kwargs in CASES.items():
-                rates[name].append(steps_per_second(name, steps, **kwargs))
+            for name, (env_id, kwargs) in CASES.items():
+                rates[name].append(steps_per_second(env_id, steps, **kwargs))
                 bar.update()
             pend.append(steps_per_second("Pendulum-v1", steps))
             bar.update()

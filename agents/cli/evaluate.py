@@ -31,19 +31,37 @@ EPILOG = """examples:
   rotor-gym evaluate --load runs/ppo-obs --policy lqi --out runs/eval --jobs 2
   rotor-gym evaluate --policy lqi --sweep setpoint --out runs/sweeps
   rotor-gym evaluate --policy lqi --measurement encoders --out runs/eval-enc
+  rotor-gym evaluate --suite mismatch-v1 --policy lqi --policy lqi-encoders \\
+      --policy lqi-numdiff --load ppo-observer-integral --jobs 2 --no-plots \\
+      --out runs/mismatch-v1
 """
 
-_BUILTIN = ("open-loop", "lqi", "lqi-state")
+_BUILTIN = ("open-loop", "lqi", "lqi-encoders", "lqi-numdiff", "lqi-state")
+#: The estimator behind the x_hat of a built-in LQI (evaluate's keyword arguments).
+_ESTIMATOR_KWARGS: dict[str, dict[str, Any]] = {
+    # the encoder observer on both encoder angles (observers.rotor.encoders)
+    "lqi-encoders": {
+        "env_kwargs": {"observe_encoders": True},
+        "observer_kwargs": {"measurement": "encoders"},
+    },
+    # differentiated encoder angles, 10 Hz Butterworth (observers.rotor.numdiff)
+    "lqi-numdiff": {"observer_kwargs": {"estimator": "numdiff"}},
+}
 
 
-def _builtin(name: str) -> tuple[Any, str]:
+def _builtin(name: str) -> tuple[Any, str, dict[str, Any]]:
+    """A built-in policy, its label and the ``evaluate`` arguments it needs."""
     from agents.baselines import LQIController, OpenLoopController
 
     if name == "open-loop":
-        return OpenLoopController(), "open-loop"
+        return OpenLoopController(), "open-loop", {}
     if name == "lqi":
-        return LQIController(), "LQI (x_hat)"
-    return LQIController(observation="state"), "LQI (true state)"
+        return LQIController(), "LQI (x_hat)", {}
+    if name == "lqi-encoders":
+        return LQIController(), "LQI (x_hat, encoder observer)", _ESTIMATOR_KWARGS[name]
+    if name == "lqi-numdiff":
+        return LQIController(), "LQI (x_hat, numerical differentiation)", _ESTIMATOR_KWARGS[name]
+    return LQIController(observation="state"), "LQI (true state)", {}
 
 
 def _slug(label: str) -> str:
@@ -61,8 +79,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=[],
         choices=_BUILTIN,
         metavar="NAME",
-        help="a built-in controller: open-loop (constant voltage), lqi (LQI on the observer's "
-        "estimate) or lqi-state (LQI on the true state, a bound); repeatable",
+        help="a built-in controller: open-loop (constant voltage), lqi (LQI on the SPR "
+        "observer's estimate), lqi-encoders (LQI on the encoder observer's estimate), "
+        "lqi-numdiff (LQI on differentiated encoder angles) or lqi-state (LQI on the true "
+        "state, a bound); repeatable",
     )
     p.add_argument(
         "--load",
@@ -128,22 +148,26 @@ def run(args: argparse.Namespace) -> int:
     suite = sweep_suite(args.sweep) if args.sweep else args.suite
     results = []
     training: dict[str, str] = {}
-    policies: list[tuple[Any, str]] = [_builtin(p) for p in args.policy]
+    policies: list[tuple[Any, str, dict[str, Any]]] = [_builtin(p) for p in args.policy]
     if args.load:
         from agents.training import load_agent
 
         for path in args.load:
             agent = load_agent(path, variant=args.variant)
-            policies.append((agent, agent.name))
+            policies.append((agent, agent.name, {}))
             steps, wall = agent.meta.get("num_timesteps"), agent.meta.get("train_wall_time_s")
             if steps is not None and wall is not None:
                 training[agent.name] = f"{steps} steps, {wall / 60:.1f} min"
-    extra: dict[str, Any] = {}
     if args.measurement == "encoders":  # the encoder observer behind every x_hat
-        extra = {"env_kwargs": {"observe_encoders": True}}
-        extra["observer_kwargs"] = {"measurement": "encoders"}
-        policies = [(p, f"{label}, encoders") for p, label in policies]
-    for policy, label in policies:
+        own = [p for p in args.policy if p in _ESTIMATOR_KWARGS]
+        if own:
+            raise CommandError(
+                f"--measurement encoders sets the estimator of every policy; {own} choose "
+                "their own (leave one of the two out)"
+            )
+        extra = _ESTIMATOR_KWARGS["lqi-encoders"]
+        policies = [(p, f"{label}, encoders", extra) for p, label, _ in policies]
+    for policy, label, kwargs in policies:
         res = evaluate(
             policy,
             suite,
@@ -152,9 +176,10 @@ def run(args: argparse.Namespace) -> int:
             record=not args.no_plots,
             name=label,
             progress=None,  # a bar on a terminal, nothing in a pipe
-            **extra,
+            **kwargs,
         )
         print_table(f"{res.policy} on {res.ran}\n\n{res.table()}\n", res.rich_table())
+        print(f"{res.policy}: {len(res.results)} scenarios in {res.wall_time:.1f} s")
         res.save(args.out / _slug(label), plots=not args.no_plots)
         results.append(res)
     table = compare_table(results, training or None)
