@@ -30,6 +30,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import cont2discrete
 
+from agents.envs.features import slip_input
 from agents.policies import ScenarioContext
 from rotor_gym import (
     DEFAULT_PARAMS,
@@ -98,8 +99,7 @@ def slip_equilibrium(params: RotorParams, omega: float) -> SlipEquilibrium:
     p = params
     t = float(friction_torque(w, p))
     x = np.array((t / p.k_theta, w, w))
-    u = (p.bup * w + t) / p.km
-    return SlipEquilibrium(w, x, u, float(friction_slope(w, p)))
+    return SlipEquilibrium(w, x, float(slip_input(p, w)), float(friction_slope(w, p)))
 
 
 def linearize_slip(

@@ -128,6 +128,8 @@ class PolicyVectorEnv(
         # the id's training settings under the given arguments (as the single env's)
         shaping, env_kwargs = training_defaults(self.env_id, shaping, env_kwargs)
         self.feedforward = feedforward_of(self.env_id, feedforward)
+        self._ff_w = np.full(int(num_envs), np.nan)  # set-points of the cached feed-forward
+        self._ff = np.zeros(int(num_envs))
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
@@ -294,9 +296,11 @@ class PolicyVectorEnv(
     ) -> tuple[NDArray[np.float32], F64, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         """Step all sub-envs; sub-envs that finished last step are reset (NEXT_STEP)."""
         if self.feedforward:  # the single env's SetpointFeedforward, row by row
+            if not np.array_equal(self._ff_w, self.omega_ref):  # new set-points only
+                self._ff_w = self.omega_ref.copy()
+                self._ff = feedforward_action(self.nominal, self._ff_w)
             raw = np.asarray(actions, dtype=np.float64).reshape(self.num_envs)
-            ff = feedforward_action(self.nominal, self.omega_ref)
-            actions = np.clip(raw + ff, -1.0, 1.0).astype(np.float32).reshape(self.num_envs, 1)
+            actions = np.clip(raw + self._ff, -1.0, 1.0).astype(np.float32).reshape(-1, 1)
         obs, _, terminated, truncated, info = self.inner.step(actions)
         a = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs), -1.0, 1.0)
         pend = self._pending.copy()

@@ -33,6 +33,7 @@ __all__ = [
     "TrackingShaping",
     "TrueStateObservation",
     "feedforward_action",
+    "slip_input",
 ]
 
 
@@ -70,17 +71,21 @@ class ObservationScale:
         return np.array((x[0] / self.twist, x[1] / self.speed, x[2] / self.speed))
 
 
-def feedforward_action(params: RotorParams, omega_ref: Any) -> Any:
-    """Normalised steady-state input of the slip equilibrium at ``omega_ref``.
+def slip_input(params: RotorParams, omega_ref: Any) -> Any:
+    """Voltage of the slip equilibrium at ``omega_ref`` [V], scalar or array.
 
     Both discs at ``omega_ref`` with a constant twist: ``k_theta x1 = Tfl(omega_ref)``
     (lower disc) and ``km u = k_theta x1 + bup omega_ref`` (upper disc), so
-    ``u* = (bup omega_ref + Tfl(omega_ref)) / km``, returned as ``u* / u_max`` (the LQI's
-    feed-forward, :func:`agents.baselines.design_lqi`). Scalar or array ``omega_ref``.
+    ``u* = (bup omega_ref + Tfl(omega_ref)) / km`` (the LQI's equilibrium,
+    :func:`agents.baselines.slip_equilibrium`).
     """
-    w = np.asarray(omega_ref, dtype=np.float64)
-    u = (params.bup * w + np.asarray(friction_torque(w, params), dtype=np.float64)) / params.km
-    out = u / params.u_max
+    return (params.bup * omega_ref + friction_torque(omega_ref, params)) / params.km
+
+
+def feedforward_action(params: RotorParams, omega_ref: Any) -> Any:
+    """Normalised steady-state input ``u*(omega_ref) / u_max`` (:func:`slip_input`), the
+    LQI's feed-forward as an action. Scalar or array ``omega_ref``."""
+    out = np.asarray(slip_input(params, np.asarray(omega_ref, dtype=np.float64))) / params.u_max
     return float(out) if out.ndim == 0 else out
 
 
@@ -98,11 +103,15 @@ class SetpointFeedforward(gym.ActionWrapper[Any, Any, Any]):
     def __init__(self, env: gym.Env[Any, Any], params: RotorParams) -> None:
         super().__init__(env)
         self.params = params
+        self._w = math.nan  # the set-point the cached feed-forward belongs to
+        self._ff = 0.0
 
     def action(self, action: Any) -> Any:
+        w = float(_base(self.env).omega_ref)
+        if w != self._w:  # a new set-point (reset): the law (13) once, not every step
+            self._w, self._ff = w, feedforward_action(self.params, w)
         a = np.asarray(action, dtype=np.float64)
-        ff = feedforward_action(self.params, float(_base(self.env).omega_ref))
-        return np.clip(a + ff, -1.0, 1.0).astype(np.float32)
+        return np.clip(a + self._ff, -1.0, 1.0).astype(np.float32)
 
 
 class TrackingShaping(gym.Wrapper[Any, Any, Any, Any]):
