@@ -12,6 +12,7 @@ from typing import Any
 
 from agents.artifacts import Agent
 from agents.checkpoints import Checkpointer
+from agents.envs.factory import estimator_kwargs
 from agents.io import atomic_write_json
 from rotor_gym.extras import requires_extra
 
@@ -120,13 +121,7 @@ class EvalCallback(BaseCallback):
         observer_kwargs: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__(verbose=0)
-        # an estimator of the factory in the loop (agents.envs.split_observer_kwargs) is
-        # evaluated with that estimator; the SPR observer's own options stay at the
-        # evaluation defaults
-        okw = dict(observer_kwargs or {})
-        self.observer_kwargs = {
-            k: okw[k] for k in ("estimator", "estimator_options") if okw.get(k) is not None
-        }
+        self.observer_kwargs = estimator_kwargs(observer_kwargs)
         self.out = Path(out_dir)
         self.eval_freq = int(eval_freq)
         self.suite = suite
@@ -216,10 +211,7 @@ class ParityCallback(BaseCallback):
     ) -> None:
         super().__init__(verbose=0)
         self.feedforward = bool(feedforward)
-        okw = dict(observer_kwargs or {})
-        self.observer_kwargs = {
-            k: okw[k] for k in ("estimator", "estimator_options") if okw.get(k) is not None
-        }
+        self.observer_kwargs = estimator_kwargs(observer_kwargs)
         self.out = Path(out_dir)
         self.eval_freq = int(eval_freq)
         self._target = target

@@ -54,12 +54,6 @@ class ParityTarget:
         return {"suite": self.suite, "lqi_rms": self.lqi_rms, "ratio": self.ratio}
 
 
-def _estimator_key(observer_kwargs: Mapping[str, Any] | None) -> str:
-    okw = dict(observer_kwargs or {})
-    keep = {k: okw[k] for k in ("estimator", "estimator_options") if okw.get(k) is not None}
-    return json.dumps(keep, sort_keys=True, default=str)
-
-
 def parity_target(
     suite: str = PARITY_SUITE,
     *,
@@ -88,14 +82,11 @@ def parity_target(
     if not (math.isfinite(ratio) and ratio > 0.0):
         raise ValueError(f"ratio must be finite and > 0, got {ratio!r}")
     from agents.baselines import LQIController
+    from agents.envs.factory import estimator_kwargs
     from agents.evaluation import evaluate
 
-    okw = {
-        k: v
-        for k, v in dict(observer_kwargs or {}).items()
-        if k in ("estimator", "estimator_options") and v is not None
-    }
-    key = f"{suite}|{_estimator_key(okw)}"
+    okw = estimator_kwargs(observer_kwargs)
+    key = f"{suite}|{json.dumps(okw, sort_keys=True, default=str)}"
     if key not in _CACHE:
         res = evaluate(LQIController(), suite, observer_kwargs=okw or None, record=False)
         _CACHE[key] = dict(res.aggregate)

@@ -39,6 +39,7 @@ from agents.envs.setpoints import TRAINING_RANDOMIZE, SetpointRandomizer, random
 from rotor_gym import RotorParams
 
 __all__ = [
+    "estimator_kwargs",
     "feedforward_of",
     "make_base_env",
     "make_policy_env",
@@ -89,6 +90,14 @@ def split_observer_kwargs(
             f"estimator/estimator_options, got {sorted(rest)}"
         )
     return name, options, rest
+
+
+def estimator_kwargs(observer_kwargs: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The ``estimator``/``estimator_options`` entries of an ``observer_kwargs`` (those
+    that are set): what an evaluation of a policy trained with it puts in the loop (the
+    SPR observer's own options stay at the evaluation defaults)."""
+    okw = dict(observer_kwargs or {})
+    return {k: okw[k] for k in ("estimator", "estimator_options") if okw.get(k) is not None}
 
 
 def make_base_env(
