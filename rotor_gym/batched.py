@@ -68,10 +68,8 @@ class BatchedRotorStepper(BoundStepper):
 
     #: ``True``: the compiled fast pass takes the common cases (see the class notes)
     fast_pass = True
-    _flag = np.zeros(0)  # work buffer, replaced by a large enough one on first use
-    _tiled = np.zeros((N_COEF, 0))  # this stepper's column per rotor (advance_each)
-    _zeros = np.zeros((2, 0))  # no torques (advance_each)
-    _work = np.zeros((3, 0))  # work space of advance_each
+    _work = np.zeros((3, 0))  # work space of the kernel, grown to the largest batch seen
+    _periods: tuple[float, F64] | None = None  # (dt, period_columns) of this stepper's vector
 
     def advance(
         self,
@@ -112,45 +110,35 @@ class BatchedRotorStepper(BoundStepper):
         Notes
         -----
         No validation (hot path); :func:`batched_transition` is the checked entry point.
-        Without ``coefficients`` and ``torques`` the rotors run
-        :func:`rotor_gym.stepper.advance`; with either,
-        :func:`rotor_gym.stepper.advance_each` (a fast pass of its own over the
-        coefficient columns): the same numbers as the one-rotor stepper either way.
+        Every case runs :func:`rotor_gym.stepper.advance` (compiled) or
+        :func:`rotor_gym.stepper.step_torques` per rotor (plain Python): the same numbers
+        as the one-rotor stepper.
         """
         k = self.kernel
-        each = coefficients is not None or torques is not None
+        dtf = float(dt)
         if k.compiled:
             n = X.shape[1]
             before = X.copy()  # all or nothing: a failed rotor restores the batch
-            if each:
-                C = self._columns(n) if coefficients is None else coefficients
-                D = self._no_torques(n) if torques is None else torques
-                P = self.period_columns(C, dt) if periods is None else periods
-                if self._work.shape[1] < n:
-                    self._work = np.zeros((3, n))
-                bad = k.advance_each(C, P, X, u, D, float(dt), self.fast_pass, self._work)
+            if coefficients is None:
+                C, P = self._c, self._shared_periods(dtf)
             else:
-                if self._flag.size < n:
-                    self._flag = np.zeros(n)
-                bad = k.advance(self._c, X, u, float(dt), self.fast_pass, self._flag)
+                C = coefficients
+                P = self.period_columns(C, dtf) if periods is None else periods
+            if self._work.shape[1] < n:
+                self._work = np.zeros((3, n))
+            bad = k.advance(C, P, X, u, torques, dtf, self.fast_pass, self._work)
             if bad >= 0:
                 X[:] = before
                 raise self.failure(X[:3, bad], f"rotor {bad}: ")
             return
-        dtf = float(dt)
-        rows = X[:3].tolist()
-        if each:
-            n = X.shape[1]
-            cs = [self._c] * n if coefficients is None else coefficients.T.tolist()
-            d = [[0.0] * n, [0.0] * n] if torques is None else torques.tolist()
-            st = k.step_torques
-            out = [
-                st(c, a, b, s, v, tu, tl, dtf)
-                for c, a, b, s, v, tu, tl in zip(cs, *rows, u.tolist(), *d, strict=True)
-            ]
-        else:
-            c, step = self._c, k.step
-            out = [step(c, a, b, s, v, dtf) for a, b, s, v in zip(*rows, u.tolist(), strict=True)]
+        n = X.shape[1]
+        cs = [self._c] * n if coefficients is None else coefficients.T.tolist()
+        d = [[0.0] * n, [0.0] * n] if torques is None else torques.tolist()
+        st = k.step_torques  # zero torques: step itself, bit for bit
+        out = [
+            st(c, a, b, s, v, tu, tl, dtf)
+            for c, a, b, s, v, tu, tl in zip(cs, *X[:3].tolist(), u.tolist(), *d, strict=True)
+        ]
         for i, r in enumerate(out):
             if not r[4]:
                 raise self.failure(X[:3, i], f"rotor {i}: ")
@@ -180,18 +168,13 @@ class BatchedRotorStepper(BoundStepper):
         self.kernel.period_columns(coefficients, float(dt), P)
         return P
 
-    def _columns(self, n: int) -> F64:
-        """This stepper's coefficient column for ``n`` rotors (cached)."""
-        C = self._tiled
-        if C.shape[1] != n:
-            C = self._tiled = self.coefficient_columns([self.params] * n)
-        return C
-
-    def _no_torques(self, n: int) -> F64:
-        D = self._zeros
-        if D.shape[1] != n:
-            D = self._zeros = np.zeros((2, n))
-        return D
+    def _shared_periods(self, dt: float) -> F64:
+        """:meth:`period_columns` of this stepper's own vector for ``dt`` (cached)."""
+        if self._periods is None or self._periods[0] != dt:
+            P = np.zeros(3)
+            self.kernel.period_columns(self._c, dt, P)
+            self._periods = (dt, P)
+        return self._periods[1]
 
 
 def batched_transition(

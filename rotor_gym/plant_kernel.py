@@ -39,8 +39,7 @@ _FUNCS = (
     "fast_tanh", "hermite_root", "stuck", "mode", "_rk4", "_rk4_inline", "_slip_fast",
     "_pieces", "_slip", "_stick_eval", "_stick_root", "_extremum_clear", "_stick",
     "_period_events", "_period", "step", "_slip_rows", "_stick_end", "_gather_slip",
-    "_stick_rows", "advance", "step_torques", "period_columns", "_slip_rows_each",
-    "_gather_slip_each", "_stick_rows_each", "advance_each",
+    "_stick_rows", "advance", "step_torques", "period_columns",
 )  # fmt: skip
 _INLINE = frozenset(("fast_tanh", "stuck", "_rk4_inline", "_slip_fast", "_stick_end"))
 
@@ -49,13 +48,12 @@ class Kernel(NamedTuple):
     """The stepper's entry points on one executor.
 
     ``step(c, x1, x2, x3, u, dt) -> (x1, x2, x3, dtheta_l, ok)``,
-    ``advance(c, X, u, dt, fast, flag) -> int``,
-    ``step_torques(c, x1, x2, x3, u, tu, tl, dt) -> (x1, x2, x3, dtheta_l, ok)`` and
-    ``period_columns(CT, dt, P)`` and ``advance_each(CT, P, X, u, D, dt, fast, W) -> int``
+    ``step_torques(c, x1, x2, x3, u, tu, tl, dt) -> (x1, x2, x3, dtheta_l, ok)``,
+    ``period_columns(C, dt, P)`` and ``advance(C, P, X, u, D, dt, fast, W) -> int``
     (see :mod:`rotor_gym.stepper`), with
     ``c = coefficients(stepper_coefficients(...))``: the vector as this executor reads it
-    fastest (an array compiled, a list of floats in Python); ``CT`` a read-only
-    ``(N_COEF, N)`` array of such vectors as columns (compiled executor only: in Python
+    fastest (an array compiled, a list of floats in Python); ``C`` such an array, or a
+    read-only ``(N_COEF, N)`` array of them as columns (compiled executor only: in Python
     the shells loop over ``step_torques``).
     """
 
@@ -65,7 +63,6 @@ class Kernel(NamedTuple):
     compiled: bool
     step_torques: Callable[..., tuple[float, float, float, float, bool]]
     period_columns: Callable[..., None]
-    advance_each: Callable[..., int]
 
 
 _PYTHON = Kernel(
@@ -75,7 +72,6 @@ _PYTHON = Kernel(
     False,
     stepper.step_torques,
     stepper.period_columns,
-    stepper.advance_each,
 )
 _COMPILED: Kernel | None = None
 _JIT: bool | None = None  # None: not decided yet
@@ -83,6 +79,50 @@ _JIT: bool | None = None  # None: not decided yet
 
 def _disabled() -> bool:
     return os.environ.get("ROTOR_GYM_JIT", "1").strip().lower() in ("0", "false", "no", "off")
+
+
+_LAYOUTS: list[bool] = []  # set once the overloads below are registered
+
+
+def _register_layouts(numba: Any) -> None:
+    """Compile-time versions of :func:`rotor_gym.stepper._column`,
+    :func:`rotor_gym.stepper._entry` and :func:`rotor_gym.stepper._take`: the layout of
+    the coefficients (one vector shared by all rotors, or one column each) is known from
+    the argument's type, so each layout gets its own machine code from the one source,
+    without a test per rotor."""
+    if _LAYOUTS:
+        return
+    from numba.extending import overload
+
+    # (the implementations repeat the typing functions' signatures: numba compares them)
+    def shared(C: Any, i: Any) -> Any:
+        return C
+
+    def column(C: Any, i: Any) -> Any:
+        return C[:, i]
+
+    def take(C: Any, i: Any) -> Any:
+        return C[:, i]
+
+    def shared_entry(C: Any, k: Any, i: Any) -> Any:
+        return C[k]
+
+    def entry(C: Any, k: Any, i: Any) -> Any:
+        return C[k, i]
+
+    @overload(stepper._column, inline="always")
+    def _column(C: Any, i: Any) -> Any:
+        return shared if C.ndim == 1 else column
+
+    @overload(stepper._entry, inline="always")
+    def _entry(C: Any, k: Any, i: Any) -> Any:
+        return shared_entry if C.ndim == 1 else entry
+
+    @overload(stepper._take, inline="always")
+    def _take(C: Any, i: Any) -> Any:
+        return shared if C.ndim == 1 else take
+
+    _LAYOUTS.append(True)
 
 
 def _compile() -> Kernel | None:
@@ -118,6 +158,7 @@ def _compile() -> Kernel | None:
             cache[0] = False
             return numba.njit(cache=False, **opts)(func)
 
+    _register_layouts(numba)
     ns = dict(vars(stepper))  # the compiled functions' globals: each other, compiled
     for name in _FUNCS:
         f = getattr(stepper, name)
@@ -131,7 +172,6 @@ def _compile() -> Kernel | None:
         True,
         ns["step_torques"],
         ns["period_columns"],
-        ns["advance_each"],
     )
 
 

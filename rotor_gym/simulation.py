@@ -183,8 +183,8 @@ def simulate(
     out[0] = x
     a, b, c = float(x[0]), float(x[1]), float(x[2])
     if d is None:
-        for i, ui in enumerate(uu):
-            a, b, c, _ = st.step(a, b, c, float(ui), dt)
+        for i, ui in enumerate(uu.tolist()):
+            a, b, c, _ = st.step(a, b, c, ui, dt)
             out[i + 1] = (a, b, c)
         return out
     for i, (ui, (tu, tl)) in enumerate(zip(uu.tolist(), d.tolist(), strict=True)):

@@ -36,9 +36,10 @@ arithmetic, so those loops vectorise; a ``libm`` call keeps LLVM from vectorisin
 
 Torques on the discs and rotors with parameters of their own: :func:`step_torques` adds
 torques on either disc, held over the period, exactly (the lower-disc torque moves the
-twist coordinate, :func:`step_torques`); :func:`advance_each` advances N rotors each with
-its own coefficient vector (the columns of one ``(N_COEF, N)`` array, so that its fast
-pass vectorises too) and torques, with the numbers of :func:`step_torques`.
+twist coordinate). :func:`advance` takes one coefficient vector shared by all rotors or
+one per rotor (the columns of one ``(N_COEF, N)`` array, so that its fast pass vectorises
+in both layouts: :func:`_column`), and optional torques, with the numbers of
+:func:`step_torques`: the N-rotor algorithm is written once for every case.
 """
 
 from __future__ import annotations
@@ -61,12 +62,12 @@ __all__ = [
     "STEEP_TOL",
     "STIFFNESS_STEP",
     "advance",
-    "advance_each",
     "check_substeps",
     "fast_tanh",
     "h_max",
     "hermite_root",
     "mode",
+    "period_columns",
     "step",
     "step_torques",
     "stepper_coefficients",
@@ -606,15 +607,41 @@ def step_torques(
     return n1 - shift, n2, n3, dth, ok
 
 
+def _column(C: Any, i: int) -> Any:
+    """Rotor ``i``'s column of ``C`` (for reading): ``C`` itself where it is one vector
+    shared by all rotors (1-D), else ``C[:, i]``. Compiled, the choice is made once, at
+    compile time (:mod:`rotor_gym.plant_kernel`), so every loop over the rotors is one
+    loop for both layouts and vectorises for both. In plain Python the column is a list
+    of floats, as :func:`rotor_gym.plant_kernel.kernel` gives it (numpy's scalar complex
+    arithmetic differs from Python's in the last bits)."""
+    if isinstance(C, np.ndarray):
+        return (C[:, i] if C.ndim == 2 else C).tolist()
+    return C
+
+
+def _entry(C: Any, k: int, i: int) -> float:
+    """Entry ``k`` of rotor ``i``'s column of ``C`` (see :func:`_column`), read without
+    making a column (a view costs a reference count per rotor in the compiled loops)."""
+    return float(C[k, i] if isinstance(C, np.ndarray) and C.ndim == 2 else C[k])
+
+
+def _take(C: Any, i: Any) -> Any:
+    """The columns ``i`` (an index array) of ``C`` as a new ``(rows, len(i))`` array;
+    ``C`` itself where it is shared by all rotors (see :func:`_column`)."""
+    return C[:, i] if isinstance(C, np.ndarray) and C.ndim == 2 else C
+
+
 def _slip_rows(
-    c: Any, x1r: Any, x2r: Any, x3r: Any, u: Any, thr: Any, flag: Any, h: float,
-    fast_t: float,
-) -> None:  # fmt: skip
-    """:func:`_slip_fast` for every element of the rows, in place and branch-free (the loop
-    vectorises): a taken element gets ``flag = 0``, any other keeps its state
+    C: Any, P: Any, x1r: Any, x2r: Any, x3r: Any, u: Any, thr: Any, flag: Any, h: float
+) -> None:
+    """:func:`_slip_fast` for every element of the rows (rotor ``i`` on the coefficients
+    ``_column(C, i)`` and the bound ``_column(P, i)[0]``), in place and branch-free (the
+    loop vectorises): a taken element gets ``flag = 0``, any other keeps its state
     (``flag = 1``, ``thr = 0``)."""
     for i in range(x1r.size):
-        n1, n2, n3, dth, ok = _slip_fast(c, x1r[i], x2r[i], x3r[i], u[i], h, fast_t)
+        c = _column(C, i)
+        ft = _column(P, i)[0]
+        n1, n2, n3, dth, ok = _slip_fast(c, x1r[i], x2r[i], x3r[i], u[i], h, ft)
         x1r[i] = n1
         x2r[i] = n2
         x3r[i] = n3
@@ -637,34 +664,35 @@ def _stick_end(
     return x1eq, mc1, mc2, x1eq + (mc1 * E1 + mc2 * E2), l1 * mc1 * E1 + l2 * mc2 * E2
 
 
-def _gather_slip(c: Any, X: Any, u: Any, h: float, fast_t: float, flag: Any) -> None:
+def _gather_slip(C: Any, P: Any, X: Any, u: Any, h: float, flag: Any) -> None:
     """:func:`_slip_rows` over the rotors with ``x3 != 0``, gathered into contiguous rows
-    first when they are fewer than half (a loop over all rotors costs the same per rotor,
-    slipping or not); every other rotor gets ``flag = 1``."""
+    first (with their coefficient and period columns) when they are fewer than half (a
+    loop over all rotors costs the same per rotor, slipping or not); every other rotor
+    gets ``flag = 1``."""
     n = X.shape[1]
     x1r, x2r, x3r, thr = X[0], X[1], X[2], X[3]
     slipping = 0
     for i in range(n):
         slipping += 0 if x3r[i] == 0.0 else 1
     if 2 * slipping >= n:  # mostly slip: every rotor through the loop, in place
-        _slip_rows(c, x1r, x2r, x3r, u, thr, flag, h, fast_t)
+        _slip_rows(C, P, x1r, x2r, x3r, u, thr, flag, h)
         return
     idx = np.empty(slipping, dtype=np.int64)
+    j = 0
+    for i in range(n):
+        thr[i] = 0.0
+        flag[i] = 1.0
+        if x3r[i] != 0.0:
+            idx[j] = i
+            j += 1
     G = np.empty((6, slipping))
-    j = 0
-    for i in range(n):
-        thr[i] = 0.0
-        flag[i] = 1.0
-        if x3r[i] != 0.0:
-            idx[j] = i
-            j += 1
     for j in range(slipping):
         i = idx[j]
         G[0, j] = x1r[i]
         G[1, j] = x2r[i]
         G[2, j] = x3r[i]
         G[3, j] = u[i]
-    _slip_rows(c, G[0], G[1], G[2], G[3], G[4], G[5], h, fast_t)
+    _slip_rows(_take(C, idx), _take(P, idx), G[0], G[1], G[2], G[3], G[4], G[5], h)
     for j in range(slipping):
         i = idx[j]
         x1r[i] = G[0, j]
@@ -674,172 +702,39 @@ def _gather_slip(c: Any, X: Any, u: Any, h: float, fast_t: float, flag: Any) -> 
         flag[i] = G[5, j]
 
 
-def _stick_rows(c: Any, X: Any, u: Any, h: float, flag: Any) -> None:
-    """Real distinct eigenvalues: every stuck rotor whose stick step cannot reach the
-    static level (end value within it, and ``x2`` keeping its sign or the closed-form
-    extremum of ``x1`` clearly below it) is advanced (``flag = 0``): the modal solution
-    over ``h``, branch-free; the rotors with an extremum inside in a scalar loop."""
-    n = X.shape[1]
-    b2, a21 = c[_B2], c[_A21]
-    l1, l2 = c[_L1R], c[_L2R]
-    dl = l1 - l2
-    E1, E2 = cmath.exp(complex(l1) * h).real, cmath.exp(complex(l2) * h).real
-    x1r, x2r, x3r = X[0], X[1], X[2]
-    for i in range(n):
-        x1 = x1r[i]
-        x2 = x2r[i]
-        _, _, _, e1, e2 = _stick_end(b2, a21, l1, l2, dl, E1, E2, x1, x2, u[i])
-        ok = (x3r[i] == 0.0) & stuck(c, x1)
-        ok &= stuck(c, e1) & (x2 * e2 >= 0.0)
-        x1r[i] = e1 if ok else x1
-        x2r[i] = e2 if ok else x2
-        flag[i] = 0.0 if ok else flag[i]
-    lam1, lam2 = complex(l1), complex(l2)
-    for i in range(n):
-        x1 = x1r[i]
-        x2 = x2r[i]
-        if flag[i] != 0.0 and x3r[i] == 0.0 and stuck(c, x1):
-            x1eq, mc1, mc2, e1, e2 = _stick_end(b2, a21, l1, l2, dl, E1, E2, x1, x2, u[i])
-            if stuck(c, e1) and x2 * e2 < 0.0:
-                if _extremum_clear(c, lam1, lam2, x1eq, complex(mc1), complex(mc2), h):
-                    x1r[i] = e1
-                    x2r[i] = e2
-                    flag[i] = 0.0
-
-
-def advance(c: Any, X: Any, u: Any, dt: float, fast: bool, flag: Any) -> int:
-    """Advance the rotors (columns of ``X``, rows ``x1, x2, x3``) in place by the control
-    period ``dt`` with ``u`` held; row 3 := the lower-disc angle increment. ``fast``
-    enables the fast pass (:func:`_gather_slip`, :func:`_stick_rows`) for one-sub-step
-    periods; ``flag`` (at least N floats) marks the rotors left to the event pass.
-
-    Returns -1, or the index of the first rotor whose period failed (see :func:`step`);
-    that rotor and the ones after it are then not advanced."""
-    n = X.shape[1]
-    n_sub, h, fast_t = _period(c, dt)
-    if fast and fast_t > 0.0:
-        _gather_slip(c, X, u, h, fast_t, flag)
-        if c[_REAL] != 0.0:
-            _stick_rows(c, X, u, h, flag)
-    else:
-        for i in range(n):
-            flag[i] = 1.0
-    for i in range(n):
-        if flag[i] != 0.0:
-            x1, x2, x3, dth, ok = _period_events(c, X[0, i], X[1, i], X[2, i], u[i], n_sub, h)
-            if not ok:
-                return i
-            X[0, i] = x1
-            X[1, i] = x2
-            X[2, i] = x3
-            X[3, i] = dth
-    return -1
-
-
-def period_columns(CT: Any, dt: float, P: Any) -> None:
-    """What :func:`advance_each` needs per rotor for the control period ``dt``, computed
-    once per coefficient column ``CT[:, i]``: ``P[0, i]`` the bound ``fast_t`` of
-    :func:`_period` (0: several sub-steps, no fast pass), ``P[1, i]``, ``P[2, i]`` the
-    stick step's ``exp(lam1 dt)``, ``exp(lam2 dt)`` of :func:`_stick_rows` (real distinct
-    eigenvalues and one sub-step; else 0)."""
-    for i in range(CT.shape[1]):
-        c = CT[:, i]
-        ft = _period(c, dt)[2]
-        P[0, i] = ft
-        if ft > 0.0 and c[_REAL] != 0.0:  # one sub-step: h = dt / 1 = dt
-            P[1, i] = cmath.exp(complex(c[_L1R]) * dt).real
-            P[2, i] = cmath.exp(complex(c[_L2R]) * dt).real
-        else:
-            P[1, i] = 0.0
-            P[2, i] = 0.0
-
-
-def _slip_rows_each(
-    CT: Any, x1r: Any, x2r: Any, x3r: Any, u: Any, thr: Any, flag: Any, h: float, ft: Any
-) -> None:
-    """:func:`_slip_rows` with a coefficient column ``CT[:, i]`` and a bound ``ft[i]`` per
-    rotor (the column views of the ``(N_COEF, N)`` layout load contiguously across rotors,
-    so the loop vectorises as :func:`_slip_rows` does)."""
-    for i in range(x1r.size):
-        n1, n2, n3, dth, ok = _slip_fast(CT[:, i], x1r[i], x2r[i], x3r[i], u[i], h, ft[i])
-        x1r[i] = n1
-        x2r[i] = n2
-        x3r[i] = n3
-        thr[i] = dth
-        flag[i] = 0.0 if ok else 1.0
-
-
-def _gather_slip_each(CT: Any, P: Any, X: Any, u: Any, h: float, flag: Any) -> None:
-    """:func:`_gather_slip` with a coefficient column per rotor (gathered with the states
-    when the slipping rotors are fewer than half)."""
-    n = X.shape[1]
-    x1r, x2r, x3r, thr = X[0], X[1], X[2], X[3]
-    slipping = 0
-    for i in range(n):
-        slipping += 0 if x3r[i] == 0.0 else 1
-    if 2 * slipping >= n:
-        _slip_rows_each(CT, x1r, x2r, x3r, u, thr, flag, h, P[0])
-        return
-    idx = np.empty(slipping, dtype=np.int64)
-    j = 0
-    for i in range(n):
-        thr[i] = 0.0
-        flag[i] = 1.0
-        if x3r[i] != 0.0:
-            idx[j] = i
-            j += 1
-    G = np.empty((7, slipping))
-    GC = np.empty((CT.shape[0], slipping))
-    for j in range(slipping):
-        i = idx[j]
-        G[0, j] = x1r[i]
-        G[1, j] = x2r[i]
-        G[2, j] = x3r[i]
-        G[3, j] = u[i]
-        G[6, j] = P[0, i]
-        for k in range(CT.shape[0]):
-            GC[k, j] = CT[k, i]
-    _slip_rows_each(GC, G[0], G[1], G[2], G[3], G[4], G[5], h, G[6])
-    for j in range(slipping):
-        i = idx[j]
-        x1r[i] = G[0, j]
-        x2r[i] = G[1, j]
-        x3r[i] = G[2, j]
-        thr[i] = G[4, j]
-        flag[i] = G[5, j]
-
-
-def _stick_rows_each(CT: Any, P: Any, X: Any, u: Any, h: float, flag: Any) -> None:
-    """:func:`_stick_rows` with a coefficient column and the stick step's exponentials
-    (:func:`period_columns`) per rotor: every stuck rotor of a one-sub-step period with
-    real distinct eigenvalues whose stick step cannot reach the static level is advanced
-    (``flag = 0``), branch-free; the rotors with an extremum inside in a scalar loop."""
+def _stick_rows(C: Any, P: Any, X: Any, u: Any, h: float, flag: Any) -> None:
+    """Every stuck rotor of a one-sub-step period (``_column(P, i)[0] > 0``) with real
+    distinct eigenvalues whose stick step cannot reach the static level (end value within
+    it, and ``x2`` keeping its sign or the closed-form extremum of ``x1`` clearly below
+    it) is advanced (``flag = 0``): the modal solution over ``h`` with the exponentials
+    of :func:`period_columns`, branch-free; the rotors with an extremum inside in a
+    scalar loop."""
     x1r, x2r, x3r = X[0], X[1], X[2]
     n = x1r.size
     for i in range(n):
-        c = CT[:, i]
+        c = _column(C, i)
+        p = _column(P, i)
         x1 = x1r[i]
         x2 = x2r[i]
         l1, l2 = c[_L1R], c[_L2R]
-        _, _, _, e1, e2 = _stick_end(
-            c[_B2], c[_A21], l1, l2, l1 - l2, P[1, i], P[2, i], x1, x2, u[i]
-        )
-        ok = (flag[i] != 0.0) & (x3r[i] == 0.0) & (P[0, i] > 0.0) & (c[_REAL] != 0.0)
+        _, _, _, e1, e2 = _stick_end(c[_B2], c[_A21], l1, l2, l1 - l2, p[1], p[2], x1, x2, u[i])
+        ok = (flag[i] != 0.0) & (x3r[i] == 0.0) & (p[0] > 0.0) & (c[_REAL] != 0.0)
         ok &= stuck(c, x1) & stuck(c, e1) & (x2 * e2 >= 0.0)
         x1r[i] = e1 if ok else x1
         x2r[i] = e2 if ok else x2
         flag[i] = 0.0 if ok else flag[i]
     for i in range(n):
-        if flag[i] == 0.0 or x3r[i] != 0.0 or not P[0, i] > 0.0 or CT[_REAL, i] == 0.0:
+        if flag[i] == 0.0 or x3r[i] != 0.0:  # (before the columns: the rare case is cheap)
             continue
-        c = CT[:, i]
-        x1 = x1r[i]
-        x2 = x2r[i]
-        if not stuck(c, x1):
+        c = _column(C, i)
+        p = _column(P, i)
+        x1 = float(x1r[i])  # (Python floats in plain Python: numpy's complex ops differ)
+        x2 = float(x2r[i])
+        if not p[0] > 0.0 or c[_REAL] == 0.0 or not stuck(c, x1):
             continue
         l1, l2 = c[_L1R], c[_L2R]
         x1eq, mc1, mc2, e1, e2 = _stick_end(
-            c[_B2], c[_A21], l1, l2, l1 - l2, P[1, i], P[2, i], x1, x2, u[i]
+            c[_B2], c[_A21], l1, l2, l1 - l2, p[1], p[2], x1, x2, float(u[i])
         )
         if stuck(c, e1) and x2 * e2 < 0.0:
             if _extremum_clear(c, complex(l1), complex(l2), x1eq, complex(mc1), complex(mc2), h):
@@ -848,48 +743,83 @@ def _stick_rows_each(CT: Any, P: Any, X: Any, u: Any, h: float, flag: Any) -> No
                 flag[i] = 0.0
 
 
-def advance_each(CT: Any, P: Any, X: Any, u: Any, D: Any, dt: float, fast: bool, W: Any) -> int:
-    """:func:`advance` for rotors with parameters of their own and added torques: rotor
-    ``i`` (column ``i`` of ``X``) runs :func:`step_torques` with the coefficient column
-    ``CT[:, i]`` (``CT`` of shape ``(N_COEF, N)``: the coefficient vectors as columns) and
-    the torques ``D[0, i]`` (upper disc), ``D[1, i]`` (lower disc) [N m]; ``P`` is
-    :func:`period_columns` of ``CT`` for this ``dt``. Row 3 of ``X`` := the lower-disc
-    angle increment. ``fast`` enables the fast pass (one-sub-step slip and stick,
-    :func:`_gather_slip_each`, :func:`_stick_rows_each`), which never changes a number:
-    rotor ``i`` gets the one-rotor stepper's numbers on its coefficients. ``W`` (at least
-    ``(3, N)``) is work space.
+def period_columns(C: Any, dt: float, P: Any) -> None:
+    """What :func:`advance` needs per coefficient column ``_column(C, i)`` for the control
+    period ``dt``, computed once into ``_column(P, i)`` (``P`` of shape ``(3, N)`` for
+    ``(N_COEF, N)`` columns, ``(3,)`` for one shared vector): ``[0]`` the bound
+    ``fast_t`` of :func:`_period` (0: several sub-steps, no fast pass), ``[1]``, ``[2]``
+    the stick step's ``exp(lam1 dt)``, ``exp(lam2 dt)`` of :func:`_stick_rows` (real
+    distinct eigenvalues and one sub-step; else 0)."""
+    Q = P.reshape(3, P.size // 3)  # one column per rotor, or the one shared column
+    for i in range(Q.shape[1]):
+        c = _column(C, i)
+        ft = _period(c, dt)[2]
+        Q[0, i] = ft
+        if ft > 0.0 and c[_REAL] != 0.0:  # one sub-step: h = dt / 1 = dt
+            Q[1, i] = cmath.exp(complex(c[_L1R]) * dt).real
+            Q[2, i] = cmath.exp(complex(c[_L2R]) * dt).real
+        else:
+            Q[1, i] = 0.0
+            Q[2, i] = 0.0
 
-    Returns -1, or the index of the first rotor whose period failed; ``X`` is then partly
-    advanced (the shell restores it)."""
+
+def advance(
+    C: Any, P: Any, X: Any, u: Any, D: Any, dt: float, fast: bool, W: Any
+) -> int:  # fmt: skip
+    """Advance N rotors (the columns of ``X``, rows ``x1, x2, x3``) in place by the
+    control period ``dt`` with ``u`` held; row 3 of ``X`` := the lower-disc angle
+    increment. Rotor ``i`` runs :func:`step_torques` on the coefficients
+    ``_column(C, i)`` with the torques ``D[0, i]`` (upper disc) and ``D[1, i]`` (lower
+    disc) [N m]:
+
+    * ``C``: one coefficient vector for all rotors (``(N_COEF,)``), or one column per
+      rotor (``(N_COEF, N)``: rotors with parameters of their own);
+    * ``P``: :func:`period_columns` of ``C`` for this ``dt`` (``(3,)`` or ``(3, N)``);
+    * ``D``: ``(2, N)`` torques, or ``None`` for none (:func:`step` itself);
+    * ``fast``: the fast pass (:func:`_gather_slip`, :func:`_stick_rows`) for the rotors
+      with one-sub-step periods, which never changes a number; ``W``: ``(3, N)`` work
+      space, its row 2 marks the rotors left to the event pass.
+
+    Returns -1, or the index of the first rotor whose period failed (see :func:`step`);
+    ``X`` is then partly advanced (the shell restores it)."""
     n = X.shape[1]
     ue, shift, flag = W[0], W[1], W[2]
-    for i in range(n):  # the twist coordinate of the torques (step_torques), branch-free
-        tu = D[0, i]
-        tl = D[1, i]
-        on = (tu != 0.0) | (tl != 0.0)
-        sh = tl / CT[_K, i]
-        x1 = X[0, i]
-        X[0, i] = x1 + sh if on else x1
-        ue[i] = u[i] + (tu + tl) / CT[_KM, i] if on else u[i]
-        shift[i] = sh if on else 0.0
-    if fast:  # one-sub-step periods have h = dt / 1 = dt; the others fail the bound 0
-        _gather_slip_each(CT, P, X, ue, dt, flag)
-        _stick_rows_each(CT, P, X, ue, dt, flag)
+    if D is None:
+        ue[:n] = u[:n]
+    else:  # the twist coordinate of the torques (step_torques), branch-free
+        for i in range(n):
+            tu = D[0, i]
+            tl = D[1, i]
+            on = (tu != 0.0) | (tl != 0.0)
+            sh = tl / _entry(C, _K, i)
+            x1 = X[0, i]
+            X[0, i] = x1 + sh if on else x1
+            ue[i] = u[i] + (tu + tl) / _entry(C, _KM, i) if on else u[i]
+            shift[i] = sh if on else 0.0
+    one_sub = False  # any rotor with a one-sub-step period (the fast pass applies)
+    for i in range(P.size // 3):
+        one_sub |= _entry(P, 0, i) > 0.0
+    if fast and one_sub:  # one-sub-step periods have h = dt / 1 = dt
+        _gather_slip(C, P, X, ue, dt, flag)
+        _stick_rows(C, P, X, ue, dt, flag)
     else:
         for i in range(n):
             flag[i] = 1.0
     for i in range(n):
         if flag[i] != 0.0:
-            c = CT[:, i]
+            c = _column(C, i)
             n_sub, h, _ = _period(c, dt)
-            x1, x2, x3, dth, ok = _period_events(c, X[0, i], X[1, i], X[2, i], ue[i], n_sub, h)
+            x1, x2, x3, dth, ok = _period_events(
+                c, float(X[0, i]), float(X[1, i]), float(X[2, i]), float(ue[i]), n_sub, h
+            )
             if not ok:
                 return i
             X[0, i] = x1
             X[1, i] = x2
             X[2, i] = x3
             X[3, i] = dth
-    for i in range(n):
-        if shift[i] != 0.0:
-            X[0, i] = X[0, i] - shift[i]
+    if D is not None:
+        for i in range(n):
+            if shift[i] != 0.0:
+                X[0, i] = X[0, i] - shift[i]
     return -1

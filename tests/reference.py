@@ -21,10 +21,11 @@ TABLE_I = {
 def tfl_slip(v: float, direction: float, p: dict[str, float]) -> float:
     """(13) on the branch sign(x3) = direction, exponential form as printed."""
     a = direction * v  # = |v| on this branch
+    # (exp capped at e^700: beyond it 2/(1+e^z) < 1e-304 is zero in double precision)
     hump = (
         p["Tsl"]
-        + p["T1"] * (1.0 - 2.0 / (1.0 + math.exp(p["w1"] * a)))
-        + p["T2"] * (1.0 - 2.0 / (1.0 + math.exp(p["w2"] * a)))
+        + p["T1"] * (1.0 - 2.0 / (1.0 + math.exp(min(p["w1"] * a, 700.0))))
+        + p["T2"] * (1.0 - 2.0 / (1.0 + math.exp(min(p["w2"] * a, 700.0))))
     )
     return hump * direction + p["bl"] * v
 

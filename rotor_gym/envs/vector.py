@@ -165,7 +165,7 @@ class RotorFrictionVectorEnv(
       factors and disturbance seed from its own generator as the single env does, so it
       equals ``RotorFrictionEnv`` seeded ``s + i`` also then; the rotors then run the
       one-rotor stepper's algorithm on their own coefficients
-      (:func:`rotor_gym.stepper.advance_each`, the same numbers).
+      (:func:`rotor_gym.stepper.advance` over coefficient columns, the same numbers).
     * For batched observers: ``obs[:, 0]`` is ``y`` and ``info["u"]`` (or
       :attr:`applied_voltage`) the input that produced it; :attr:`states` and
       :attr:`angles` give the true state for evaluation.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -174,7 +175,12 @@ def test_evaluate_command_stdout_is_the_same_on_a_terminal(
     monkeypatch.setattr(sys, "stderr", fake)
     assert main(argv) == 0
     on_tty = capsys.readouterr()
-    assert on_tty.out == piped.out  # the numbers are unchanged
+
+    def numbers(out: str) -> str:  # the wall times vary from run to run
+        return re.sub(r"in \d+(\.\d+)? (s|min)", "in <t>", out)
+
+    assert numbers(on_tty.out) == numbers(piped.out)  # the numbers are unchanged
+    assert numbers(piped.out) != piped.out  # (the timing was there and was masked)
     assert "| nothing (constant u*) |" in on_tty.out
     bars = fake.getvalue()
     assert "open-loop on short (rest-w2.5, rest-w3.5, rest-w5.0)" in bars

@@ -104,7 +104,7 @@ def test_zero_torques_are_the_plain_step_and_upper_torque_is_an_input() -> None:
 
 @pytest.mark.parametrize("jit", [None, False])
 def test_batched_torques_equal_the_one_rotor_stepper(jit: bool | None) -> None:
-    """advance_each (per-rotor coefficients and torques) gives the one-rotor numbers bit
+    """advance over coefficient columns and torques gives the one-rotor numbers bit
     for bit, on both executors, with and without its fast pass: slipping and stuck rotors,
     zero and non-zero torques, real, complex and repeated stick eigenvalues, rotors of one
     and of several sub-steps per period."""

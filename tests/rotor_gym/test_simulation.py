@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from reference import reference_run
 
@@ -233,6 +233,7 @@ def test_soft_strings_beyond_the_twist_bound_are_refused() -> None:
     bup=st.floats(0.0, 10.0),
     u=st.floats(-5.0, 5.0),
 )
+@example(twist=1000.0, km=26.0, ju=0.5, bup=0.0, u=5.0)  # fast slip: e^(w1 x3) beyond floats
 def test_soft_strings_within_the_bound_match_the_reference(
     twist: float, km: float, ju: float, bup: float, u: float
 ) -> None:

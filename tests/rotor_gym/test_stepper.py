@@ -121,7 +121,7 @@ def test_executors_and_entry_points_agree_bit_for_bit(params: RotorParams) -> No
         dt = 0.01 if k < 80 else 0.025
         compiled.advance(X, u, dt)
         python.advance(Y, u, dt)
-        events += int(compiled._flag[:n].sum())
+        events += int(compiled._work[2, :n].sum())
         np.testing.assert_array_equal(X, Y)
         for i in range(n):
             a, b, c, d = scalar.step(*ref[i], float(u[i]), dt)
@@ -145,6 +145,39 @@ def test_fast_pass_changes_no_result(dt: float) -> None:
         a.advance(Xa, u, dt)
         b.advance(Xb, u, dt)
         np.testing.assert_array_equal(Xa, Xb)
+
+
+@jit_only
+@pytest.mark.parametrize("dt", [0.01, 0.03])
+def test_one_advance_for_both_layouts_and_both_executors(dt: float) -> None:
+    """``stepper.advance`` is one source: compiled with one shared coefficient vector,
+    compiled with one column per rotor (here all equal to that vector), and run as plain
+    Python on either layout, with the fast pass on and off, it gives the same numbers
+    bit for bit, also with torques."""
+    rng = np.random.default_rng(7)
+    n = 64
+    X0 = _states(rng, n)
+    u = rng.uniform(-5.0, 5.0, n)
+    D = np.vstack([rng.uniform(-0.05, 0.05, n), np.where(rng.random(n) < 0.5, 0.0, 0.02)])
+    c = stepper.stepper_coefficients(RotorParams())
+    C = np.ascontiguousarray(np.tile(c[:, None], (1, n)))
+    compiled = pk.kernel(True)
+    results = []
+    for run, layout, fast in [(k, lay, f) for k in (compiled, stepper) for lay in ("one", "cols")
+                              for f in (True, False)]:  # fmt: skip
+        for torques in (None, D):
+            X = X0.copy()
+            W = np.zeros((3, n))
+            Cx = c if layout == "one" else C
+            P = np.zeros(3) if layout == "one" else np.zeros((3, n))
+            (compiled.period_columns if run is compiled else stepper.period_columns)(Cx, dt, P)
+            for _ in range(30):
+                assert run.advance(Cx, P, X, u, torques, dt, fast, W) == -1
+            results.append((torques is None, X))
+    for none, X in results:
+        ref = next(Y for n_, Y in results if n_ == none)
+        np.testing.assert_array_equal(X, ref)
+    assert not np.array_equal(results[0][1], results[1][1])  # the torques act
 
 
 _PY = RotorStepper(jit=False)
