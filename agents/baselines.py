@@ -30,13 +30,12 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import cont2discrete
 
-from agents.envs.features import slip_input
+from agents.envs.features import slip_input, slip_state
 from agents.policies import ScenarioContext
 from rotor_gym import (
     DEFAULT_PARAMS,
     RotorParams,
     friction_slope,
-    friction_torque,
     lure_matrices,
 )
 from rotor_gym.validation import real_number
@@ -96,10 +95,8 @@ def slip_equilibrium(params: RotorParams, omega: float) -> SlipEquilibrium:
     w = real_number("omega", omega)
     if w == 0.0:
         raise ValueError("omega must be non-zero: there is no slip equilibrium at rest")
-    p = params
-    t = float(friction_torque(w, p))
-    x = np.array((t / p.k_theta, w, w))
-    return SlipEquilibrium(w, x, float(slip_input(p, w)), float(friction_slope(w, p)))
+    x = slip_state(params, w)
+    return SlipEquilibrium(w, x, float(slip_input(params, w)), float(friction_slope(w, params)))
 
 
 def linearize_slip(

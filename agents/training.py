@@ -53,7 +53,12 @@ from agents.checkpoints import (
 )
 from agents.envs import make_policy_env, policy_env_id
 from agents.envs.factory import feedforward_of
-from agents.envs.setpoints import check_randomize
+from agents.envs.setpoints import (
+    RANDOMIZE_KEYS,
+    TRAINING_RANDOMIZE,
+    check_randomize,
+    randomize_tuple,
+)
 from agents.io import CorruptFileError, atomic_write_json, read_json, remove_stale_temporaries
 from agents.locks import folder_lock
 from agents.safe_load import load_sb3_model
@@ -204,12 +209,9 @@ def make_config(
             if k not in overrides:  # a top-level override wins over the file's env_kwargs
                 hp[k] = value
     hp["env_kwargs"] = ekw
-    rnd = _mapping("randomize", hp.get("randomize") or {"low": 1.5, "high": 6.5, "p_rest": 0.5})
-    unknown = set(rnd) - {"low", "high", "p_rest"}
-    if unknown:
-        raise ValueError(f"randomize has unknown keys {sorted(unknown)}")
+    rnd = _mapping("randomize", hp.get("randomize") or TRAINING_RANDOMIZE)
     try:
-        check_randomize(rnd.get("low", 1.5), rnd.get("high", 6.5), rnd.get("p_rest", 0.5))
+        check_randomize(*(randomize_tuple(rnd) or ()))
     except ValueError as exc:
         raise ValueError(f"randomize {rnd}: {exc}") from None
     shaping = hp.get("shaping", 0.0)
@@ -241,7 +243,7 @@ def make_config(
         policy=policy,
         algo_kwargs=algo_kwargs,
         env_kwargs=ekw,
-        randomize={k: float(v) for k, v in rnd.items()},
+        randomize=dict(zip(RANDOMIZE_KEYS, randomize_tuple(rnd) or (), strict=True)),
         n_frames=_positive_int("n_frames", hp.get("n_frames", 8)),
         eval_freq=_positive_int("eval_freq", hp.get("eval_freq", 50_000)),
         checkpoint_freq=_positive_int("checkpoint_freq", hp.get("checkpoint_freq", 20_000)),
@@ -264,7 +266,7 @@ def _env_factory(config: TrainConfig, rank: int) -> Callable[[], gym.Env[Any, An
         env = make_policy_env(
             config.env_id,
             env_kwargs=config.env_kwargs,
-            randomize=(r.get("low", 1.5), r.get("high", 6.5), r.get("p_rest", 0.5)),
+            randomize=randomize_tuple(r),
             n_frames=config.n_frames,
             shaping=config.shaping,
             observer_kwargs=config.observer_kwargs,

@@ -43,13 +43,16 @@ from agents.envs.factory import (
     split_observer_kwargs,
     training_defaults,
 )
-from agents.envs.features import ObservationScale, feedforward_action
+from agents.envs.features import ObservationScale, feedforward_action, slip_state
 from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS, policy_env_id
 from agents.envs.setpoints import (
+    START_MOVING,
+    START_PLANT,
     TRAINING_RANDOMIZE,
     check_randomize,
     randomize_tuple,
     setpoint_rng,
+    start_kind,
 )
 from rotor_gym.envs.episode_spec import EpisodeSpec
 from rotor_gym.rewards import stick_slip_reward
@@ -347,32 +350,40 @@ class PolicyVectorEnv(
 
     def _draw(
         self, mask: NDArray[np.bool_], seeds: list[int | None], given_state: bool
-    ) -> NDArray[np.bool_]:
-        """New set-points of the sub-envs of ``mask``; which of them start at rest."""
-        rest = np.zeros(self.num_envs, dtype=np.bool_)
+    ) -> NDArray[np.int8]:
+        """New set-points of the sub-envs of ``mask``; the start kind of each
+        (:func:`~agents.envs.setpoints.start_kind`; ``START_PLANT``: the plant's own)."""
+        kinds = np.zeros(self.num_envs, dtype=np.int8)
         if self.randomize is None:
-            return rest
-        low, high, p_rest = self.randomize
+            return kinds
+        low, high, p_rest, p_slip = self.randomize
         for i in np.flatnonzero(mask).tolist():
             rng = self._rngs[i]
             if seeds[i] is not None or rng is None:
                 rng = self._rngs[i] = setpoint_rng(seeds[i])
             self.omega_ref[i] = float(rng.uniform(low, high))
-            rest[i] = bool(rng.uniform() < p_rest) and not given_state
-        return rest
+            kind = start_kind(float(rng.uniform()), p_rest, p_slip)
+            kinds[i] = START_PLANT if given_state else kind
+        return kinds
 
     def _rest(
-        self, obs: Any, info: dict[str, Any], rest: NDArray[np.bool_], opts: dict[str, Any]
+        self, obs: Any, info: dict[str, Any], kinds: NDArray[np.int8], opts: dict[str, Any]
     ) -> tuple[Any, dict[str, Any]]:
-        """Restart the sub-envs of ``rest`` at the paper's ``x(0) = 0`` (with the reset's
-        other ``opts``, as :class:`agents.envs.setpoints.SetpointRandomizer`)."""
-        if not rest.any():
+        """Restart the sub-envs of ``kinds`` other than ``START_PLANT`` at the paper's
+        ``x(0) = 0`` or the slip equilibrium of their set-point (with the reset's other
+        ``opts``, as :class:`agents.envs.setpoints.SetpointRandomizer`)."""
+        restart = kinds != START_PLANT
+        if not restart.any():
             return obs, info
-        opts = {**opts, "reset_mask": rest, "state": np.zeros(3)}
+        states = np.zeros((self.num_envs, 3))
+        moving = kinds == START_MOVING
+        if moving.any():
+            states[moving] = slip_state(self.params, self.omega_ref[moving])
+        opts = {**opts, "reset_mask": restart, "state": states}
         obs2, info2 = self.inner.reset(options=opts)
         obs = np.array(obs, copy=True)
-        obs[rest] = np.asarray(obs2)[rest]
-        return obs, _merge_rows(info, info2, rest)
+        obs[restart] = np.asarray(obs2)[restart]
+        return obs, _merge_rows(info, info2, restart)
 
     def _estimate(
         self,

@@ -106,7 +106,7 @@ def make_base_env(
     env_kwargs: dict[str, Any] | None = None,
     nominal_params: RotorParams | None = None,
     observer_kwargs: dict[str, Any] | None = None,
-    randomize: tuple[float, float, float] | None = None,
+    randomize: tuple[float, float, float, float] | None = None,
 ) -> gym.Env[Any, Any]:
     """``RotorFriction-v0`` with the base observation ``"x_hat"``, ``"y"`` or ``"state"``.
 
@@ -124,7 +124,7 @@ def make_base_env(
         (and ``"estimator_options"``), that estimator of
         :data:`observers.rotor.factory.ESTIMATORS` instead of the SPR observer
         (:class:`observers.EstimatorObservation`, :func:`split_observer_kwargs`).
-    randomize : (low, high, p_rest), optional
+    randomize : (low, high, p_rest, p_slip), optional
         Wrap in :class:`~agents.envs.setpoints.SetpointRandomizer` (training).
     """
     if observation not in ("x_hat", "y", "state"):
@@ -168,7 +168,7 @@ def make_policy_env(
     env_kwargs: dict[str, Any] | None = None,
     nominal_params: RotorParams | None = None,
     observer_kwargs: dict[str, Any] | None = None,
-    randomize: tuple[float, float, float] | None = None,
+    randomize: tuple[float, float, float, float] | None = None,
     n_frames: int = 8,
     shaping: float = 0.0,
     feedforward: bool | None = None,
@@ -245,7 +245,7 @@ def policy_env(
     env_id : str
         The policy env: a registered id or its alias
         (:func:`~agents.envs.ids.policy_env_id`); the registry's ``kwargs`` give it.
-    randomize : mapping or (low, high, p_rest), optional
+    randomize : mapping or (low, high, p_rest[, p_slip]), optional
         Set-point distribution (:class:`~agents.envs.setpoints.SetpointRandomizer`;
         default :data:`~agents.envs.setpoints.TRAINING_RANDOMIZE`). ``None``: the fixed
         ``omega_ref`` of the plant.

@@ -34,6 +34,7 @@ __all__ = [
     "TrueStateObservation",
     "feedforward_action",
     "slip_input",
+    "slip_state",
 ]
 
 
@@ -80,6 +81,16 @@ def slip_input(params: RotorParams, omega_ref: Any) -> Any:
     :func:`agents.baselines.slip_equilibrium`).
     """
     return (params.bup * omega_ref + friction_torque(omega_ref, params)) / params.km
+
+
+def slip_state(params: RotorParams, omega_ref: Any) -> NDArray[np.float64]:
+    """State of the slip equilibrium at ``omega_ref`` (:func:`slip_input` holds it):
+    ``x = (Tfl(omega_ref) / k_theta, omega_ref, omega_ref)``, shape ``(3,)``, or
+    ``(N, 3)`` for an array of set-points."""
+    w = np.asarray(omega_ref, dtype=np.float64)
+    return np.stack(
+        [np.asarray(friction_torque(w, params)) / params.k_theta, w, w], axis=-1
+    ).astype(np.float64)
 
 
 def feedforward_action(params: RotorParams, omega_ref: Any) -> Any:

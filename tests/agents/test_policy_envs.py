@@ -18,7 +18,9 @@ from agents.envs import (
     policy_env,
     policy_env_id,
 )
+from agents.envs.features import slip_state
 from agents.vector_envs import PolicyVectorEnv
+from rotor_gym import friction_torque
 from rotor_gym.registration import ENV_SPECS
 
 IDS = list(POLICY_ENVS)
@@ -94,7 +96,9 @@ def test_randomizer_draws_setpoint_and_rest_start() -> None:
         ({"randomize": {"low": 1.0, "top": 2.0}}, "unknown keys"),
         ({"randomize": {"low": 3.0, "high": 2.0}}, "low <= high"),
         ({"randomize": {"p_rest": 1.5}}, "p_rest"),
-        ({"randomize": (1.0, 2.0)}, "3-sequence"),
+        ({"randomize": (1.0, 2.0)}, "sequence of 3 or 4"),
+        ({"randomize": {"p_slip": -0.1}}, "p_slip"),
+        ({"randomize": {"p_rest": 0.6, "p_slip": 0.5}}, "p_slip must be in"),
         ({"shaping": -1.0}, "shaping"),
         ({"horizon": -1.0}, "horizon"),
     ],
@@ -123,6 +127,38 @@ def test_vector_bad_arguments() -> None:
         v.reset(options={"reset_mask": np.array([1, 0])})
     with pytest.raises(ValueError, match="seed"):
         v.reset(seed=[1, 2, 3])
+
+
+def test_moving_starts_are_the_slip_equilibrium_and_keep_the_other_draws() -> None:
+    """``p_slip``: that share of the starts is the slip equilibrium of the episode's
+    set-point; the set-points and the rest starts are those drawn without it (one uniform
+    picks the start kind), and the batched env draws the same starts."""
+    kw = {"horizon": 0.2}
+    plain = gym.make("RotorFrictionState-v0", **kw)
+    moving = gym.make("RotorFrictionState-v0", randomize={"p_slip": 0.3}, **kw)
+    venv = gym.make_vec("RotorFrictionState-v0", num_envs=40, randomize={"p_slip": 0.3},
+                        vectorization_mode="vector_entry_point", **kw)  # fmt: skip
+    _, vinfo = venv.reset(seed=0)
+    params = moving.unwrapped.params
+    kinds = []
+    for s in range(40):
+        _, a = plain.reset(seed=s)
+        _, b = moving.reset(seed=s)
+        w = float(moving.unwrapped.omega_ref)
+        assert w == plain.unwrapped.omega_ref == venv.omega_ref[s]
+        np.testing.assert_array_equal(vinfo["state"][s], b["state"])
+        if np.all(a["state"] == 0.0):
+            kinds.append("rest")
+            assert np.all(b["state"] == 0.0)
+        elif np.array_equal(b["state"], slip_state(params, w)):
+            kinds.append("slip")
+            assert b["state"][2] == w and params.k_theta * b["state"][0] == pytest.approx(
+                float(friction_torque(w, params)), rel=1e-12
+            )
+        else:
+            kinds.append("plant")
+            np.testing.assert_array_equal(a["state"], b["state"])
+    assert 4 <= kinds.count("slip") <= 20 and kinds.count("plant") >= 1
 
 
 @pytest.mark.parametrize("env_id", IDS)
