@@ -41,12 +41,15 @@ from rotor_gym import (
 from rotor_gym.validation import real_number
 
 __all__ = [
+    "BUILTIN_ESTIMATORS",
+    "BUILTIN_POLICIES",
     "DEFAULT_LQI_Q",
     "DEFAULT_LQI_R",
     "LQIController",
     "LQIDesign",
     "OpenLoopController",
     "SlipEquilibrium",
+    "builtin_policy",
     "design_lqi",
     "discretize_zoh",
     "linearize_slip",
@@ -421,3 +424,44 @@ class LQIController:
         if not pushing_out:
             self._z += d.dt * err
         return np.array([u / u_max], dtype=np.float32)
+
+
+#: The built-in policies by name (``rotor-gym evaluate --policy``, the leaderboard):
+#: the open loop, and the LQI on each estimate of the state.
+BUILTIN_POLICIES = ("open-loop", "lqi", "lqi-encoders", "lqi-numdiff", "lqi-state")
+#: The estimator behind the ``x_hat`` of a built-in LQI (keyword arguments of
+#: :func:`agents.evaluation.evaluate`); the others run on the SPR observer's estimate.
+BUILTIN_ESTIMATORS: dict[str, dict[str, Any]] = {
+    # the encoder observer on both encoder angles (observers.rotor.encoders)
+    "lqi-encoders": {
+        "env_kwargs": {"observe_encoders": True},
+        "observer_kwargs": {"measurement": "encoders"},
+    },
+    # differentiated encoder angles, 10 Hz Butterworth (observers.rotor.numdiff)
+    "lqi-numdiff": {"observer_kwargs": {"estimator": "numdiff"}},
+}
+_LABELS = {
+    "open-loop": "open-loop",
+    "lqi": "LQI (x_hat)",
+    "lqi-encoders": "LQI (x_hat, encoder observer)",
+    "lqi-numdiff": "LQI (x_hat, numerical differentiation)",
+    "lqi-state": "LQI (true state)",
+}
+
+
+def builtin_policy(name: str) -> tuple[Any, str, dict[str, Any]]:
+    """The built-in policy ``name`` (:data:`BUILTIN_POLICIES`): the controller, its label
+    and the :func:`agents.evaluation.evaluate` keyword arguments it needs.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name.
+    """
+    if name not in _LABELS:
+        raise ValueError(f"unknown built-in policy {name!r}; choose from {BUILTIN_POLICIES}")
+    if name == "open-loop":
+        ctrl: Any = OpenLoopController()
+    else:
+        ctrl = LQIController(observation="state" if name == "lqi-state" else "x_hat")
+    return ctrl, _LABELS[name], dict(BUILTIN_ESTIMATORS.get(name, {}))

@@ -36,32 +36,11 @@ EPILOG = """examples:
       --out runs/mismatch-v1
 """
 
-_BUILTIN = ("open-loop", "lqi", "lqi-encoders", "lqi-numdiff", "lqi-state")
-#: The estimator behind the x_hat of a built-in LQI (evaluate's keyword arguments).
-_ESTIMATOR_KWARGS: dict[str, dict[str, Any]] = {
-    # the encoder observer on both encoder angles (observers.rotor.encoders)
-    "lqi-encoders": {
-        "env_kwargs": {"observe_encoders": True},
-        "observer_kwargs": {"measurement": "encoders"},
-    },
-    # differentiated encoder angles, 10 Hz Butterworth (observers.rotor.numdiff)
-    "lqi-numdiff": {"observer_kwargs": {"estimator": "numdiff"}},
-}
-
 
 def _builtin(name: str) -> tuple[Any, str, dict[str, Any]]:
-    """A built-in policy, its label and the ``evaluate`` arguments it needs."""
-    from agents.baselines import LQIController, OpenLoopController
+    from agents.baselines import builtin_policy
 
-    if name == "open-loop":
-        return OpenLoopController(), "open-loop", {}
-    if name == "lqi":
-        return LQIController(), "LQI (x_hat)", {}
-    if name == "lqi-encoders":
-        return LQIController(), "LQI (x_hat, encoder observer)", _ESTIMATOR_KWARGS[name]
-    if name == "lqi-numdiff":
-        return LQIController(), "LQI (x_hat, numerical differentiation)", _ESTIMATOR_KWARGS[name]
-    return LQIController(observation="state"), "LQI (true state)", {}
+    return builtin_policy(name)
 
 
 def _slug(label: str) -> str:
@@ -70,6 +49,7 @@ def _slug(label: str) -> str:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``evaluate``."""
+    from agents.baselines import BUILTIN_POLICIES
     from agents.scenarios import list_suites
     from agents.sweeps import SWEEPS
 
@@ -77,7 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--policy",
         action="append",
         default=[],
-        choices=_BUILTIN,
+        choices=BUILTIN_POLICIES,
         metavar="NAME",
         help="a built-in controller: open-loop (constant voltage), lqi (LQI on the SPR "
         "observer's estimate), lqi-encoders (LQI on the encoder observer's estimate), "
@@ -104,9 +84,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--suite",
-        default="default-v1",
+        action="append",
+        default=None,
         metavar="NAME|FILE",
-        help=f"a shipped suite ({', '.join(list_suites())}) or a suite JSON file",
+        help=f"a shipped suite ({', '.join(list_suites())}) or a suite JSON file (default "
+        "default-v1; with --leaderboard, default-v1 and mismatch-v1; repeatable with "
+        "--leaderboard)",
     )
     p.add_argument(
         "--scenarios",
@@ -121,6 +104,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="NAME",
         help=f"run a parameter sweep instead of the suite: {', '.join(sorted(SWEEPS))}",
+    )
+    p.add_argument(
+        "--leaderboard",
+        action="store_true",
+        help="score every shipped agent and every built-in policy and write "
+        "leaderboard.md and leaderboard.json into --out (the project's docs/leaderboard.md "
+        "is this page)",
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--jobs", type=positive_int, default=1, metavar="N", help="worker processes")
@@ -139,13 +129,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``evaluate``; returns the exit status."""
+    from agents.baselines import BUILTIN_ESTIMATORS
     from agents.evaluation import compare_table, evaluate
     from agents.io import atomic_write_json, atomic_write_text
     from agents.sweeps import sweep_suite
 
+    if args.leaderboard:
+        return _leaderboard(args)
     if not args.policy and not args.load:
         raise CommandError("give at least one --policy or --load")
-    suite = sweep_suite(args.sweep) if args.sweep else args.suite
+    suites = args.suite or ["default-v1"]
+    if len(suites) > 1:
+        raise CommandError("give one --suite (several only with --leaderboard)")
+    suite = sweep_suite(args.sweep) if args.sweep else suites[0]
     results = []
     training: dict[str, str] = {}
     policies: list[tuple[Any, str, dict[str, Any]]] = [_builtin(p) for p in args.policy]
@@ -159,13 +155,13 @@ def run(args: argparse.Namespace) -> int:
             if steps is not None and wall is not None:
                 training[agent.name] = f"{steps} steps, {wall / 60:.1f} min"
     if args.measurement == "encoders":  # the encoder observer behind every x_hat
-        own = [p for p in args.policy if p in _ESTIMATOR_KWARGS]
+        own = [p for p in args.policy if p in BUILTIN_ESTIMATORS]
         if own:
             raise CommandError(
                 f"--measurement encoders sets the estimator of every policy; {own} choose "
                 "their own (leave one of the two out)"
             )
-        extra = _ESTIMATOR_KWARGS["lqi-encoders"]
+        extra = BUILTIN_ESTIMATORS["lqi-encoders"]
         policies = [(p, f"{label}, encoders", extra) for p, label, _ in policies]
     for policy, label, kwargs in policies:
         res = evaluate(
@@ -187,4 +183,29 @@ def run(args: argparse.Namespace) -> int:
     atomic_write_text(args.out / "summary.md", table + "\n")
     atomic_write_json(args.out / "summary.json", [r.to_dict() for r in results])
     print(f"wrote {args.out}/summary.md and one folder per policy")
+    return 0
+
+
+def _leaderboard(args: argparse.Namespace) -> int:
+    """``evaluate --leaderboard``: every shipped agent and built-in policy, every suite."""
+    from agents.leaderboard import LEADERBOARD_SUITES, build_leaderboard, write_leaderboard
+
+    given = [o for o, v in (("--policy", args.policy), ("--load", args.load),
+                            ("--sweep", args.sweep), ("--scenarios", args.scenarios),
+                            ("--variant", args.variant)) if v]  # fmt: skip
+    if args.measurement != "y":
+        given.append("--measurement")
+    if given:
+        raise CommandError(
+            f"--leaderboard scores its own fixed entries; leave out {', '.join(given)}"
+        )
+    suites = args.suite or list(LEADERBOARD_SUITES)
+    board = build_leaderboard(suites, jobs=args.jobs, progress=None)
+    json_path, md_path = write_leaderboard(board, args.out)
+    for suite, rows in board["suites"].items():
+        print(f"{suite}:")
+        for i, r in enumerate(rows, 1):
+            print(f"  {i}. {r['name']:<24} stuck {100 * r['stuck_fraction']:5.1f} %  "
+                  f"RMS {r['tracking_rms']:.4g} rad/s")  # fmt: skip
+    print(f"wrote {md_path} and {json_path}")
     return 0
