@@ -34,7 +34,12 @@ from rotor_gym.identify.experiments import (
     steady_voltage,
     stick_slip_period,
 )
-from rotor_gym.identify.fit import FITTABLE_FIELDS, IdentificationResult, fit_params
+from rotor_gym.identify.fit import (
+    FITTABLE_FIELDS,
+    IdentificationResult,
+    fit_params,
+    friction_curve_error,
+)
 from rotor_gym.identify.plot import friction_figure, save_friction_plot
 from rotor_gym.identify.steady import (
     FRICTION_FIELDS,
@@ -60,6 +65,7 @@ __all__ = [
     "check_experiment",
     "fit_friction_curve",
     "fit_params",
+    "friction_curve_error",
     "friction_figure",
     "read_csv",
     "record_experiment",

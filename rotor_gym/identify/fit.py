@@ -62,6 +62,7 @@ __all__ = [
     "REL_STDERR_MAX",
     "IdentificationResult",
     "fit_params",
+    "friction_curve_error",
 ]
 
 F64 = NDArray[np.float64]
@@ -187,14 +188,8 @@ class IdentificationResult:
         return 0.5 * float(self.residual @ self.residual)
 
     def friction_error(self, reference: RotorParams, speeds: ArrayLike | None = None) -> float:
-        """Largest ``|Tfl_fit(w) - Tfl_ref(w)|`` over ``speeds`` (default 400 log-spaced
-        speeds in [0.01, 10] rad/s) relative to ``reference.Tsl``."""
-        ref = check_params(reference)
-        w = np.geomspace(0.01, 10.0, 400) if speeds is None else real_array("speeds", speeds)
-        if w.size == 0:
-            raise ValueError("speeds must not be empty")
-        diff = np.asarray(friction_torque(w, self.params)) - np.asarray(friction_torque(w, ref))
-        return float(np.abs(diff).max() / ref.Tsl)
+        """:func:`friction_curve_error` of the fitted parameters against ``reference``."""
+        return friction_curve_error(self.params, reference, speeds)
 
     def table(self) -> str:
         """Markdown table: field, fitted value, standard error, initial value, flag."""
@@ -233,6 +228,27 @@ class IdentificationResult:
             "n_segments": self.n_segments,
             "elapsed_s": self.elapsed_s,
         }
+
+
+def friction_curve_error(
+    params: RotorParams, reference: RotorParams, speeds: ArrayLike | None = None
+) -> float:
+    """Largest ``|Tfl(w) - Tfl_ref(w)|`` of the law (13) of ``params`` against that of
+    ``reference`` over ``speeds`` (default 400 log-spaced speeds in [0.01, 10] rad/s),
+    relative to ``reference.Tsl``.
+
+    Raises
+    ------
+    ValueError
+        For invalid parameters or empty or non-finite speeds.
+    """
+    ref = check_params(reference)
+    model = check_params(params)
+    w = np.geomspace(0.01, 10.0, 400) if speeds is None else real_array("speeds", speeds)
+    if w.size == 0:
+        raise ValueError("speeds must not be empty")
+    diff = np.asarray(friction_torque(w, model)) - np.asarray(friction_torque(w, ref))
+    return float(np.abs(diff).max() / ref.Tsl)
 
 
 def _free_fields(free: Iterable[str] | str | None) -> tuple[str, ...]:
