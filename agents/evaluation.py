@@ -153,6 +153,22 @@ class EvaluationResult:
         return agg
 
     @property
+    def scores(self) -> dict[str, Any]:
+        """The headline figures of :attr:`aggregate`, as reports and the leaderboard give
+        them: scenario counts (ints), mean and worst stuck fraction and RMS tracking error,
+        mean return."""
+        a = self.aggregate
+        return {
+            "n_scenarios": int(a["n_scenarios"]),
+            "n_stick_slip_free": int(a["n_stick_slip_free"]),
+            "stuck_fraction": a["stuck_fraction"],
+            "max_stuck_fraction": a["max_stuck_fraction"],
+            "tracking_rms": a["tracking_rms"],
+            "max_tracking_rms": a["max_tracking_rms"],
+            "episode_return": a["episode_return"],
+        }
+
+    @property
     def ran(self) -> str:
         """What ran: the suite and its scenarios (:func:`agents.scenarios.selection_label`)."""
         return selection_label(self.suite, [r.scenario.name for r in self.results])

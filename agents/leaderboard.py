@@ -39,19 +39,12 @@ def leaderboard_row(result: Any, name: str, kind: str, meta: Mapping[str, Any]) 
     (``"baseline"`` or ``"agent"``), and from the :class:`~agents.evaluation.
     EvaluationResult` the label, what it observes and the aggregate metrics; for an agent
     the training record of its ``agent.json`` (``meta``)."""
-    a = result.aggregate
     row: dict[str, Any] = {
         "name": name,
         "kind": kind,
         "label": result.policy,
         "observes": result.observes,
-        "n_scenarios": int(a["n_scenarios"]),
-        "n_stick_slip_free": int(a["n_stick_slip_free"]),
-        "stuck_fraction": a["stuck_fraction"],
-        "max_stuck_fraction": a["max_stuck_fraction"],
-        "tracking_rms": a["tracking_rms"],
-        "max_tracking_rms": a["max_tracking_rms"],
-        "episode_return": a["episode_return"],
+        **result.scores,
     }
     if kind == "agent":
         row["training"] = {k: meta.get(k) for k in _TRAINING_KEYS}

@@ -65,9 +65,8 @@ def hidden_plant(seed: int, spread: float = 0.2, base: RotorParams | None = None
 class SimToReal:
     """What :func:`sim_to_real` found: the hidden, the fitted and the Table I parameters,
     the identification's figures, and one row per (policy, model) evaluated on the real
-    plant (``rows``: dicts with ``policy``, ``model``, ``stuck_fraction``,
-    ``max_stuck_fraction``, ``tracking_rms``, ``max_tracking_rms``, ``n_stick_slip_free``,
-    ``n_scenarios``)."""
+    plant (``rows``: dicts with ``policy``, ``model`` and the
+    :attr:`~agents.evaluation.EvaluationResult.scores`)."""
 
     hidden: RotorParams
     fitted: RotorParams
@@ -195,17 +194,5 @@ def sim_to_real(
                 name=label,
                 progress=progress,
             )
-            a = res.aggregate
-            out.rows.append(
-                {
-                    "policy": label,
-                    "model": model_name,
-                    "n_scenarios": int(a["n_scenarios"]),
-                    "n_stick_slip_free": int(a["n_stick_slip_free"]),
-                    "stuck_fraction": a["stuck_fraction"],
-                    "max_stuck_fraction": a["max_stuck_fraction"],
-                    "tracking_rms": a["tracking_rms"],
-                    "max_tracking_rms": a["max_tracking_rms"],
-                }
-            )
+            out.rows.append({"policy": label, "model": model_name, **res.scores})
     return out
