@@ -55,7 +55,7 @@ from agents.envs.setpoints import (
     start_kind,
 )
 from rotor_gym.envs.episode_spec import EpisodeSpec
-from rotor_gym.rewards import stick_slip_reward
+from rotor_gym.rewards import exp_in_place, stick_slip_reward
 from rotor_gym.task import check_option_keys, option_keys
 
 __all__ = ["OBSERVED_ENV_ID", "PolicyVectorEnv"]
@@ -317,7 +317,7 @@ class PolicyVectorEnv(
         x3 = np.asarray(info["state"], dtype=np.float64)[:, 2]
         w = self.omega_ref
         reward: F64 = stick_slip_reward(  # type: ignore[call-overload]
-            x3, w, a, self.reward_width, self.effort_weight, exp=np.exp
+            x3, w, a, self.reward_width, self.effort_weight, exp=exp_in_place
         )
         reward[pend] = 0.0
         if self.shaping > 0.0:
@@ -376,9 +376,8 @@ class PolicyVectorEnv(
         if not restart.any():
             return obs, info
         states = np.zeros((self.num_envs, 3))
-        moving = kinds == START_MOVING
-        if moving.any():
-            states[moving] = slip_state(self.params, self.omega_ref[moving])
+        for i in np.flatnonzero(kinds == START_MOVING).tolist():  # row by row: the single
+            states[i] = slip_state(self.params, float(self.omega_ref[i]))  # env's numbers
         opts = {**opts, "reset_mask": restart, "state": states}
         obs2, info2 = self.inner.reset(options=opts)
         obs = np.array(obs, copy=True)

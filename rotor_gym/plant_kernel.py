@@ -27,7 +27,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from rotor_gym import stepper
+from rotor_gym import rewards, stepper
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams, check_params
 from rotor_gym.validation import real_number
 
@@ -50,7 +50,8 @@ class Kernel(NamedTuple):
     ``step(c, x1, x2, x3, u, dt) -> (x1, x2, x3, dtheta_l, ok)``,
     ``step_torques(c, x1, x2, x3, u, tu, tl, dt) -> (x1, x2, x3, dtheta_l, ok)``,
     ``period_columns(C, dt, P)`` and ``advance(C, P, X, u, D, dt, fast, W) -> int``
-    (see :mod:`rotor_gym.stepper`), with
+    (see :mod:`rotor_gym.stepper`), and ``exp_rows(x) -> x`` (the batched rewards' exp,
+    :func:`rotor_gym.rewards.exp_rows`), with
     ``c = coefficients(stepper_coefficients(...))``: the vector as this executor reads it
     fastest (an array compiled, a list of floats in Python); ``C`` such an array, or a
     read-only ``(N_COEF, N)`` array of them as columns (compiled executor only: in Python
@@ -63,6 +64,7 @@ class Kernel(NamedTuple):
     compiled: bool
     step_torques: Callable[..., tuple[float, float, float, float, bool]]
     period_columns: Callable[..., None]
+    exp_rows: Callable[..., Any]
 
 
 _PYTHON = Kernel(
@@ -72,6 +74,7 @@ _PYTHON = Kernel(
     False,
     stepper.step_torques,
     stepper.period_columns,
+    rewards.exp_rows,
 )
 _COMPILED: Kernel | None = None
 _JIT: bool | None = None  # None: not decided yet
@@ -172,6 +175,7 @@ def _compile() -> Kernel | None:
         True,
         ns["step_torques"],
         ns["period_columns"],
+        jit(rewards.exp_rows, False),
     )
 
 

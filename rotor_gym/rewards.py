@@ -9,7 +9,7 @@ from typing import Any, overload
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["stick_slip_reward"]
+__all__ = ["exp_in_place", "exp_rows", "stick_slip_reward"]
 
 
 @overload
@@ -43,8 +43,8 @@ def stick_slip_reward(
     bounded in ``[-effort_weight, 1]``.
 
     Plain floats with ``math.exp`` (the single env's hot path) or float64 arrays of
-    sub-envs with ``exp=np.exp`` (or an in-place exp); the same operations in the same
-    order, so both agree bit for bit."""
+    sub-envs with ``exp=exp_in_place``; the same operations in the same order, and the
+    same ``exp``, so both agree bit for bit."""
     z = speed - target  # arrays: new, then updated in place (same numbers as floats)
     z /= width
     e = -0.5 * z
@@ -52,3 +52,22 @@ def stick_slip_reward(
     r = exp(e)  # (the batched env passes an in-place exp)
     r -= effort_weight * action * action
     return r
+
+
+def exp_rows(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``x := exp(x)`` element by element, in place, with the C library's ``exp`` (what
+    ``math.exp`` calls): numpy's vectorised ``exp`` differs from it in the last bit for a
+    few per cent of arguments, so batched rewards computed with it would not be the single
+    env's. Compiled by :mod:`rotor_gym.plant_kernel` (a loop of ``libm`` calls)."""
+    for i in range(x.size):
+        x[i] = math.exp(x[i])
+    return x
+
+
+def exp_in_place(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`exp_rows` on the stepper's executor (compiled where numba is available):
+    the batched envs' ``exp`` for :func:`stick_slip_reward`, equal to ``math.exp`` bit for
+    bit."""
+    from rotor_gym.plant_kernel import kernel
+
+    return kernel().exp_rows(x)

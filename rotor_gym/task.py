@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from rotor_gym.disturbance import DISCS, Disturbance, check_disturbance
 from rotor_gym.params import DEFAULT_PARAMS, RotorParams, check_params
 from rotor_gym.randomization import ParamRanges, check_box, check_param_ranges
-from rotor_gym.rewards import stick_slip_reward
+from rotor_gym.rewards import exp_in_place, stick_slip_reward
 from rotor_gym.stepper import DEFAULT_MAX_STEP, check_substeps, h_max
 from rotor_gym.validation import flag, real_array, real_number
 
@@ -324,14 +324,10 @@ def reward(task: RotorTask, x3: F64, action: F64) -> F64: ...
 def reward(task: RotorTask, x3: Any, action: Any) -> Any:
     """``exp(-0.5 ((x3 - omega_ref)/reward_width)^2) - effort_weight a^2`` at the end of
     the step, in ``[-effort_weight, 1]``; ``action`` is the clipped normalised action."""
-    exp = math.exp if isinstance(x3, float) else _exp_in_place
+    exp = math.exp if isinstance(x3, float) else exp_in_place
     return stick_slip_reward(
         x3, task.omega_ref, action, task.reward_width, task.effort_weight, exp
     )
-
-
-def _exp_in_place(x: F64) -> F64:
-    return np.exp(x, out=x)
 
 
 # ---------------------------------------------------------------- argument checks

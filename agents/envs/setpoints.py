@@ -42,7 +42,7 @@ __all__ = [
 #: Set-point distribution of the registered ids: ``omega_ref ~ U(low, high)`` [rad/s],
 #: start at the paper's rest ``x(0) = 0`` with probability ``p_rest`` and at the slip
 #: equilibrium of ``omega_ref`` with probability ``p_slip`` (:class:`SetpointRandomizer`).
-TRAINING_RANDOMIZE: dict[str, float] = {"low": 1.5, "high": 6.5, "p_rest": 0.5, "p_slip": 0.0}
+TRAINING_RANDOMIZE: dict[str, float] = {"low": 1.5, "high": 6.5, "p_rest": 0.5, "p_slip": 0.25}
 #: The keys of a set-point distribution, in the order of :func:`randomize_tuple`.
 RANDOMIZE_KEYS = ("low", "high", "p_rest", "p_slip")
 #: Start kinds (:func:`start_kind`): the plant's own start, the paper's rest, the slip

@@ -30,7 +30,10 @@ RotorFrictionObservedTracking-v0: &observer
   env_kwargs: &env
     horizon: 10.0
     reward_width: 0.5
-    randomize: {low: 1.5, high: 6.5, p_rest: 0.5}
+    # half the episodes from the paper's rest, a quarter at the set-point's slip
+    # equilibrium (moving starts: the feedback matters from the first step), a quarter
+    # from the plant's random pre-twisted rest (docs/agents.md)
+    randomize: {low: 1.5, high: 6.5, p_rest: 0.5, p_slip: 0.25}
     shaping: 1.0
 
 RotorFrictionFrameStack-v0:

@@ -2,8 +2,8 @@
 
 The reference is ``SyncVectorEnv`` of ``RotorFrictionEnv`` (Gymnasium's own vectoriser,
 same autoreset semantics). Both run the one stepper (:mod:`rotor_gym.stepper`), so states,
-observations, stick decisions, truncations and noise are identical bit for bit; rewards
-agree to an ulp (numpy's ``exp`` over the batch against ``math.exp``).
+observations, stick decisions, truncations, noise and rewards are identical bit for bit
+(the batch's ``exp`` is the C library's, as ``math.exp``: ``rotor_gym.rewards.exp_rows``).
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ import pytest
 from gymnasium.error import ResetNeeded
 from gymnasium.utils.env_checker import data_equivalence
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import rotor_gym  # noqa: F401  (registers RotorFriction-v0)
 from rotor_gym.batched import BatchedRotorStepper, batched_transition
@@ -27,7 +29,7 @@ from rotor_gym.params import RotorParams
 from rotor_gym.simulation import RotorStepper
 
 ENV_ID = "RotorFriction-v0"
-ATOL = 1e-15  # rewards vs the single env (states and observations: bit for bit)
+ATOL = 0.0  # rewards vs the single env: bit for bit, as states and observations
 COMPLEX = RotorParams(bup=0.1)  # complex stick eigenvalues
 REPEATED = RotorParams(bup=math.sqrt(4.0 * 0.0727 * 0.4765))  # repeated stick eigenvalue
 
@@ -507,3 +509,16 @@ def test_unknown_reset_option_names_are_refused_changing_nothing() -> None:
     np.testing.assert_array_equal(env.states, twin.states)
     np.testing.assert_array_equal(env.step(a)[0], twin.step(a)[0])
     np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-700.0, 5.0), min_size=1, max_size=300))
+def test_batched_exp_is_math_exp(xs: list[float]) -> None:
+    """The batched rewards' exp (``rotor_gym.rewards.exp_in_place``, compiled or not) is
+    ``math.exp`` bit for bit, where numpy's vectorised ``exp`` is not always."""
+    from rotor_gym import plant_kernel
+    from rotor_gym.rewards import exp_in_place
+
+    ref = [math.exp(v) for v in xs]
+    assert exp_in_place(np.array(xs)).tolist() == ref
+    assert plant_kernel.kernel(False).exp_rows(np.array(xs)).tolist() == ref
