@@ -153,10 +153,10 @@ def sim_to_real(
 
     for p in policies:
         builtin_policy(p)  # an unknown name fails before the long parts
-    if scenarios is not None and not set(scenarios) <= set(_scenarios()):
-        raise ValueError(
-            f"scenarios {sorted(set(scenarios) - set(_scenarios()))} are not among {_scenarios()}"
-        )
+    available = _scenarios()
+    unknown = sorted(set(scenarios or ()) - set(available))
+    if unknown:
+        raise ValueError(f"scenarios {unknown} are not among {available}")
     nominal = RotorParams()
     rec = record_experiment(staircase().u, hidden, noise_std=noise_std, seed=seed)
     t0 = time.perf_counter()
@@ -178,7 +178,7 @@ def sim_to_real(
         for a in agents:
             agent = load_agent(a)
             entries.append((agent, agent.name, {}))
-    names = _scenarios() if scenarios is None else list(scenarios)
+    names = available if scenarios is None else list(scenarios)
     for policy, label, kwargs in entries:
         for model_name, model in (("Table I", nominal), ("fitted", fit.params)):
             env_kwargs = {**kwargs.get("env_kwargs", {}), "params": hidden}
