@@ -17,7 +17,11 @@ from the shape) and is checked against whatever the files say; the model's obser
 shape is checked against the variant in every case. Whether the policy acts around the
 set-point's steady-state input (``feedforward``) comes from ``agent.json``, from the
 RL-Zoo run's ``env_kwargs``, else (a bare zip, or a run that did not set it) it is the
-id's default, what ``gym.make(id)`` trains with.
+id's default, what ``gym.make(id)`` trains with. The estimator behind the agent's
+``x_hat`` (``observer_kwargs``: ``{"estimator": "encoder"}`` for an agent trained on the
+encoder observer) comes from the run's ``observer_kwargs`` in ``agent.json``'s config or
+the RL-Zoo run's ``env_kwargs``; none means the SPR observer. :func:`agents.evaluate` puts
+it in the loop.
 """
 
 from __future__ import annotations
@@ -32,8 +36,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.envs import ALIASES, POLICY_ENVS, alias_of, policy_env_id, policy_env_spec
-from agents.envs.factory import feedforward_of
+from agents.envs import (
+    ALIASES,
+    POLICY_ENVS,
+    alias_of,
+    base_observation,
+    policy_env_id,
+    policy_env_spec,
+)
+from agents.envs.factory import estimator_kwargs, feedforward_of
 from agents.io import CorruptFileError, atomic_path, atomic_write_json, read_json
 from agents.safe_load import ALGOS, describe_sb3_zip, load_sb3_model
 
@@ -60,11 +71,20 @@ class Agent:
     #: (:class:`agents.envs.features.SetpointFeedforward`); ``agent.json``'s
     #: ``feedforward``, ``False`` where it has none
     feedforward: bool = False
+    #: the estimator behind its ``x_hat`` (``{"estimator": "encoder"}``, ...), what it was
+    #: trained with (:func:`agents.envs.factory.estimator_kwargs` of the run's
+    #: ``observer_kwargs``); empty: the SPR observer. :func:`agents.evaluate` puts it in
+    #: the loop unless told otherwise.
+    observer_kwargs: dict[str, Any] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
-        """Display name: the algorithm and the policy env's alias, e.g. ``PPO (observer)``."""
-        return f"{type(self.model).__name__} ({alias_of(self.env_id)})"
+        """Display name: the algorithm, the policy env's alias and the estimator where it
+        is not the SPR observer, e.g. ``PPO (observer)``, ``PPO (observer-integral,
+        encoder)``."""
+        estimator = self.observer_kwargs.get("estimator")
+        what = alias_of(self.env_id) + (f", {estimator}" if estimator else "")
+        return f"{type(self.model).__name__} ({what})"
 
     @property
     def __name__(self) -> str:  # used by agents.policies.as_policy for labels
@@ -224,6 +244,30 @@ def _check_shape(where: Path, model: Any, env_id: str, n_frames: int) -> None:
         )
 
 
+def _estimator_of(where: Path, env_id: str, observer_kwargs: Any) -> dict[str, Any]:
+    """The estimator entries of a run's ``observer_kwargs`` (empty: the SPR observer),
+    checked: a mapping, a known estimator, options a mapping, on a policy env of x_hat."""
+    if observer_kwargs is None:
+        return {}
+    if not isinstance(observer_kwargs, dict):
+        raise ValueError(f"{where}: observer_kwargs {observer_kwargs!r} is not an object")
+    found = estimator_kwargs(observer_kwargs)
+    name = found.get("estimator")
+    if name is None:
+        return {}
+    from observers.rotor.factory import ESTIMATORS
+
+    if name not in ESTIMATORS:
+        raise ValueError(
+            f"{where}: observer_kwargs names estimator {name!r}, not one of {list(ESTIMATORS)}"
+        )
+    if not isinstance(found.get("estimator_options", {}), dict):
+        raise ValueError(f"{where}: observer_kwargs.estimator_options is not an object")
+    if base_observation(env_id) != "x_hat":
+        raise ValueError(f"{where}: estimator {name!r} given, but {env_id} observes no x_hat")
+    return found
+
+
 def _positive_frames(where: Path, value: Any) -> int:
     if type(value) is not int or value < 1:
         raise ValueError(f"{where}: n_frames {value!r} is not a positive integer")
@@ -236,9 +280,11 @@ def _load_project(model_path: Path, meta_path: Path, variant: str | None, device
     feedforward = meta.get("feedforward", False)
     if not isinstance(feedforward, bool):
         raise ValueError(f"{meta_path}: feedforward {feedforward!r} is not true or false")
+    config = meta.get("config", {})
+    estimator = _estimator_of(meta_path, env_id, config.get("observer_kwargs"))
     model = load_sb3_model(model_path, algo, algo_kwargs=kwargs, device=device)
     _check_shape(model_path, model, env_id, n_frames)
-    return Agent(model, env_id, n_frames, dict(meta), feedforward)
+    return Agent(model, env_id, n_frames, dict(meta), feedforward, estimator)
 
 
 def _load_zoo(run_folder: Path, model_path: Path, variant: str | None, device: str) -> Agent:
@@ -261,6 +307,9 @@ def _load_zoo(run_folder: Path, model_path: Path, variant: str | None, device: s
         feedforward = feedforward_of(env_id, run.env_kwargs.get("feedforward"))
     except ValueError as exc:
         raise ValueError(f"{run.config_folder}: {exc}") from None
+    estimator = _estimator_of(
+        run.config_folder / "config.yml", env_id, run.env_kwargs.get("observer_kwargs")
+    )
     model = load_sb3_model(model_path, run.algo, algo_kwargs=run.algo_kwargs, device=device)
     _check_shape(model_path, model, env_id, n_frames)
     meta = {
@@ -277,7 +326,7 @@ def _load_zoo(run_folder: Path, model_path: Path, variant: str | None, device: s
             "policy": run.algo_kwargs["policy"],
         },
     }
-    return Agent(model, env_id, n_frames, meta, feedforward)
+    return Agent(model, env_id, n_frames, meta, feedforward, estimator)
 
 
 def _bare_variant(path: Path, shape: tuple[int, ...], variant: str | None) -> tuple[str, int, str]:

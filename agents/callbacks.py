@@ -149,11 +149,9 @@ class EvalCallback(BaseCallback):
 
         agent = Agent(
             self.model, self.env_id, self.n_frames, dict(self.agent_meta),
-            bool(self.agent_meta.get("feedforward", False)),
+            bool(self.agent_meta.get("feedforward", False)), self.observer_kwargs,
         )  # fmt: skip
-        res = evaluate(
-            agent, self.suite, observer_kwargs=self.observer_kwargs or None, record=False
-        )
+        res = evaluate(agent, self.suite, record=False)  # on the agent's own estimator
         agg = res.aggregate
         for k in _LOGGED:
             self.logger.record(f"eval/{k}", agg[k])
@@ -242,10 +240,10 @@ class ParityCallback(BaseCallback):
         """One quick evaluation; ``True`` when it is at parity."""
         from agents.evaluation import evaluate
 
-        agent = Agent(self.model, self.env_id, self.n_frames, {}, self.feedforward)
-        res = evaluate(
-            agent, self.target.suite, observer_kwargs=self.observer_kwargs or None, record=False
+        agent = Agent(
+            self.model, self.env_id, self.n_frames, {}, self.feedforward, self.observer_kwargs
         )
+        res = evaluate(agent, self.target.suite, record=False)  # on the agent's own estimator
         agg = res.aggregate
         at = self.target.check(agg)
         n = int(self.num_timesteps)

@@ -393,6 +393,26 @@ def _run_in_worker(scenario: Scenario) -> ScenarioResult:
     return run_scenario(_WORKER["policy"], scenario, **_WORKER["options"])
 
 
+#: The ``observer_kwargs`` entries that choose the estimator (recorded in the result's meta).
+_ESTIMATOR_KEYS = ("estimator", "estimator_options", "measurement")
+
+
+def _observer_kwargs(policy: Any, given: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The policy's own ``observer_kwargs`` (its estimator) with ``given`` on top; a
+    ``given`` that names an estimator (or the SPR wrapper's ``measurement``) replaces the
+    policy's estimator entries."""
+    own = getattr(policy, "observer_kwargs", None)
+    if own is not None and not isinstance(own, dict):
+        raise TypeError(f"the policy's observer_kwargs must be a dict, got {own!r}")
+    if not own:
+        return given
+    base = dict(own)
+    if given and ("estimator" in given or "measurement" in given):
+        base.pop("estimator", None)
+        base.pop("estimator_options", None)
+    return {**base, **(given or {})}
+
+
 def evaluate(
     policy: Any,
     suite: str | Path | Suite = "default-v1",
@@ -427,7 +447,11 @@ def evaluate(
     env_kwargs : dict, optional
         Extra ``gym.make`` arguments overriding the scenario's (e.g. reward shape).
     observer_kwargs : dict, optional
-        Extra ``ObserverWrapper`` arguments (``x0_hat`` comes from the scenario).
+        Extra ``ObserverWrapper`` arguments (``x0_hat`` comes from the scenario), or the
+        estimator in the loop (``{"estimator": "encoder"}``). They add to the policy's own
+        ``observer_kwargs`` (a trained :class:`agents.Agent` has the estimator it was
+        trained with); one that names an ``estimator`` or a ``measurement`` replaces the
+        policy's.
     n_frames : int, optional
         History length of ``RotorFrictionFrameStack-v0`` (default: the policy's ``n_frames``
         attribute, else 8).
@@ -471,6 +495,7 @@ def evaluate(
     frames = n_frames if n_frames is not None else int(getattr(policy, "n_frames", 8))
     # a policy acts around the feed-forward only if it says so (agents.Agent.feedforward)
     feedforward = bool(getattr(policy, "feedforward", False))
+    observer_kwargs = _observer_kwargs(policy, observer_kwargs)
     options: dict[str, Any] = {
         "env_id" if kind == "policy_env" else "observation": what,
         "nominal_params": nominal_params,
@@ -510,9 +535,11 @@ def evaluate(
                         fut.cancel()
                     raise
         results = [r for r in slots if r is not None]
+    # the estimator in the loop, where it is not the SPR observer (JSON: names only)
+    loop = {k: v for k, v in (observer_kwargs or {}).items() if k in _ESTIMATOR_KEYS}
     return EvaluationResult(
         adapter.name, s.name, s.version, what, tuple(results), time.perf_counter() - start,
-        observes=observes or "",
+        meta={"estimator": loop} if loop else {}, observes=observes or "",
     )  # fmt: skip
 
 

@@ -52,7 +52,7 @@ from agents.checkpoints import (
     set_rng_state,
 )
 from agents.envs import make_policy_env, policy_env_id
-from agents.envs.factory import feedforward_of
+from agents.envs.factory import estimator_kwargs, feedforward_of
 from agents.envs.setpoints import (
     RANDOMIZE_KEYS,
     TRAINING_RANDOMIZE,
@@ -687,7 +687,10 @@ def _learn(
     record = parity.record() if parity is not None else None
     if record is not None:
         meta["parity"] = {**record["target"], "reached": record["reached"]}
-    agent = Agent(model, config.env_id, config.n_frames, meta, config.feedforward)
+    agent = Agent(
+        model, config.env_id, config.n_frames, meta, config.feedforward,
+        estimator_kwargs(config.observer_kwargs),
+    )  # fmt: skip
     final = agent.save(out / "final")
     vec_env.close()
     resumed_from = ckpt.step if ckpt is not None else None
