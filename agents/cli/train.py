@@ -27,6 +27,7 @@ DESCRIPTION = describe(__doc__)
 EPILOG = """examples:
   rotor-gym train --out runs/ppo
   rotor-gym train --out runs/ppo --resume        # continue after Ctrl-C
+  rotor-gym train --out runs/ppo-enc --measurement encoders
   rotor-gym train --algo ppo --env RotorFrictionObservedTracking-v0 \\
       --out runs/ppo-obs
   rotor-gym train --algo sac --env RotorFrictionState-v0 -n 20000 \\
@@ -85,6 +86,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument(
+        "--measurement",
+        choices=("y", "encoders"),
+        default="y",
+        help="what the observer behind the agent's estimate measures: y (the twist angle, "
+        "the SPR observer) or encoders (both disc angles, the encoder observer); the agent "
+        "is evaluated on the same observer",
+    )
+    p.add_argument(
         "--resume", action="store_true", help="continue from the last checkpoint in --out"
     )
     add_override_argument(p, "override a hyperparameter (VALUE is YAML); repeatable")
@@ -134,12 +143,20 @@ def run(args: argparse.Namespace) -> int:
     from agents.progress import is_terminal
     from agents.training import train
 
+    overrides = dict(args.param)
+    if args.measurement == "encoders":
+        if "observer_kwargs" in overrides:
+            raise CommandError(
+                "--measurement encoders sets observer_kwargs; leave out -p observer_kwargs"
+            )
+        overrides["observer_kwargs"] = {"estimator": "encoder"}
+
     # SB3's bar (tqdm with rich) draws on stdout: only when both streams are terminals
     bar = not args.no_progress and is_terminal(sys.stderr) and is_terminal(sys.stdout)
     try:
         result = train(
             args.algo, args.env, args.out, seed=args.seed, n_timesteps=args.n_timesteps,
-            overrides=dict(args.param), hyperparams_path=args.hyperparams,
+            overrides=overrides, hyperparams_path=args.hyperparams,
             resume=args.resume, progress_bar=bar,
             tensorboard=not args.no_tensorboard, evaluate_during_training=not args.no_eval,
             stop_at_parity=not args.no_stop, verbose=args.verbose,

@@ -437,3 +437,23 @@ def test_policy_kwargs_override_in_rl_zoo_form(tmp_path: Path) -> None:
     # merged into the file's policy_kwargs, as a mapping override is
     assert config["algo_kwargs"]["policy_kwargs"]["net_arch"] == [8]
     assert config["algo_kwargs"]["policy_kwargs"]["activation_fn"] == "Tanh"
+
+
+def test_train_on_the_encoder_observer(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--measurement encoders`` trains and evaluates on the encoder observer: the final
+    agent loads with it in its loop; naming it twice is refused."""
+    pytest.importorskip("torch")
+    from agents.training import load_agent
+
+    run = tmp_path / "run"
+    argv = ["train", "--out", str(run), *_TINY_TRAIN, "-n", "128", "--no-stop",
+            "--env", "RotorFrictionObservedIntegral-v0", "--measurement", "encoders"]  # fmt: skip
+    assert main(argv) == 0
+    capsys.readouterr()
+    assert load_agent(run).observer_kwargs == {"estimator": "encoder"}
+    config = json.loads((run / "config.json").read_text())["config"]
+    assert config["observer_kwargs"] == {"estimator": "encoder"}
+    again = [*argv[:2], str(tmp_path / "other"), *argv[3:], "-p", "observer_kwargs:{}"]
+    assert main(again) == 2
+    assert "leave out -p observer_kwargs" in capsys.readouterr().err
+    assert not (tmp_path / "other").exists()
