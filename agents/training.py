@@ -369,7 +369,7 @@ def setup_model(
         # the episodes cut by the interruption restart, seeded from the step count
         vec_env.seed(config.seed + ckpt.step)
         return model, ckpt
-    kwargs = dict(config.algo_kwargs)
+    kwargs = zoo.resolve_schedules(config.algo_kwargs)  # RL-Zoo's "lin_<x>"
     kwargs["policy_kwargs"] = resolve_policy_kwargs(kwargs.get("policy_kwargs"))
     try:
         model = algo_class(config.algo)(

@@ -57,6 +57,7 @@ from agents.envs import policy_env_id
 __all__ = [
     "ALGOS",
     "CONFIGURED_ALGOS",
+    "SCHEDULE_KEYS",
     "TRAINER_KEYS",
     "TRAINER_SECTION",
     "TRAINING_ONLY_ENV_KWARGS",
@@ -64,10 +65,12 @@ __all__ = [
     "algo_class",
     "check_algo_kwargs",
     "eval_env_kwargs",
+    "linear_schedule_start",
     "load_hyperparams",
     "parse_policy_kwargs",
     "read_hyperparams_file",
     "resolve_policy_kwargs",
+    "resolve_schedules",
     "zoo_eval_env_args",
 ]
 
@@ -590,6 +593,12 @@ def check_algo_kwargs(
             )
         if key == "policy_kwargs":
             _check_policy_kwargs(algo, cls.policy_aliases[policy], value)
+        elif key in SCHEDULE_KEYS and isinstance(value, str):
+            try:
+                start = linear_schedule_start(value)  # RL-Zoo's "lin_<x>"
+            except ValueError as exc:
+                raise ValueError(f"{where} {key}: {exc}") from None
+            _check_value(where, key, start, params[key].annotation)
         else:
             _check_value(where, key, value, params[key].annotation)
             if key in ("ent_coef", "target_entropy") and isinstance(value, str):
@@ -602,6 +611,42 @@ def check_algo_kwargs(
             raise ValueError(
                 f"{where} n_steps times n_envs must be >= 2, got {merged['n_steps']} x {n_envs}"
             )
+
+
+#: Arguments that may be RL-Zoo's linear schedule ``"lin_<x>"`` (:func:`resolve_schedules`).
+SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
+
+
+def linear_schedule_start(text: str) -> float:
+    """The start value ``x`` of RL-Zoo's schedule string ``"lin_<x>"`` (the value falls
+    linearly from ``x`` at the first step to 0 at the end of the budget).
+
+    Raises
+    ------
+    ValueError
+        If ``text`` is not ``lin_`` followed by a finite number > 0.
+    """
+    head, _, tail = text.partition("_")
+    try:
+        start = float(tail) if head == "lin" else math.nan
+    except ValueError:
+        start = math.nan
+    if not (math.isfinite(start) and start > 0.0):
+        raise ValueError(f"a schedule must be 'lin_<x>' with a finite x > 0, got {text!r}")
+    return start
+
+
+def resolve_schedules(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``kwargs`` with every ``"lin_<x>"`` of :data:`SCHEDULE_KEYS` replaced by SB3's
+    ``LinearSchedule(x, 0, 1)``: ``x`` times the fraction of the budget left, what RL-Zoo
+    builds (and what :mod:`agents.safe_load` rebuilds from a saved model)."""
+    from stable_baselines3.common.utils import LinearSchedule
+
+    out = dict(kwargs)
+    for key in SCHEDULE_KEYS:
+        if isinstance(out.get(key), str):
+            out[key] = LinearSchedule(linear_schedule_start(out[key]), 0.0, 1.0)
+    return out
 
 
 def _check_auto(where: str, key: str, value: str) -> None:

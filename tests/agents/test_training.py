@@ -258,3 +258,21 @@ def test_every_id_is_registered_with_the_settings_it_trains_with(algo: str) -> N
     evaluation_like = gym.make("RotorFrictionObservedIntegral-v0", shaping=0.0, horizon=20.0)
     assert evaluation_like.unwrapped.horizon == 20.0
     env.close(), vec.close(), evaluation_like.close()
+
+
+def test_rl_zoo_linear_schedules_train_save_and_load(tmp_path: Path) -> None:
+    """``learning_rate: lin_<x>`` (RL-Zoo's form) is x times the fraction of the budget
+    left, in training and in the loaded agent; a bad one is refused before the folder."""
+    over = {**TINY["ppo"], "learning_rate": "lin_0.001", "clip_range": "lin_0.2"}
+    out = tmp_path / "lin"
+    train("ppo", "state", out, n_timesteps=256, overrides=over, tensorboard=False,
+          evaluate_during_training=False, stop_at_parity=False)  # fmt: skip
+    model = load_agent(out).model
+    for p in (1.0, 0.5, 0.0):
+        assert model.lr_schedule(p) == pytest.approx(0.001 * p)
+        assert model.clip_range(p) == pytest.approx(0.2 * p)
+    for bad in ("lin_abc", "lin_0", "exp_0.1"):
+        with pytest.raises(ValueError, match="learning_rate: a schedule must be 'lin_<x>'"):
+            train("ppo", "state", tmp_path / bad, n_timesteps=64,
+                  overrides={**TINY["ppo"], "learning_rate": bad})  # fmt: skip
+        assert not (tmp_path / bad).exists()
