@@ -593,7 +593,7 @@ def check_algo_kwargs(
             )
         if key == "policy_kwargs":
             _check_policy_kwargs(algo, cls.policy_aliases[policy], value)
-        elif key in SCHEDULE_KEYS and isinstance(value, str):
+        elif key in SCHEDULE_KEYS and isinstance(value, str) and value.startswith("lin_"):
             try:
                 start = linear_schedule_start(value)  # RL-Zoo's "lin_<x>"
             except ValueError as exc:

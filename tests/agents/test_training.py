@@ -271,8 +271,10 @@ def test_rl_zoo_linear_schedules_train_save_and_load(tmp_path: Path) -> None:
     for p in (1.0, 0.5, 0.0):
         assert model.lr_schedule(p) == pytest.approx(0.001 * p)
         assert model.clip_range(p) == pytest.approx(0.2 * p)
-    for bad in ("lin_abc", "lin_0", "exp_0.1"):
+    for bad in ("lin_abc", "lin_0", "lin_inf"):
         with pytest.raises(ValueError, match="learning_rate: a schedule must be 'lin_<x>'"):
             train("ppo", "state", tmp_path / bad, n_timesteps=64,
                   overrides={**TINY["ppo"], "learning_rate": bad})  # fmt: skip
         assert not (tmp_path / bad).exists()
+    with pytest.raises(ValueError, match="learning_rate must be a finite number"):
+        make_config("ppo", "state", overrides={"learning_rate": "exp_0.1"})
