@@ -121,13 +121,29 @@ def _policy_mean_action(zip_path: Path, obs: np.ndarray) -> np.ndarray:
     return np.clip(mean.detach().numpy(), -1.0, 1.0)
 
 
-@pytest.mark.parametrize("name", ["ppo-observer", "ppo-observer-integral"])
+#: The shipped agents: name -> (policy env alias, the estimator in their loop).
+SHIPPED = {
+    "ppo-observer": ("observer", {}),
+    "ppo-observer-integral": ("observer-integral", {}),
+    "ppo-encoders-integral": ("observer-integral", {"estimator": "encoder"}),
+}
+
+
+def test_every_shipped_agent_is_checked_here() -> None:
+    from agents import list_pretrained
+
+    assert sorted(SHIPPED) == list_pretrained()
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED))
 def test_shipped_agents_load_by_name_and_act_as_their_weights(name: str) -> None:
     from agents import list_pretrained
 
     assert name in list_pretrained()
     agent = load_agent(name)
-    assert agent.env_id == policy_env_id(name.removeprefix("ppo-"))
+    alias, estimator = SHIPPED[name]
+    assert agent.env_id == policy_env_id(alias)
+    assert agent.observer_kwargs == estimator
     assert agent.meta["env_id"] == agent.env_id and agent.meta["algo"] == "ppo"
     d = agent.model.observation_space.shape[0]
     obs = np.random.default_rng(0).normal(size=(256, d)).astype(np.float32)
