@@ -317,7 +317,7 @@ def test_plant_substeps_in_the_docs() -> None:
 
 def _shipped_table() -> list[list[str]]:
     text = _text(ROOT / "docs" / "agents.md")
-    head = "| shipped agent | env id | training steps | observer sub-steps in training |"
+    head = "| shipped agent | env id | estimator | training steps | observer sub-steps in training |"
     start = text.index(head)
     rows = []
     for ln in text[start:].splitlines()[2:]:
@@ -328,17 +328,22 @@ def _shipped_table() -> list[list[str]]:
 
 
 def test_shipped_agents_table_matches_their_records() -> None:
-    """docs/agents.md's table of the shipped agents: env id, steps, observer sub-steps and
-    training time are those their agent.json records."""
+    """docs/agents.md's table of the shipped agents: env id, estimator, steps, the SPR
+    observer's sub-steps and training time are those their agent.json records."""
     rows = _shipped_table()
     shipped = sorted(p.name for p in PRETRAINED.iterdir() if (p / "agent.json").is_file())
     assert sorted(r[0] for r in rows) == shipped
-    for name, env_id, steps, substeps, wall in rows:
+    for name, env_id, estimator, steps, substeps, wall in rows:
         meta = json.loads((PRETRAINED / name / "agent.json").read_text())
         assert meta["env_id"] == env_id
         assert meta["num_timesteps"] == int(steps)
         obs_kwargs = meta["config"].get("observer_kwargs") or {}
-        assert obs_kwargs.get("substeps", _observer_default_substeps()) == int(substeps), name
+        assert obs_kwargs.get("estimator", "SPR") == estimator, name
+        if estimator == "SPR":
+            default = _observer_default_substeps()
+            assert obs_kwargs.get("substeps", default) == int(substeps), name
+        else:
+            assert substeps == "—", name  # another estimator: no SPR sub-steps
         assert f"{meta['train_wall_time_s'] / 60:.1f} min" == wall, name
 
 
