@@ -317,7 +317,9 @@ def test_plant_substeps_in_the_docs() -> None:
 
 def _shipped_table() -> list[list[str]]:
     text = _text(ROOT / "docs" / "agents.md")
-    head = "| shipped agent | env id | estimator | training steps | observer sub-steps in training |"
+    head = (
+        "| shipped agent | env id | estimator | training steps | observer sub-steps in training |"
+    )
     start = text.index(head)
     rows = []
     for ln in text[start:].splitlines()[2:]:
