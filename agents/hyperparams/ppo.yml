@@ -50,11 +50,14 @@ RotorFrictionState-v0:
 # reward_width 0.5 the Gaussian is flat within ~0.05 rad/s of the set-point, so a small
 # offset costs almost nothing (measured on default-v1, same seed, 1M steps: mean RMS
 # 0.0310 with width 0.5, 0.0226 with 0.15, 0.0212 with 0.05). Evaluation always uses the
-# scenario's own reward. The shipped agent (agents/pretrained/ppo-observer-integral) is the
-# final model of this entry at seed 0 (1.5M steps, agents.train on the batched env).
+# scenario's own reward. The learning rate falls linearly to 0 over the budget (RL-Zoo's
+# lin_<x>): with it all of seeds 0-4 reach parity; with a constant 3e-4, seed 0 plateaus
+# at 1.08-1.3 x the LQI (docs/agents.md, training to parity). The shipped agent
+# (agents/pretrained/ppo-observer-integral) records its own configuration in agent.json.
 RotorFrictionObservedIntegral-v0:
   <<: *observer
   n_timesteps: 1500000
+  learning_rate: lin_3e-4
   env_kwargs:
     <<: *env
     reward_width: 0.15

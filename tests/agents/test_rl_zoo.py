@@ -33,7 +33,7 @@ def test_every_entry_is_a_registered_id_with_valid_kwargs(algo: str) -> None:
     """Keys are the registered ids; env_kwargs build the env; the rest builds the model."""
     from stable_baselines3 import PPO, SAC
 
-    from agents.zoo import resolve_policy_kwargs
+    from agents.zoo import resolve_policy_kwargs, resolve_schedules
 
     data = yaml.safe_load(_file(algo).read_text())
     assert set(data) == {*POLICY_ENVS, TRAINER_SECTION}
@@ -45,6 +45,7 @@ def test_every_entry_is_a_registered_id_with_valid_kwargs(algo: str) -> None:
         env = gym.make(env_id, **hp["env_kwargs"])
         env.reset(seed=0)
         kwargs = {k: v for k, v in hp.items() if k not in ZOO_KEYS and k not in TRAINER_KEYS}
+        kwargs = resolve_schedules(kwargs)  # "lin_<x>", as RL-Zoo preprocesses it
         kwargs["policy_kwargs"] = resolve_policy_kwargs(kwargs["policy_kwargs"])
         if algo == "ppo":
             kwargs.update(n_steps=64, batch_size=64)  # small buffers: construction stays cheap
