@@ -126,10 +126,21 @@ class Agent:
         folder.mkdir(parents=True, exist_ok=True)
         with atomic_path(folder / "model.zip") as tmp:
             self.model.save(tmp)
+        # the estimator goes where load_agent reads it: the run's observer_kwargs
+        config = dict(self.meta.get("config") or {})
+        run_okw = {
+            k: v
+            for k, v in dict(config.get("observer_kwargs") or {}).items()
+            if k not in ("estimator", "estimator_options")
+        }
+        run_okw.update(self.observer_kwargs)
+        if run_okw or "observer_kwargs" in config:
+            config["observer_kwargs"] = run_okw
         atomic_write_json(
             folder / "agent.json",
             {
                 **self.meta,
+                **({"config": config} if config else {}),
                 "env_id": self.env_id,
                 "n_frames": self.n_frames,
                 "feedforward": self.feedforward,

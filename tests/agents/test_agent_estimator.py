@@ -27,7 +27,8 @@ def _save(folder: Path, observer_kwargs: object, env_id: str = "RotorFrictionObs
     env = gym.make(env_id)
     model = PPO("MlpPolicy", env, n_steps=64, batch_size=64, device="cpu", seed=0)
     meta = {"algo": "ppo", "config": {"observer_kwargs": observer_kwargs}}
-    Agent(model, env_id, 8, meta, True).save(folder)
+    estimator = {k: v for k, v in dict(observer_kwargs).items() if k == "estimator"}
+    Agent(model, env_id, 8, meta, True, estimator).save(folder)  # as agents.train saves
     return folder
 
 
@@ -82,3 +83,19 @@ def test_a_bad_estimator_in_agent_json_is_named(
     with pytest.raises(ValueError, match=match) as err:
         load_agent(folder)
     assert "agent.json" in str(err.value)
+
+
+def test_the_estimator_is_saved_where_it_is_loaded_from(tmp_path: Path) -> None:
+    """An agent saved with an estimator (set in code, or cleared) loads with the same one."""
+    from agents.artifacts import load_agent
+
+    agent = load_agent(_save(tmp_path / "a", {"substeps": 4}))
+    agent.observer_kwargs = dict(ENC)
+    agent.save(tmp_path / "b")
+    again = load_agent(tmp_path / "b")
+    assert again.observer_kwargs == ENC
+    assert again.meta["config"]["observer_kwargs"] == {"substeps": 4, **ENC}
+    again.observer_kwargs = {}
+    again.save(tmp_path / "c")
+    assert load_agent(tmp_path / "c").observer_kwargs == {}
+    assert load_agent(tmp_path / "c").meta["config"]["observer_kwargs"] == {"substeps": 4}
