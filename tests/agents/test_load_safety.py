@@ -126,6 +126,7 @@ SHIPPED = {
     "ppo-observer": ("observer", {}),
     "ppo-observer-integral": ("observer-integral", {}),
     "ppo-encoders-integral": ("observer-integral", {"estimator": "encoder"}),
+    "ppo-robust": ("observer-integral", {"estimator": "encoder"}),
 }
 
 
