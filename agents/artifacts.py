@@ -44,7 +44,7 @@ from agents.envs import (
     policy_env_id,
     policy_env_spec,
 )
-from agents.envs.factory import estimator_kwargs, feedforward_of
+from agents.envs.factory import ESTIMATOR_KEYS, estimator_kwargs, feedforward_of
 from agents.io import CorruptFileError, atomic_path, atomic_write_json, read_json
 from agents.safe_load import ALGOS, describe_sb3_zip, load_sb3_model
 
@@ -131,7 +131,7 @@ class Agent:
         run_okw = {
             k: v
             for k, v in dict(config.get("observer_kwargs") or {}).items()
-            if k not in ("estimator", "estimator_options")
+            if k not in ESTIMATOR_KEYS
         }
         run_okw.update(self.observer_kwargs)
         if run_okw or "observer_kwargs" in config:

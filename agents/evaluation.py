@@ -47,6 +47,7 @@ from agents.envs import (
     make_policy_env,
     policy_env_id,
 )
+from agents.envs.factory import ESTIMATOR_KEYS
 from agents.io import atomic_write_json, atomic_write_text
 from agents.policies import OBSERVATIONS, ScenarioContext, as_policy
 from agents.progress import progress as progress_bar
@@ -393,8 +394,9 @@ def _run_in_worker(scenario: Scenario) -> ScenarioResult:
     return run_scenario(_WORKER["policy"], scenario, **_WORKER["options"])
 
 
-#: The ``observer_kwargs`` entries that choose the estimator (recorded in the result's meta).
-_ESTIMATOR_KEYS = ("estimator", "estimator_options", "measurement")
+#: The ``observer_kwargs`` entries that choose the estimator (recorded in the result's
+#: meta): an estimator's, or the SPR wrapper's ``measurement``.
+_LOOP_KEYS = (*ESTIMATOR_KEYS, "measurement")
 
 
 def _observer_kwargs(policy: Any, given: dict[str, Any] | None) -> dict[str, Any] | None:
@@ -408,8 +410,7 @@ def _observer_kwargs(policy: Any, given: dict[str, Any] | None) -> dict[str, Any
         return given
     base = dict(own)
     if given and ("estimator" in given or "measurement" in given):
-        base.pop("estimator", None)
-        base.pop("estimator_options", None)
+        base = {k: v for k, v in base.items() if k not in ESTIMATOR_KEYS}
     return {**base, **(given or {})}
 
 
@@ -536,7 +537,7 @@ def evaluate(
                     raise
         results = [r for r in slots if r is not None]
     # the estimator in the loop, where it is not the SPR observer (JSON: names only)
-    loop = {k: v for k, v in (observer_kwargs or {}).items() if k in _ESTIMATOR_KEYS}
+    loop = {k: v for k, v in (observer_kwargs or {}).items() if k in _LOOP_KEYS}
     return EvaluationResult(
         adapter.name, s.name, s.version, what, tuple(results), time.perf_counter() - start,
         meta={"estimator": loop} if loop else {}, observes=observes or "",

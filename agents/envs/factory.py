@@ -39,6 +39,7 @@ from agents.envs.setpoints import TRAINING_RANDOMIZE, SetpointRandomizer, random
 from rotor_gym import RotorParams
 
 __all__ = [
+    "ESTIMATOR_KEYS",
     "estimator_kwargs",
     "feedforward_of",
     "make_base_env",
@@ -92,12 +93,16 @@ def split_observer_kwargs(
     return name, options, rest
 
 
+#: The ``observer_kwargs`` entries that choose the estimator (:func:`split_observer_kwargs`).
+ESTIMATOR_KEYS = ("estimator", "estimator_options")
+
+
 def estimator_kwargs(observer_kwargs: Mapping[str, Any] | None) -> dict[str, Any]:
     """The ``estimator``/``estimator_options`` entries of an ``observer_kwargs`` (those
     that are set): what an evaluation of a policy trained with it puts in the loop (the
     SPR observer's own options stay at the evaluation defaults)."""
     okw = dict(observer_kwargs or {})
-    return {k: okw[k] for k in ("estimator", "estimator_options") if okw.get(k) is not None}
+    return {k: okw[k] for k in ESTIMATOR_KEYS if okw.get(k) is not None}
 
 
 def make_base_env(
