@@ -43,7 +43,12 @@ from agents.envs.factory import (
     split_observer_kwargs,
     training_defaults,
 )
-from agents.envs.features import ObservationScale, feedforward_action, slip_state
+from agents.envs.features import (
+    ObservationScale,
+    feedforward_action,
+    integrate_speed_error,
+    slip_state,
+)
 from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS, policy_env_id
 from agents.envs.setpoints import (
     START_MOVING,
@@ -443,10 +448,11 @@ class PolicyVectorEnv(
         if self._spec.features != "integral":
             return f
         if a is not None:  # the step's error: that of the observation the action saw
-            inside = np.abs(self._err) <= self._band
-            self.z = np.where(
-                inside, np.clip(self.z + self.dt * self._err, -self._zlim, self._zlim), self.z
-            )
+            self.z = integrate_speed_error(
+                self.z, self._err, np.asarray(info["u"], dtype=np.float64), dt=self.dt,
+                z_max=self._zlim, windup=self._spec.windup, band=self._band,
+                u_max=float(self.params.u_max),
+            )  # fmt: skip
         self.z[new] = 0.0
         self._err = f[:, 4].astype(np.float64) * s.speed
         return np.concatenate((f, (self.z / s.twist).astype(np.float32)[:, None]), axis=1)

@@ -32,7 +32,9 @@ __all__ = [
     "SetpointFeedforward",
     "TrackingShaping",
     "TrueStateObservation",
+    "WINDUP_MODES",
     "feedforward_action",
+    "integrate_speed_error",
     "slip_input",
     "slip_state",
 ]
@@ -179,15 +181,47 @@ class SetpointFeatures(gym.ObservationWrapper[NDArray[np.float32], Any, Any]):
         return np.concatenate((s.state(x), (w / s.speed, (x[2] - w) / s.speed))).astype(np.float32)
 
 
+#: Anti-windup of the integral feature (:attr:`agents.envs.ids.PolicyEnvSpec.windup`):
+#: ``"band"`` integrates only near the set-point, ``"saturation"`` unless the applied
+#: voltage saturates (:func:`integrate_speed_error`).
+WINDUP_MODES: tuple[str, str] = ("band", "saturation")
+
+
+def integrate_speed_error(
+    z: Any, err: Any, u: Any, *, dt: float, z_max: float, windup: str, band: float, u_max: float
+) -> Any:
+    """One step of the integral feature, ``z[k+1] = clip(z[k] + dt e[k], +-z_max)``,
+    held where the anti-windup says so; scalars or arrays of one shape.
+
+    ``e[k] = x_hat3[k] - omega_ref`` is the error of the observation the action ``k`` was
+    computed from and ``u[k]`` the voltage the plant received for it. Anti-windup
+    ``windup``:
+
+    ``"band"``
+        hold while ``|e[k]| > band`` (a stuck or accelerating disc does not wind ``z``
+        up). A policy whose steady offset lies outside the band keeps a frozen ``z``.
+    ``"saturation"``
+        hold while ``|u[k]| >= u_max`` (conditional integration, as the LQI's
+        integrator, :class:`agents.baselines.LQIController`): ``z`` keeps integrating at
+        any offset the policy can still act on.
+    """
+    if windup == "band":
+        hold = np.abs(err) > band
+    elif windup == "saturation":
+        hold = np.abs(u) >= u_max
+    else:
+        raise ValueError(f"windup must be one of {WINDUP_MODES}, got {windup!r}")
+    return np.where(hold, z, np.clip(z + dt * err, -z_max, z_max))
+
+
 class IntegralErrorFeature(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
     """Append the scaled, clipped integral of the speed tracking error to the features.
 
     Wraps :class:`SetpointFeatures` (whose last entry is ``(s - omega_ref)/speed``, ``s``
     the estimated speed ``x_hat3``). Like the LQI's integrator (:mod:`agents.baselines`),
     ``z[k+1] = z[k] + dt e[k]`` with ``e[k] = s[k] - omega_ref`` the error of the
-    observation the action was computed from, and ``z = 0`` at every reset. Anti-windup:
-    ``z`` only integrates while ``|e| <= band`` (a stuck or accelerating disc does not
-    wind it up, so the start from rest leaves ``z`` near zero), and it is clipped to
+    observation the action was computed from, and ``z = 0`` at every reset, with the
+    anti-windup ``windup`` of :func:`integrate_speed_error`, and clipped to
     ``|z| <= clip * twist``. The appended entry is ``z / twist``: ``z`` is an angle
     [rad], scaled like ``x1`` by the break-away twist ``Tsl/k_theta``
     (:class:`ObservationScale`), so it lies in ``[-clip, clip]``.
@@ -199,10 +233,12 @@ class IntegralErrorFeature(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
     params : RotorParams
         Nominal model (the scales).
     band : float
-        Integration band as a fraction of the speed scale (default 0.05, i.e.
-        0.45 rad/s for the default model).
+        Integration band of ``windup="band"`` as a fraction of the speed scale (default
+        0.05, i.e. 0.45 rad/s for the default model).
     clip : float
         Bound of the appended (scaled) entry.
+    windup : {"band", "saturation"}
+        The anti-windup (:data:`WINDUP_MODES`).
     """
 
     def __init__(
@@ -211,6 +247,7 @@ class IntegralErrorFeature(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
         params: RotorParams,
         band: float = 0.05,
         clip: float = 5.0,
+        windup: str = "band",
     ) -> None:
         super().__init__(env)
         shape = env.observation_space.shape
@@ -219,9 +256,12 @@ class IntegralErrorFeature(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
         for name, v in (("band", band), ("clip", clip)):
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        if windup not in WINDUP_MODES:
+            raise ValueError(f"windup must be one of {WINDUP_MODES}, got {windup!r}")
         self.scale = ObservationScale(params)
         self.band = float(band) * self.scale.speed
         self.clip = float(clip)
+        self.windup = windup
         self.z = 0.0
         self._err = 0.0
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float32)
@@ -241,11 +281,15 @@ class IntegralErrorFeature(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
     def step(
         self, action: Any
     ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
-        if abs(self._err) <= self.band:
-            lim = self.clip * self.scale.twist
-            dt = float(_base(self.env).dt)
-            self.z = float(np.clip(self.z + dt * self._err, -lim, lim))
         obs, reward, terminated, truncated, info = self.env.step(action)
+        base = _base(self.env)
+        self.z = float(
+            integrate_speed_error(
+                self.z, self._err, float(info["u"]), dt=float(base.dt),
+                z_max=self.clip * self.scale.twist, windup=self.windup, band=self.band,
+                u_max=float(base.params.u_max),
+            )
+        )  # fmt: skip
         return self._obs(obs), reward, terminated, truncated, info
 
 

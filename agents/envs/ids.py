@@ -15,7 +15,13 @@ display labels (:func:`alias_of`).
     The same features plus the integral of the estimated speed error
     ``z = sum dt (x_hat3 - omega_ref)`` (:class:`~agents.envs.features.IntegralErrorFeature`):
     the same information, with the memory an integral controller has, so that a
-    memoryless policy can remove a steady offset.
+    memoryless policy can remove a steady offset. ``z`` integrates only while
+    ``|x_hat3 - omega_ref|`` is within 0.45 rad/s (5 % of the speed scale).
+``RotorFrictionObservedIntegral-v1`` (alias ``observer-integral-v1``)
+    As v0, with the LQI's anti-windup: ``z`` integrates at any error and holds only
+    while the voltage saturates (:func:`~agents.envs.features.integrate_speed_error`).
+    A v0 policy whose proportional part leaves the disc more than 0.45 rad/s off the
+    set-point has a frozen ``z`` and stays there; in v1 the integral keeps acting.
 ``RotorFrictionFrameStack-v0`` (alias ``framestack``)
     The last ``n_frames`` raw measurements ``y`` and the previous actions, plus the
     set-point: no observer; the policy must infer the speeds itself.
@@ -77,12 +83,16 @@ class PolicyEnvSpec(NamedTuple):
     #: Whether the action is a correction around the set-point's steady-state input
     #: (:class:`~agents.envs.features.SetpointFeedforward`) by default.
     feedforward: bool = False
+    #: Anti-windup of the ``"integral"`` features
+    #: (:data:`~agents.envs.features.WINDUP_MODES`): ``"band"`` (v0) or ``"saturation"``.
+    windup: str = "band"
 
 
 #: Registered id of every policy env -> what it observes.
 POLICY_ENVS: dict[str, PolicyEnvSpec] = {
     "RotorFrictionObservedTracking-v0": PolicyEnvSpec("x_hat", "setpoint", True),
     "RotorFrictionObservedIntegral-v0": PolicyEnvSpec("x_hat", "integral", True),
+    "RotorFrictionObservedIntegral-v1": PolicyEnvSpec("x_hat", "integral", True, "saturation"),
     "RotorFrictionFrameStack-v0": PolicyEnvSpec("y", "framestack", False),
     "RotorFrictionState-v0": PolicyEnvSpec("state", "setpoint", True),
 }
@@ -94,6 +104,7 @@ POLICY_ENVS: dict[str, PolicyEnvSpec] = {
 TRAINING_DEFAULTS: dict[str, dict[str, float]] = {
     "RotorFrictionObservedTracking-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
     "RotorFrictionObservedIntegral-v0": {"horizon": 10.0, "reward_width": 0.15, "shaping": 1.0},
+    "RotorFrictionObservedIntegral-v1": {"horizon": 10.0, "reward_width": 0.15, "shaping": 1.0},
     "RotorFrictionFrameStack-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
     "RotorFrictionState-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
 }
@@ -102,6 +113,7 @@ TRAINING_DEFAULTS: dict[str, dict[str, float]] = {
 ALIASES: dict[str, str] = {
     "observer": "RotorFrictionObservedTracking-v0",
     "observer-integral": "RotorFrictionObservedIntegral-v0",
+    "observer-integral-v1": "RotorFrictionObservedIntegral-v1",
     "framestack": "RotorFrictionFrameStack-v0",
     "state": "RotorFrictionState-v0",
 }

@@ -54,13 +54,18 @@ RotorFrictionState-v0:
 # lin_<x>): with it all of seeds 0-4 reach parity; with a constant 3e-4, seed 0 plateaus
 # at 1.08-1.3 x the LQI (docs/agents.md, training to parity). The shipped agent
 # (agents/pretrained/ppo-observer-integral) records its own configuration in agent.json.
-RotorFrictionObservedIntegral-v0:
+RotorFrictionObservedIntegral-v0: &integral
   <<: *observer
   n_timesteps: 1500000
   learning_rate: lin_3e-4
   env_kwargs:
     <<: *env
     reward_width: 0.15
+
+# the same task with the LQI's anti-windup (the integral holds only while the voltage
+# saturates): the v0 entry's configuration
+RotorFrictionObservedIntegral-v1:
+  <<: *integral
 
 # Read by agents.training only (RL-Zoo reads just the entry of the env it trains):
 # periodic harness evaluation on a scenario suite, and crash-safe checkpoints (env steps).

@@ -35,11 +35,14 @@ RotorFrictionFrameStack-v0:
 RotorFrictionState-v0:
   <<: *observer
 
-RotorFrictionObservedIntegral-v0:
+RotorFrictionObservedIntegral-v0: &integral
   <<: *observer
   env_kwargs:
     <<: *env
     reward_width: 0.15
+
+RotorFrictionObservedIntegral-v1:
+  <<: *integral
 
 agents.training:
   eval_freq: 25000

@@ -1,4 +1,5 @@
-"""``RotorFrictionObservedIntegral-v0``: integral-of-error feature and a tiny training."""
+"""``RotorFrictionObservedIntegral-v0``/``-v1``: integral-of-error feature, its anti-windup
+and a tiny training."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pytest
 from stable_baselines3.common.env_checker import check_env
 
 from agents.envs import (
+    POLICY_ENVS,
     IntegralErrorFeature,
     ObservationScale,
     SetpointFeatures,
@@ -17,12 +19,14 @@ from agents.envs import (
     make_policy_env,
     policy_env_id,
 )
+from agents.envs.features import WINDUP_MODES, integrate_speed_error
 from agents.evaluation import evaluate
 from agents.scenarios import make_suite
 from agents.training import load_agent, make_config, train
 from rotor_gym import DEFAULT_PARAMS
 
 KEY = "RotorFrictionObservedIntegral-v0"
+KEY_V1 = "RotorFrictionObservedIntegral-v1"
 
 
 def _env(horizon: float = 2.0, omega_ref: float = 3.5) -> IntegralErrorFeature:
@@ -88,6 +92,70 @@ def test_integral_is_clipped_and_frozen_outside_band() -> None:
         IntegralErrorFeature(SetpointFeatures(base, DEFAULT_PARAMS), DEFAULT_PARAMS, band=0.0)
     with pytest.raises(ValueError, match="5 setpoint features"):
         IntegralErrorFeature(base, DEFAULT_PARAMS)
+
+
+def test_versions_differ_only_in_the_anti_windup() -> None:
+    assert POLICY_ENVS[KEY]._replace(windup="saturation") == POLICY_ENVS[KEY_V1]
+    assert (POLICY_ENVS[KEY].windup, POLICY_ENVS[KEY_V1].windup) == WINDUP_MODES
+    assert policy_env_id("observer-integral-v1") == KEY_V1
+    env = make_policy_env(KEY_V1, observer_kwargs={"substeps": 2})
+    assert isinstance(env, IntegralErrorFeature) and env.windup == "saturation"
+    check_env(env, warn=False)
+
+
+def _state_feature(windup: str, clip: float = 5.0) -> IntegralErrorFeature:
+    base = make_base_env("state", env_kwargs={"horizon": 5.0, "omega_ref": 3.5})
+    return IntegralErrorFeature(
+        SetpointFeatures(base, DEFAULT_PARAMS), DEFAULT_PARAMS, clip=clip, windup=windup
+    )
+
+
+def test_saturation_windup_integrates_any_offset_and_holds_at_the_bound() -> None:
+    """v1: the stuck disc's error (-3.5 rad/s, far outside v0's band) is integrated while
+    the voltage is inside the bounds, and held while it saturates, at either bound."""
+    scale = ObservationScale(DEFAULT_PARAMS)
+    env = _state_feature("saturation")
+    obs, _ = env.reset(seed=0, options={"state": [0.0, 0.0, 0.0]})
+    dt = float(env.unwrapped.dt)
+    z = 0.0
+    for _ in range(20):  # 0 V: the disc stays stuck, err = -3.5 exactly
+        err = float(obs[4]) * scale.speed
+        obs, _, _, _, info = env.step(np.array([0.0], dtype=np.float32))
+        assert info["u"] == 0.0
+        z += dt * err
+        assert float(obs[5]) * scale.twist == pytest.approx(z, rel=1e-6)
+    assert z == pytest.approx(-20 * dt * 3.5, rel=1e-6)
+    for a in (1.0, -1.0, 2.0):  # saturated: held (the action is clipped to the bound)
+        held = float(obs[5])
+        obs, *_ = env.step(np.array([a], dtype=np.float32))
+        assert float(obs[5]) == held
+    obs, _ = env.reset(seed=1)
+    assert obs[5] == 0.0 and env.z == 0.0
+    clipped = _state_feature("saturation", clip=0.05)
+    obs, _ = clipped.reset(seed=0, options={"state": [0.0, 0.0, 0.0]})
+    for _ in range(200):
+        obs, *_ = clipped.step(np.array([0.0], dtype=np.float32))
+    assert obs[5] == pytest.approx(-0.05, rel=1e-6)
+    with pytest.raises(ValueError, match="windup"):
+        _state_feature("leaky")
+
+
+@pytest.mark.parametrize("windup", WINDUP_MODES)
+def test_integral_step_is_elementwise(windup: str) -> None:
+    """The batched envs' arrays give, row for row, the single env's scalars."""
+    rng = np.random.default_rng(3)
+    z, err = rng.normal(size=64), rng.normal(scale=2.0, size=64)
+    u = rng.uniform(-6.0, 6.0, size=64)
+    kw = {"dt": 0.01, "z_max": 1.5, "windup": windup, "band": 0.45, "u_max": 5.0}
+    rows = integrate_speed_error(z, err, u, **kw)
+    one = [float(integrate_speed_error(float(a), float(b), float(c), **kw))
+           for a, b, c in zip(z, err, u, strict=True)]  # fmt: skip
+    np.testing.assert_array_equal(rows, one)
+    held = (np.abs(err) > 0.45) if windup == "band" else (np.abs(u) >= 5.0)
+    np.testing.assert_array_equal(rows[held], z[held])
+    np.testing.assert_array_equal(rows[~held], np.clip(z + 0.01 * err, -1.5, 1.5)[~held])
+    with pytest.raises(ValueError, match="windup"):
+        integrate_speed_error(0.0, 0.0, 0.0, **{**kw, "windup": "none"})
 
 
 def test_tiny_training_round_trip(tmp_path: Path) -> None:

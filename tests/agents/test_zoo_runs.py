@@ -193,12 +193,14 @@ def test_bare_zip_variant_from_name_shape_or_argument(tmp_path: Path) -> None:
     assert load_agent(named).meta["variant_from"] == "file name"
     plain = tmp_path / "model.zip"
     shutil.copy(final, plain)
-    agent = load_agent(plain)  # 6 observations: only the integral variant has them
+    # 6 observations: both versions of the integral variant have them
+    with pytest.raises(ValueError, match=r"\(6,\) does not tell.*Integral-v0, .*Integral-v1\)"):
+        load_agent(plain)
+    agent = load_agent(plain, variant="observer-integral")
     assert agent.env_id == INTEGRAL and agent.meta == {
-        "algo": "ppo", "source": "sb3-zip", "variant_from": "observation shape"
+        "algo": "ppo", "source": "sb3-zip", "variant_from": "variant"
     }  # fmt: skip
     _same_actions(agent, final)
-    assert load_agent(plain, variant="observer-integral").meta["variant_from"] == "variant"
     with pytest.raises(ValueError, match=r"observes 6 entries, but .*Tracking-v0 gives 5"):
         load_agent(plain, variant="observer")
     with pytest.raises(ValueError, match="unknown policy env 'nope'"):
@@ -359,7 +361,7 @@ def test_zoo_linear_schedule_loads_as_the_same_function(tmp_path: Path) -> None:
     zoo_utils = pytest.importorskip("rl_zoo3.utils")
     plain = tmp_path / "lin.zip"
     _model(6, learning_rate=zoo_utils.SimpleLinearSchedule(3e-4)).save(plain)
-    agent = load_agent(plain)
+    agent = load_agent(plain, variant="observer-integral")
     for p in (1.0, 0.5, 0.0):
         assert agent.model.learning_rate(p) == pytest.approx(p * 3e-4, rel=1e-12, abs=1e-18)
 
