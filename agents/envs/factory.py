@@ -212,9 +212,7 @@ def make_policy_env(
     if spec.features == "framestack":
         return FrameStackFeatures(env, nominal, n_frames)
     if spec.features == "integral":
-        return IntegralErrorFeature(
-            SetpointFeatures(env, nominal), nominal, windup=spec.windup
-        )
+        return IntegralErrorFeature(SetpointFeatures(env, nominal), nominal, windup=spec.windup)
     return SetpointFeatures(env, nominal)
 
 

@@ -25,6 +25,7 @@ from scipy.optimize import brentq
 from rotor_gym import RotorParams, friction_torque
 
 __all__ = [
+    "WINDUP_MODES",
     "FrameStackFeatures",
     "IntegralErrorFeature",
     "ObservationScale",
@@ -32,7 +33,6 @@ __all__ = [
     "SetpointFeedforward",
     "TrackingShaping",
     "TrueStateObservation",
-    "WINDUP_MODES",
     "feedforward_action",
     "integrate_speed_error",
     "slip_input",
