@@ -70,10 +70,10 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
         "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
         "kwargs": {"env_id": "RotorFrictionObservedIntegral-v0"},
     },
-    "RotorFrictionObservedIntegral-v1": {
+    "RotorFrictionObservedCondIntegral-v0": {
         "entry_point": "agents.envs:policy_env",
         "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
-        "kwargs": {"env_id": "RotorFrictionObservedIntegral-v1"},
+        "kwargs": {"env_id": "RotorFrictionObservedCondIntegral-v0"},
     },
     "RotorFrictionFrameStack-v0": {
         "entry_point": "agents.envs:policy_env",

@@ -15,13 +15,16 @@ display labels (:func:`alias_of`).
     The same features plus the integral of the estimated speed error
     ``z = sum dt (x_hat3 - omega_ref)`` (:class:`~agents.envs.features.IntegralErrorFeature`):
     the same information, with the memory an integral controller has, so that a
-    memoryless policy can remove a steady offset. ``z`` integrates only while
-    ``|x_hat3 - omega_ref|`` is within 0.45 rad/s (5 % of the speed scale).
-``RotorFrictionObservedIntegral-v1`` (alias ``observer-integral-v1``)
-    As v0, with the LQI's anti-windup: ``z`` integrates at any error and holds only
-    while the voltage saturates (:func:`~agents.envs.features.integrate_speed_error`).
-    A v0 policy whose proportional part leaves the disc more than 0.45 rad/s off the
-    set-point has a frozen ``z`` and stays there; in v1 the integral keeps acting.
+    memoryless policy can remove a steady offset. Anti-windup by a band: ``z``
+    integrates only while ``|x_hat3 - omega_ref|`` is within 0.45 rad/s (5 % of the speed
+    scale), so a start from rest leaves it near zero; a policy whose proportional part
+    leaves the disc farther off has a frozen ``z`` and stays there.
+``RotorFrictionObservedCondIntegral-v0`` (alias ``observer-cond-integral``)
+    The same features with the LQI's anti-windup, conditional integration: ``z``
+    integrates at any error and holds only while the voltage saturates
+    (:func:`~agents.envs.features.integrate_speed_error`), so the integral keeps acting
+    at any offset. A task of its own rather than a new version of the integral id: which
+    anti-windup learns better depends on the estimate and the plant (``docs/agents.md``).
 ``RotorFrictionFrameStack-v0`` (alias ``framestack``)
     The last ``n_frames`` raw measurements ``y`` and the previous actions, plus the
     set-point: no observer; the policy must infer the speeds itself.
@@ -92,7 +95,7 @@ class PolicyEnvSpec(NamedTuple):
 POLICY_ENVS: dict[str, PolicyEnvSpec] = {
     "RotorFrictionObservedTracking-v0": PolicyEnvSpec("x_hat", "setpoint", True),
     "RotorFrictionObservedIntegral-v0": PolicyEnvSpec("x_hat", "integral", True),
-    "RotorFrictionObservedIntegral-v1": PolicyEnvSpec("x_hat", "integral", True, "saturation"),
+    "RotorFrictionObservedCondIntegral-v0": PolicyEnvSpec("x_hat", "integral", True, "saturation"),
     "RotorFrictionFrameStack-v0": PolicyEnvSpec("y", "framestack", False),
     "RotorFrictionState-v0": PolicyEnvSpec("state", "setpoint", True),
 }
@@ -104,7 +107,7 @@ POLICY_ENVS: dict[str, PolicyEnvSpec] = {
 TRAINING_DEFAULTS: dict[str, dict[str, float]] = {
     "RotorFrictionObservedTracking-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
     "RotorFrictionObservedIntegral-v0": {"horizon": 10.0, "reward_width": 0.15, "shaping": 1.0},
-    "RotorFrictionObservedIntegral-v1": {"horizon": 10.0, "reward_width": 0.15, "shaping": 1.0},
+    "RotorFrictionObservedCondIntegral-v0": {"horizon": 10.0, "reward_width": 0.15, "shaping": 1.0},
     "RotorFrictionFrameStack-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
     "RotorFrictionState-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
 }
@@ -113,7 +116,7 @@ TRAINING_DEFAULTS: dict[str, dict[str, float]] = {
 ALIASES: dict[str, str] = {
     "observer": "RotorFrictionObservedTracking-v0",
     "observer-integral": "RotorFrictionObservedIntegral-v0",
-    "observer-integral-v1": "RotorFrictionObservedIntegral-v1",
+    "observer-cond-integral": "RotorFrictionObservedCondIntegral-v0",
     "framestack": "RotorFrictionFrameStack-v0",
     "state": "RotorFrictionState-v0",
 }

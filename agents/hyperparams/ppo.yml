@@ -63,8 +63,8 @@ RotorFrictionObservedIntegral-v0: &integral
     reward_width: 0.15
 
 # the same task with the LQI's anti-windup (the integral holds only while the voltage
-# saturates): the v0 entry's configuration
-RotorFrictionObservedIntegral-v1:
+# saturates), with the integral entry's configuration
+RotorFrictionObservedCondIntegral-v0:
   <<: *integral
 
 # Read by agents.training only (RL-Zoo reads just the entry of the env it trains):

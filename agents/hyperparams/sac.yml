@@ -41,7 +41,7 @@ RotorFrictionObservedIntegral-v0: &integral
     <<: *env
     reward_width: 0.15
 
-RotorFrictionObservedIntegral-v1:
+RotorFrictionObservedCondIntegral-v0:
   <<: *integral
 
 agents.training:

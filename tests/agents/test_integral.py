@@ -26,7 +26,7 @@ from agents.training import load_agent, make_config, train
 from rotor_gym import DEFAULT_PARAMS
 
 KEY = "RotorFrictionObservedIntegral-v0"
-KEY_V1 = "RotorFrictionObservedIntegral-v1"
+KEY_V1 = "RotorFrictionObservedCondIntegral-v0"
 
 
 def _env(horizon: float = 2.0, omega_ref: float = 3.5) -> IntegralErrorFeature:
@@ -94,10 +94,10 @@ def test_integral_is_clipped_and_frozen_outside_band() -> None:
         IntegralErrorFeature(base, DEFAULT_PARAMS)
 
 
-def test_versions_differ_only_in_the_anti_windup() -> None:
+def test_cond_integral_differs_only_in_the_anti_windup() -> None:
     assert POLICY_ENVS[KEY]._replace(windup="saturation") == POLICY_ENVS[KEY_V1]
     assert (POLICY_ENVS[KEY].windup, POLICY_ENVS[KEY_V1].windup) == WINDUP_MODES
-    assert policy_env_id("observer-integral-v1") == KEY_V1
+    assert policy_env_id("observer-cond-integral") == KEY_V1
     env = make_policy_env(KEY_V1, observer_kwargs={"substeps": 2})
     assert isinstance(env, IntegralErrorFeature) and env.windup == "saturation"
     check_env(env, warn=False)

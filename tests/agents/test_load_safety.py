@@ -125,8 +125,8 @@ def _policy_mean_action(zip_path: Path, obs: np.ndarray) -> np.ndarray:
 SHIPPED = {
     "ppo-observer": ("observer", {}),
     "ppo-observer-integral": ("observer-integral", {}),
-    "ppo-encoders-integral": ("observer-integral", {"estimator": "encoder"}),
-    "ppo-robust": ("observer-integral", {"estimator": "encoder"}),
+    "ppo-encoders-integral": ("observer-cond-integral", {"estimator": "encoder"}),
+    "ppo-robust": ("observer-cond-integral", {"estimator": "encoder"}),
 }
 
 

@@ -194,7 +194,7 @@ def test_bare_zip_variant_from_name_shape_or_argument(tmp_path: Path) -> None:
     plain = tmp_path / "model.zip"
     shutil.copy(final, plain)
     # 6 observations: both versions of the integral variant have them
-    with pytest.raises(ValueError, match=r"\(6,\) does not tell.*Integral-v0, .*Integral-v1\)"):
+    with pytest.raises(ValueError, match=r"\(6,\) does not tell.*Integral-v0, .*CondIntegral-v0\)"):
         load_agent(plain)
     agent = load_agent(plain, variant="observer-integral")
     assert agent.env_id == INTEGRAL and agent.meta == {
