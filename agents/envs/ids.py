@@ -107,7 +107,11 @@ POLICY_ENVS: dict[str, PolicyEnvSpec] = {
 TRAINING_DEFAULTS: dict[str, dict[str, float]] = {
     "RotorFrictionObservedTracking-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
     "RotorFrictionObservedIntegral-v0": {"horizon": 10.0, "reward_width": 0.15, "shaping": 1.0},
-    "RotorFrictionObservedCondIntegral-v0": {"horizon": 10.0, "reward_width": 0.15, "shaping": 1.0},
+    "RotorFrictionObservedCondIntegral-v0": {
+        "horizon": 10.0,
+        "reward_width": 0.15,
+        "shaping": 1.0,
+    },
     "RotorFrictionFrameStack-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
     "RotorFrictionState-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
 }

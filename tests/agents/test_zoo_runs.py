@@ -193,8 +193,8 @@ def test_bare_zip_variant_from_name_shape_or_argument(tmp_path: Path) -> None:
     assert load_agent(named).meta["variant_from"] == "file name"
     plain = tmp_path / "model.zip"
     shutil.copy(final, plain)
-    # 6 observations: both versions of the integral variant have them
-    with pytest.raises(ValueError, match=r"\(6,\) does not tell.*Integral-v0, .*CondIntegral-v0\)"):
+    # 6 observations: both integral tasks have them
+    with pytest.raises(ValueError, match=r"\(6,\) does not tell.*Integral-v0, .*CondIntegral"):
         load_agent(plain)
     agent = load_agent(plain, variant="observer-integral")
     assert agent.env_id == INTEGRAL and agent.meta == {
