@@ -47,6 +47,7 @@ from agents.envs.features import (
     ObservationScale,
     feedforward_action,
     integrate_speed_error,
+    setpoint_features,
     slip_state,
 )
 from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS, policy_env_id
@@ -176,7 +177,6 @@ class PolicyVectorEnv(
         nominal = nominal_params if nominal_params is not None else self.params
         self.nominal = nominal
         self.scale = ObservationScale(nominal)
-        self._div = np.array((self.scale.twist, self.scale.speed, self.scale.speed))
         self.shaping = float(shaping)
         self.n_frames = int(n_frames)
 
@@ -440,11 +440,7 @@ class PolicyVectorEnv(
             x = np.asarray(info["state"], dtype=np.float64)
         else:
             x = np.asarray(obs, dtype=np.float64)
-        # the divisions of SetpointFeatures, entry for entry (same rounding)
-        f = np.empty((self.num_envs, 5), dtype=np.float32)
-        f[:, :3] = x / self._div
-        f[:, 3] = w / s.speed
-        f[:, 4] = (x[:, 2] - w) / s.speed
+        f = setpoint_features(x, w, s)
         if self._spec.features != "integral":
             return f
         if a is not None:  # the step's error: that of the observation the action saw

@@ -35,6 +35,7 @@ __all__ = [
     "TrueStateObservation",
     "feedforward_action",
     "integrate_speed_error",
+    "setpoint_features",
     "slip_input",
     "slip_state",
 ]
@@ -176,9 +177,22 @@ class SetpointFeatures(gym.ObservationWrapper[NDArray[np.float32], Any, Any]):
 
     def observation(self, observation: Any) -> NDArray[np.float32]:
         x = np.asarray(observation, dtype=np.float64).reshape(-1)
-        w = float(_base(self.env).omega_ref)
-        s = self.scale
-        return np.concatenate((s.state(x), (w / s.speed, (x[2] - w) / s.speed))).astype(np.float32)
+        return setpoint_features(x, float(_base(self.env).omega_ref), self.scale)
+
+
+def setpoint_features(x: Any, omega_ref: Any, scale: ObservationScale) -> NDArray[np.float32]:
+    """The features of :class:`SetpointFeatures`, ``(x1/twist, x2/speed, x3/speed,
+    omega_ref/speed, (x3 - omega_ref)/speed)`` as float32, for ``x`` of shape ``(3,)`` or
+    ``(N, 3)`` and a scalar or ``(N,)`` ``omega_ref`` (the single and the batched envs)."""
+    x = np.asarray(x, dtype=np.float64)
+    w = np.asarray(omega_ref, dtype=np.float64)
+    f = np.empty((*x.shape[:-1], 5), dtype=np.float32)
+    f[..., 0] = x[..., 0] / scale.twist
+    f[..., 1] = x[..., 1] / scale.speed
+    f[..., 2] = x[..., 2] / scale.speed
+    f[..., 3] = w / scale.speed
+    f[..., 4] = (x[..., 2] - w) / scale.speed
+    return f
 
 
 #: Anti-windup of the integral feature (:attr:`agents.envs.ids.PolicyEnvSpec.windup`):
