@@ -46,7 +46,9 @@ from agents.envs.factory import (
 from agents.envs.features import (
     ObservationScale,
     feedforward_action,
+    frame_stack_features,
     integrate_speed_error,
+    push_frame,
     setpoint_features,
     slip_state,
 )
@@ -429,13 +431,10 @@ class PolicyVectorEnv(
             y = np.asarray(obs, dtype=np.float64)[:, 0] / s.twist
             fr = self._frames
             if a is not None:
-                fr[:, :-1] = fr[:, 1:].copy()
-                fr[:, -1, 0] = y
-                fr[:, -1, 1] = a
+                push_frame(fr, y, a)
             fr[new, :, 0] = y[new, None]
             fr[new, :, 1] = 0.0
-            flat = fr.reshape(self.num_envs, -1)
-            return np.concatenate((flat, (w / s.speed)[:, None]), axis=1).astype(np.float32)
+            return frame_stack_features(fr, w, s)
         if self._spec.base == "state":
             x = np.asarray(info["state"], dtype=np.float64)
         else:

@@ -13,7 +13,6 @@ which policy env: :data:`agents.envs.ids.POLICY_ENVS` and
 from __future__ import annotations
 
 import math
-from collections import deque
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -34,7 +33,9 @@ __all__ = [
     "TrackingShaping",
     "TrueStateObservation",
     "feedforward_action",
+    "frame_stack_features",
     "integrate_speed_error",
+    "push_frame",
     "setpoint_features",
     "slip_input",
     "slip_state",
@@ -307,6 +308,25 @@ class IntegralErrorFeature(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
         return self._obs(obs), reward, terminated, truncated, info
 
 
+def push_frame(frames: NDArray[np.float64], y: Any, a: Any) -> None:
+    """Shift the history ``frames`` (``(..., n_frames, 2)``, oldest first) by one and
+    write the newest pair ``(y, a)`` last, in place (:class:`FrameStackFeatures`, one
+    history or a batch of them)."""
+    frames[..., :-1, :] = frames[..., 1:, :].copy()
+    frames[..., -1, 0] = y
+    frames[..., -1, 1] = a
+
+
+def frame_stack_features(
+    frames: NDArray[np.float64], omega_ref: Any, scale: ObservationScale
+) -> NDArray[np.float32]:
+    """The features of :class:`FrameStackFeatures`: the history ``frames`` flattened,
+    then ``omega_ref/speed``, as float32 (``(2 n_frames + 1,)``, or a row per history)."""
+    flat = frames.reshape((*frames.shape[:-2], -1))
+    w = np.asarray(omega_ref, dtype=np.float64) / scale.speed
+    return np.concatenate((flat, w[..., None]), axis=-1).astype(np.float32)
+
+
 class FrameStackFeatures(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
     """Last ``n_frames`` pairs ``(y/twist, previous action)`` plus ``omega_ref/speed``.
 
@@ -320,27 +340,24 @@ class FrameStackFeatures(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
             raise ValueError(f"n_frames must be a positive integer, got {n_frames!r}")
         self.n_frames = int(n_frames)
         self.scale = ObservationScale(params)
-        self._frames: deque[tuple[float, float]] = deque(maxlen=self.n_frames)
+        self._frames = np.zeros((self.n_frames, 2))
         self.observation_space = spaces.Box(
             -np.inf, np.inf, shape=(2 * self.n_frames + 1,), dtype=np.float32
         )
 
     def _obs(self) -> NDArray[np.float32]:
-        flat = [v for frame in self._frames for v in frame]
-        flat.append(float(_base(self.env).omega_ref) / self.scale.speed)
-        return np.asarray(flat, dtype=np.float32)
+        return frame_stack_features(self._frames, float(_base(self.env).omega_ref), self.scale)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict]:
         obs, info = self.env.reset(seed=seed, options=options)
-        y = float(np.asarray(obs).reshape(-1)[0]) / self.scale.twist
-        self._frames.clear()
-        self._frames.extend([(y, 0.0)] * self.n_frames)
+        self._frames[:, 0] = float(np.asarray(obs).reshape(-1)[0]) / self.scale.twist
+        self._frames[:, 1] = 0.0
         return self._obs(), info
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
-        self._frames.append((float(np.asarray(obs).reshape(-1)[0]) / self.scale.twist, a))
+        push_frame(self._frames, float(np.asarray(obs).reshape(-1)[0]) / self.scale.twist, a)
         return self._obs(), reward, terminated, truncated, info
