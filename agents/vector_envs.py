@@ -50,6 +50,7 @@ from agents.envs.features import (
     integrate_speed_error,
     push_frame,
     setpoint_features,
+    shaped_reward,
     slip_state,
 )
 from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS, policy_env_id
@@ -329,7 +330,7 @@ class PolicyVectorEnv(
         reward[pend] = 0.0
         if self.shaping > 0.0:
             info["env_reward"] = reward.copy()
-            reward = reward - self.shaping * np.abs(x3 - w) / self.scale.speed
+            reward = shaped_reward(reward, x3, w, self.shaping, self.scale.speed)
             reward[pend] = 0.0
         feats = self._features(obs, info, pend, a)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:

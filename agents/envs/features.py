@@ -37,6 +37,7 @@ __all__ = [
     "integrate_speed_error",
     "push_frame",
     "setpoint_features",
+    "shaped_reward",
     "slip_input",
     "slip_state",
 ]
@@ -147,9 +148,16 @@ class TrackingShaping(gym.Wrapper[Any, Any, Any, Any]):
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
-        err = abs(float(info["state"][2]) - float(_base(self.env).omega_ref))
+        x3, w = float(info["state"][2]), float(_base(self.env).omega_ref)
         info["env_reward"] = float(reward)
-        return obs, float(reward) - self.weight * err / self.speed, terminated, truncated, info
+        shaped = shaped_reward(float(reward), x3, w, self.weight, self.speed)
+        return obs, float(shaped), terminated, truncated, info
+
+
+def shaped_reward(reward: Any, x3: Any, omega_ref: Any, weight: float, speed: float) -> Any:
+    """The training reward of :class:`TrackingShaping`,
+    ``reward - weight |x3 - omega_ref| / speed``; scalars or arrays (the batched envs)."""
+    return reward - weight * np.abs(x3 - omega_ref) / speed
 
 
 class TrueStateObservation(gym.ObservationWrapper[NDArray[np.float64], Any, Any]):
