@@ -26,7 +26,7 @@ from agents.training import load_agent, make_config, train
 from rotor_gym import DEFAULT_PARAMS
 
 KEY = "RotorFrictionObservedIntegral-v0"
-KEY_V1 = "RotorFrictionObservedCondIntegral-v0"
+KEY_COND = "RotorFrictionObservedCondIntegral-v0"
 
 
 def _env(horizon: float = 2.0, omega_ref: float = 3.5) -> IntegralErrorFeature:
@@ -95,10 +95,10 @@ def test_integral_is_clipped_and_frozen_outside_band() -> None:
 
 
 def test_cond_integral_differs_only_in_the_anti_windup() -> None:
-    assert POLICY_ENVS[KEY]._replace(windup="saturation") == POLICY_ENVS[KEY_V1]
-    assert (POLICY_ENVS[KEY].windup, POLICY_ENVS[KEY_V1].windup) == WINDUP_MODES
-    assert policy_env_id("observer-cond-integral") == KEY_V1
-    env = make_policy_env(KEY_V1, observer_kwargs={"substeps": 2})
+    assert POLICY_ENVS[KEY]._replace(windup="saturation") == POLICY_ENVS[KEY_COND]
+    assert (POLICY_ENVS[KEY].windup, POLICY_ENVS[KEY_COND].windup) == WINDUP_MODES
+    assert policy_env_id("observer-cond-integral") == KEY_COND
+    env = make_policy_env(KEY_COND, observer_kwargs={"substeps": 2})
     assert isinstance(env, IntegralErrorFeature) and env.windup == "saturation"
     check_env(env, warn=False)
 
@@ -158,20 +158,21 @@ def test_integral_step_is_elementwise(windup: str) -> None:
         integrate_speed_error(0.0, 0.0, 0.0, **{**kw, "windup": "none"})
 
 
-def test_tiny_training_round_trip(tmp_path: Path) -> None:
-    cfg = make_config("ppo", KEY)
-    assert cfg.env_id == KEY
+@pytest.mark.parametrize("key", [KEY, KEY_COND])
+def test_tiny_training_round_trip(tmp_path: Path, key: str) -> None:
+    cfg = make_config("ppo", key)
+    assert cfg.env_id == key
     tiny = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2,
             "checkpoint_freq": 128, "eval_freq": 10**9,
             "env_kwargs": {"horizon": 1.0}}  # fmt: skip
-    res = train("ppo", KEY, tmp_path / "run", n_timesteps=256, overrides=tiny,
+    res = train("ppo", key, tmp_path / "run", n_timesteps=256, overrides=tiny,
                 evaluate_during_training=False, tensorboard=False)  # fmt: skip
     agent = load_agent(tmp_path / "run")
-    assert agent.env_id == KEY and agent.name == "PPO (observer-integral)"
+    assert agent.env_id == key and agent.name == f"PPO ({alias_of(key)})"
     assert agent.model.observation_space.shape == (6,)
     assert agent.meta["num_timesteps"] == res.num_timesteps
     suite = make_suite("tiny", [{"name": "w3.5", "omega_ref": 3.5, "horizon": 1.0,
                                  "t_transient": 0.5}])  # fmt: skip
     ev = evaluate(agent, suite, record=False)
-    assert ev.observation == KEY
+    assert ev.observation == key
     assert np.isfinite(ev.aggregate["episode_return"])
