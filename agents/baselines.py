@@ -395,6 +395,7 @@ class LQIController:
         self._cache: dict[tuple[float, float, RotorParams], LQIDesign] = {}
         self._z = 0.0
         self._u_max = DEFAULT_PARAMS.u_max
+        self._params = DEFAULT_PARAMS
 
     def reset(self, context: ScenarioContext) -> None:
         """(Re)design for ``context`` (cached) and clear the integrator."""
@@ -405,18 +406,33 @@ class LQIController:
             )
         self.design = self._cache[key]
         self._u_max = context.params.u_max
+        self._params = context.params
         self._z = 0.0
 
-    def __call__(self, obs: NDArray[np.float64]) -> NDArray[np.float32]:
-        """Normalised saturated action for the estimate ``obs = x_hat``."""
+    def __call__(
+        self, obs: NDArray[np.float64], torques: ArrayLike | None = None
+    ) -> NDArray[np.float32]:
+        """Normalised saturated action for the estimate ``obs = x_hat``.
+
+        ``torques``: estimated disturbance torques ``(d_u, d_l)`` [N m] on the upper and
+        the lower disc (e.g. :attr:`observers.rotor.encoders.EncoderObserver.disturbance`),
+        fed forward through the equilibrium they shift: ``k_theta x1* = Tfl(w*) - d_l``
+        and ``km u* = k_theta x1* + bup w* - d_u``, i.e. ``x1* - d_l / k_theta`` and
+        ``u* - (d_u + d_l) / km``. ``None`` (the harness's call): no feed-forward.
+        """
         d = self.design
         if d is None:
             raise ValueError("LQIController.reset(context) must be called before use")
         x = _check_obs(obs, 3, "LQIController")
+        x_eq, u_eq = d.x_eq, d.u_eq
+        if torques is not None:
+            du, dl = _check_obs(torques, 2, "LQIController torques")
+            x_eq = x_eq - np.array((dl / self._params.k_theta, 0.0, 0.0))
+            u_eq = u_eq - (du + dl) / self._params.km
         u_max = self._u_max
         err = x[2] - d.equilibrium.omega
         ki = float(d.Ki[0, 0])
-        v = d.u_eq - float(d.K[0] @ (x - d.x_eq)) - ki * self._z
+        v = u_eq - float(d.K[0] @ (x - x_eq)) - ki * self._z
         u = min(max(v, -u_max), u_max)
         # integrate unless saturated and the error would drive the command further out
         # (a positive error lowers the command through -Ki z since Ki > 0 for a stable loop)

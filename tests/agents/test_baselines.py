@@ -98,6 +98,26 @@ def test_lqi_law_uses_the_2d_gains_as_scalars() -> None:
     assert np.shape(summary["K"]) == (1, 3) and np.shape(summary["Ki"]) == (1, 1)
 
 
+@pytest.mark.parametrize(("du", "dl"), [(0.0, 0.0), (0.05, 0.0), (0.0, -0.01), (0.2, 0.03)])
+def test_lqi_torque_feedforward_holds_the_disturbed_equilibrium(du: float, dl: float) -> None:
+    """At the slip equilibrium of the plant with torques (d_u, d_l), the command with those
+    torques fed forward is the voltage that holds it: both discs' accelerations vanish."""
+    c = LQIController()
+    c.reset(ScenarioContext("x", 3.5, 0.01, P))
+    w = 3.5
+    x1 = (float(friction_torque(w, P)) - dl) / P.k_theta  # k_theta x1 + d_l = Tfl(w)
+    x = np.array([x1, w, w])
+    u = float(c(x, torques=(du, dl))[0]) * P.u_max
+    upper = P.km * u + du - P.k_theta * x1 - P.bup * w  # Ju x2'
+    lower = P.k_theta * x1 + dl - float(friction_torque(w, P))  # Jl x3'
+    assert abs(upper) < 1e-5 * P.km * P.u_max and lower == pytest.approx(0.0, abs=1e-15)
+    if du == dl == 0.0:
+        c.reset(ScenarioContext("x", 3.5, 0.01, P))
+        assert c(x, torques=(0.0, 0.0))[0] == c(x)[0]
+    with pytest.raises(ValueError, match="torques expects an observation of size 2"):
+        c(x, torques=(0.1,))
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
