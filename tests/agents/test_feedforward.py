@@ -56,6 +56,7 @@ def test_which_ids_act_around_the_feedforward() -> None:
     assert {k: v.feedforward for k, v in POLICY_ENVS.items()} == {
         "RotorFrictionObservedTracking-v0": True,
         "RotorFrictionObservedIntegral-v0": True,
+        "RotorFrictionObservedCondIntegral-v0": True,
         "RotorFrictionFrameStack-v0": False,  # the model-free policy knows no model
         "RotorFrictionState-v0": True,
     }
