@@ -394,7 +394,6 @@ class LQIController:
         self.design: LQIDesign | None = None
         self._cache: dict[tuple[float, float, RotorParams], LQIDesign] = {}
         self._z = 0.0
-        self._u_max = DEFAULT_PARAMS.u_max
         self._params = DEFAULT_PARAMS
 
     def reset(self, context: ScenarioContext) -> None:
@@ -405,7 +404,6 @@ class LQIController:
                 context.params, context.omega_ref, context.dt, self.Q, self.R
             )
         self.design = self._cache[key]
-        self._u_max = context.params.u_max
         self._params = context.params
         self._z = 0.0
 
@@ -429,7 +427,7 @@ class LQIController:
             du, dl = _check_obs(torques, 2, "LQIController torques")
             x_eq = x_eq - np.array((dl / self._params.k_theta, 0.0, 0.0))
             u_eq = u_eq - (du + dl) / self._params.km
-        u_max = self._u_max
+        u_max = self._params.u_max
         err = x[2] - d.equilibrium.omega
         ki = float(d.Ki[0, 0])
         v = u_eq - float(d.K[0] @ (x - x_eq)) - ki * self._z

@@ -44,6 +44,8 @@ from agents.envs.factory import (
     training_defaults,
 )
 from agents.envs.features import (
+    INTEGRAL_BAND,
+    INTEGRAL_CLIP,
     ObservationScale,
     feedforward_action,
     frame_stack_features,
@@ -248,8 +250,8 @@ class PolicyVectorEnv(
         self._pending = np.zeros(n, dtype=np.bool_)  # finished last step: NEXT_STEP reset
         self.z = np.zeros(n)  # observer-integral
         self._err = np.zeros(n)
-        self._band = 0.05 * self.scale.speed  # IntegralErrorFeature defaults
-        self._zlim = 5.0 * self.scale.twist
+        self._band = INTEGRAL_BAND * self.scale.speed  # IntegralErrorFeature's defaults
+        self._zlim = INTEGRAL_CLIP * self.scale.twist
         self._frames = np.zeros((n, self.n_frames, 2))  # framestack: (y/twist, a)
 
     # ------------------------------------------------------------------ gym API

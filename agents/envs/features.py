@@ -24,6 +24,8 @@ from scipy.optimize import brentq
 from rotor_gym import RotorParams, friction_torque
 
 __all__ = [
+    "INTEGRAL_BAND",
+    "INTEGRAL_CLIP",
     "WINDUP_MODES",
     "FrameStackFeatures",
     "IntegralErrorFeature",
@@ -204,6 +206,12 @@ def setpoint_features(x: Any, omega_ref: Any, scale: ObservationScale) -> NDArra
     return f
 
 
+#: Defaults of the integral feature (:class:`IntegralErrorFeature`, the batched envs): the
+#: band of ``windup="band"`` as a fraction of the speed scale, and the bound of ``z`` in
+#: break-away twists.
+INTEGRAL_BAND: float = 0.05
+INTEGRAL_CLIP: float = 5.0
+
 #: Anti-windup of the integral feature (:attr:`agents.envs.ids.PolicyEnvSpec.windup`):
 #: ``"band"`` integrates only near the set-point, ``"saturation"`` unless the applied
 #: voltage saturates (:func:`integrate_speed_error`).
@@ -268,8 +276,8 @@ class IntegralErrorFeature(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
         self,
         env: gym.Env[Any, Any],
         params: RotorParams,
-        band: float = 0.05,
-        clip: float = 5.0,
+        band: float = INTEGRAL_BAND,
+        clip: float = INTEGRAL_CLIP,
         windup: str = "band",
     ) -> None:
         super().__init__(env)

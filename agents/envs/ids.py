@@ -87,7 +87,7 @@ class PolicyEnvSpec(NamedTuple):
     #: (:class:`~agents.envs.features.SetpointFeedforward`) by default.
     feedforward: bool = False
     #: Anti-windup of the ``"integral"`` features
-    #: (:data:`~agents.envs.features.WINDUP_MODES`): ``"band"`` (v0) or ``"saturation"``.
+    #: (:data:`~agents.envs.features.WINDUP_MODES`): ``"band"`` or ``"saturation"``.
     windup: str = "band"
 
 
