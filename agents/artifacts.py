@@ -211,11 +211,9 @@ def _validated_meta(meta_path: Path) -> tuple[dict[str, Any], str, str, int, dic
 
 
 def observation_size(env_id: str, n_frames: int = 8) -> int:
-    """Length of the observation of the policy env ``env_id`` (id or alias): 5 set-point
-    features, 6 with the integral, ``2 n_frames + 1`` for the frame stack
-    (:mod:`agents.envs.features`)."""
-    features = policy_env_spec(env_id).features
-    return {"setpoint": 5, "integral": 6}.get(features, 2 * int(n_frames) + 1)
+    """Length of the observation of the policy env ``env_id`` (id or alias,
+    :meth:`~agents.envs.ids.PolicyEnvSpec.size`)."""
+    return policy_env_spec(env_id).size(n_frames)
 
 
 def _stack_frames(shape: tuple[int, ...]) -> int | None:

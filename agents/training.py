@@ -52,7 +52,7 @@ from agents.checkpoints import (
     set_rng_state,
 )
 from agents.envs import make_policy_env, policy_env_id
-from agents.envs.factory import estimator_kwargs, feedforward_of
+from agents.envs.factory import estimator_kwargs, feedforward_of, with_default_estimator
 from agents.envs.setpoints import (
     RANDOMIZE_KEYS,
     TRAINING_RANDOMIZE,
@@ -249,7 +249,12 @@ def make_config(
         checkpoint_freq=_positive_int("checkpoint_freq", hp.get("checkpoint_freq", 20_000)),
         eval_suite=eval_suite,
         shaping=float(shaping),
-        observer_kwargs=_mapping("observer_kwargs", hp.get("observer_kwargs")),
+        # the id's default estimator written out (torque features: the encoder observer),
+        # so that the parity target, agent.json and the evaluation all name it
+        observer_kwargs=with_default_estimator(
+            env_id, _mapping("observer_kwargs", hp.get("observer_kwargs"))
+        )
+        or {},
         parity_suite=parity_suite,
         parity_ratio=float(parity_ratio),
         parity_freq=_positive_int("parity_freq", hp.get("parity_freq", 50_000)),

@@ -42,6 +42,7 @@ from agents.envs.factory import (
     feedforward_of,
     split_observer_kwargs,
     training_defaults,
+    with_default_estimator,
 )
 from agents.envs.features import (
     INTEGRAL_BAND,
@@ -54,6 +55,7 @@ from agents.envs.features import (
     setpoint_features,
     shaped_reward,
     slip_state,
+    torque_features,
 )
 from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS, policy_env_id
 from agents.envs.setpoints import (
@@ -186,7 +188,9 @@ class PolicyVectorEnv(
         self.n_frames = int(n_frames)
 
         base = spec.base
-        name, est_options, okw = split_observer_kwargs(observer_kwargs)
+        name, est_options, okw = split_observer_kwargs(
+            with_default_estimator(self.env_id, observer_kwargs)
+        )
         if name is not None and base != "x_hat":
             raise ValueError(
                 f"observer_kwargs['estimator'] needs a policy env that observes x_hat, "
@@ -239,7 +243,15 @@ class PolicyVectorEnv(
         #: The names ``reset(options=...)`` accepts: the set-point, the inner vector env's
         #: (``x0_hat`` with an observer in the loop).
         self.reset_option_keys: tuple[str, ...] = tuple(dict.fromkeys(own + inner_keys))
-        dim = {"setpoint": 5, "integral": 6}.get(spec.features, 2 * self.n_frames + 1)
+        if spec.torques and not (
+            self._estimators and hasattr(self._estimators[0], "disturbance")
+        ):
+            has = type(self._estimators[0]).__name__ if self._estimators else "the SPR observer"
+            raise ValueError(
+                "torque features need an estimator of the disc torques in the loop, such "
+                f"as observer_kwargs={{'estimator': 'encoder'}}; {self.env_id} has {has}"
+            )
+        dim = spec.size(self.n_frames)
         self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, n)
@@ -453,7 +465,16 @@ class PolicyVectorEnv(
             )  # fmt: skip
         self.z[new] = 0.0
         self._err = f[:, 4].astype(np.float64) * s.speed
-        return np.concatenate((f, (self.z / s.twist).astype(np.float32)[:, None]), axis=1)
+        f = np.concatenate((f, (self.z / s.twist).astype(np.float32)[:, None]), axis=1)
+        if not self._spec.torques:
+            return f
+        return np.concatenate((f, torque_features(self._torques(), s)), axis=1)
+
+    def _torques(self) -> F64:
+        """The estimated disc torques ``(N, 2)`` of the estimators in the loop."""
+        if self._batched:
+            return np.asarray(self._estimators[0].disturbance, dtype=np.float64)
+        return np.stack([np.asarray(e.disturbance, dtype=np.float64) for e in self._estimators])
 
 
 def _merge_rows(

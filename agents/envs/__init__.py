@@ -44,12 +44,14 @@ from agents.envs.factory import (
     policy_env,
     split_observer_kwargs,
     training_defaults,
+    with_default_estimator,
 )
 from agents.envs.features import (
     FrameStackFeatures,
     IntegralErrorFeature,
     ObservationScale,
     SetpointFeatures,
+    TorqueFeatures,
     TrackingShaping,
     TrueStateObservation,
 )
@@ -57,6 +59,7 @@ from agents.envs.ids import (
     ALIASES,
     BASE_ENV_ID,
     POLICY_ENVS,
+    TORQUE_ESTIMATOR,
     TRAINING_DEFAULTS,
     PolicyEnvSpec,
     alias_of,
@@ -80,6 +83,7 @@ __all__ = [
     "ALIASES",
     "BASE_ENV_ID",
     "POLICY_ENVS",
+    "TORQUE_ESTIMATOR",
     "TRAINING_DEFAULTS",
     "TRAINING_RANDOMIZE",
     "EstimatorObservation",
@@ -89,6 +93,7 @@ __all__ = [
     "PolicyEnvSpec",
     "SetpointFeatures",
     "SetpointRandomizer",
+    "TorqueFeatures",
     "TrackingShaping",
     "TrueStateObservation",
     "alias_of",
@@ -105,6 +110,7 @@ __all__ = [
     "setpoint_rng",
     "split_observer_kwargs",
     "training_defaults",
+    "with_default_estimator",
 ]
 
 #: Names of :mod:`observers` re-exported here, imported on first use (PEP 562).

@@ -30,11 +30,18 @@ from agents.envs.features import (
     IntegralErrorFeature,
     SetpointFeatures,
     SetpointFeedforward,
+    TorqueFeatures,
     TrackingShaping,
     TrueStateObservation,
     _base,
 )
-from agents.envs.ids import BASE_ENV_ID, TRAINING_DEFAULTS, policy_env_id, policy_env_spec
+from agents.envs.ids import (
+    BASE_ENV_ID,
+    TORQUE_ESTIMATOR,
+    TRAINING_DEFAULTS,
+    policy_env_id,
+    policy_env_spec,
+)
 from agents.envs.setpoints import TRAINING_RANDOMIZE, SetpointRandomizer, randomize_tuple
 from rotor_gym import RotorParams
 
@@ -48,6 +55,7 @@ __all__ = [
     "policy_env",
     "split_observer_kwargs",
     "training_defaults",
+    "with_default_estimator",
 ]
 
 
@@ -103,6 +111,24 @@ def estimator_kwargs(observer_kwargs: Mapping[str, Any] | None) -> dict[str, Any
     SPR observer's own options stay at the evaluation defaults)."""
     okw = dict(observer_kwargs or {})
     return {k: okw[k] for k in ESTIMATOR_KEYS if okw.get(k) is not None}
+
+
+def with_default_estimator(
+    env_id: str, observer_kwargs: Mapping[str, Any] | None
+) -> dict[str, Any] | None:
+    """``observer_kwargs`` of the policy env ``env_id`` with the id's default estimator:
+    an id with torque features (:attr:`~agents.envs.ids.PolicyEnvSpec.torques`) gets
+    :data:`~agents.envs.ids.TORQUE_ESTIMATOR` where ``observer_kwargs`` names no
+    estimator; any other is returned as given."""
+    if not policy_env_spec(env_id).torques:
+        return None if observer_kwargs is None else dict(observer_kwargs)
+    okw = dict(observer_kwargs or {})
+    if okw.get("estimator") is None:
+        okw.update(
+            estimator=TORQUE_ESTIMATOR["estimator"],
+            estimator_options=dict(TORQUE_ESTIMATOR["estimator_options"]),  # type: ignore[call-overload]
+        )
+    return okw
 
 
 def make_base_env(
@@ -201,7 +227,7 @@ def make_policy_env(
         spec.base,
         env_kwargs=env_kwargs,
         nominal_params=nominal_params,
-        observer_kwargs=observer_kwargs,
+        observer_kwargs=with_default_estimator(env_id, observer_kwargs),
         randomize=randomize,
     )
     nominal = nominal_params if nominal_params is not None else _base(env).params
@@ -212,7 +238,8 @@ def make_policy_env(
     if spec.features == "framestack":
         return FrameStackFeatures(env, nominal, n_frames)
     if spec.features == "integral":
-        return IntegralErrorFeature(SetpointFeatures(env, nominal), nominal, windup=spec.windup)
+        env = IntegralErrorFeature(SetpointFeatures(env, nominal), nominal, windup=spec.windup)
+        return TorqueFeatures(env, nominal) if spec.torques else env
     return SetpointFeatures(env, nominal)
 
 

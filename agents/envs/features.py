@@ -32,6 +32,7 @@ __all__ = [
     "ObservationScale",
     "SetpointFeatures",
     "SetpointFeedforward",
+    "TorqueFeatures",
     "TrackingShaping",
     "TrueStateObservation",
     "feedforward_action",
@@ -42,6 +43,7 @@ __all__ = [
     "shaped_reward",
     "slip_input",
     "slip_state",
+    "torque_features",
 ]
 
 
@@ -60,11 +62,15 @@ class ObservationScale:
     speed : float
         The steady slip speed at ``u = u_max`` [rad/s] (root of
         ``km u_max = bup w + Tfl(w)``), the largest speed a constant input sustains.
+    torque : float
+        ``Tsl`` [N m]: the break-away torque (``k_theta twist``), the scale of the
+        estimated disc torques (:class:`TorqueFeatures`).
     """
 
     def __init__(self, params: RotorParams) -> None:
         p = params
         self.twist = p.Tsl / p.k_theta if p.Tsl > 0.0 else 1.0
+        self.torque = p.Tsl if p.Tsl > 0.0 else 1.0
 
         def residual(w: float) -> float:
             return p.bup * w + float(friction_torque(w, p)) - p.km * p.u_max
@@ -322,6 +328,51 @@ class IntegralErrorFeature(gym.Wrapper[NDArray[np.float32], Any, Any, Any]):
             )
         )  # fmt: skip
         return self._obs(obs), reward, terminated, truncated, info
+
+
+def torque_features(torques: Any, scale: ObservationScale) -> NDArray[np.float32]:
+    """The entries of :class:`TorqueFeatures`, ``(d_u, d_l) / Tsl`` as float32, for
+    ``torques`` of shape ``(2,)`` or ``(N, 2)`` (the single and the batched envs)."""
+    return (np.asarray(torques, dtype=np.float64) / scale.torque).astype(np.float32)
+
+
+class TorqueFeatures(gym.ObservationWrapper[NDArray[np.float32], Any, Any]):
+    """Append the estimated disturbance torques ``(d_u, d_l) / Tsl`` to the features.
+
+    The torques come from the estimator in the loop (its ``disturbance``, ``(2,)``
+    [N m]: the encoder observer's :attr:`~observers.rotor.encoders.EncoderObserver.disturbance`),
+    read after it has taken the step's measurement, so they belong to the same instant
+    as ``x_hat``. ``d_l`` shifts the twist of the slip equilibrium by ``-d_l / k_theta``
+    (12) and ``d_u + d_l`` its input by ``-(d_u + d_l) / km``: what a policy must undo
+    to reject a load before the integral has learnt it. Scaled by the break-away torque
+    (:attr:`ObservationScale.torque`), as the twist is by the break-away twist.
+
+    Raises
+    ------
+    ValueError
+        If the env has no estimator in the loop or its estimator estimates no torques.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], params: RotorParams) -> None:
+        super().__init__(env)
+        try:
+            estimator = env.get_wrapper_attr("estimator")
+        except AttributeError:
+            estimator = None
+        if estimator is None or not hasattr(estimator, "disturbance"):
+            name = "no estimator" if estimator is None else type(estimator).__name__
+            raise ValueError(
+                "torque features need an estimator of the disc torques in the loop, such "
+                f"as observer_kwargs={{'estimator': 'encoder'}}; the env has {name}"
+            )
+        self.estimator = estimator
+        self.scale = ObservationScale(params)
+        n = int(np.prod(env.observation_space.shape or (0,)))
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n + 2,), dtype=np.float32)
+
+    def observation(self, observation: Any) -> NDArray[np.float32]:
+        feats = np.asarray(observation, dtype=np.float32).reshape(-1)
+        return np.concatenate((feats, torque_features(self.estimator.disturbance, self.scale)))
 
 
 def push_frame(frames: NDArray[np.float64], y: Any, a: Any) -> None:

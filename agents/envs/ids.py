@@ -25,6 +25,13 @@ display labels (:func:`alias_of`).
     (:func:`~agents.envs.features.integrate_speed_error`), so the integral keeps acting
     at any offset. A task of its own rather than a new version of the integral id: which
     anti-windup learns better depends on the estimate and the plant (``docs/agents.md``).
+``RotorFrictionObservedTorqueIntegral-v0`` (alias ``observer-torque-integral``)
+    The conditional-integration features plus the estimated disturbance torques on the
+    two discs, ``(d_u, d_l) / Tsl`` (:class:`~agents.envs.features.TorqueFeatures`), from
+    an estimator that estimates them: by default the encoder observer
+    (:class:`observers.rotor.encoders.EncoderObserver`) with a faster torque estimate
+    (:data:`TORQUE_ESTIMATOR`). The task of a policy that rejects unknown loads: the
+    torques tell it what the integral learns only slowly.
 ``RotorFrictionFrameStack-v0`` (alias ``framestack``)
     The last ``n_frames`` raw measurements ``y`` and the previous actions, plus the
     set-point: no observer; the policy must infer the speeds itself.
@@ -62,6 +69,7 @@ __all__ = [
     "BASE_ENV_ID",
     "POLICY_ENVS",
     "TRAINING_DEFAULTS",
+    "TORQUE_ESTIMATOR",
     "PolicyEnvSpec",
     "alias_of",
     "base_observation",
@@ -89,6 +97,28 @@ class PolicyEnvSpec(NamedTuple):
     #: Anti-windup of the ``"integral"`` features
     #: (:data:`~agents.envs.features.WINDUP_MODES`): ``"band"`` or ``"saturation"``.
     windup: str = "band"
+    #: Whether the estimated disc torques ``(d_u, d_l)`` follow the features
+    #: (:class:`~agents.envs.features.TorqueFeatures`); the id then needs an estimator
+    #: that estimates them, :data:`TORQUE_ESTIMATOR` unless ``observer_kwargs`` names one.
+    torques: bool = False
+
+    def size(self, n_frames: int = 8) -> int:
+        """Length of the policy observation: 5 set-point features, one more with the
+        integral, two more with the torques; ``2 n_frames + 1`` for the frame stack."""
+        if self.features == "framestack":
+            return 2 * int(n_frames) + 1
+        return 5 + (self.features == "integral") + 2 * self.torques
+
+
+#: The estimator of an id with torque features when ``observer_kwargs`` names none: the
+#: encoder observer, its torque drift ten times the default
+#: (:data:`observers.rotor.encoders.ENCODER_TUNING`). The default's torque estimate lags
+#: a noise torque of 0.5 s correlation time; this one follows it and is still stick-slip
+#: free on 2000-count encoders (docs/agents.md, "Torque features").
+TORQUE_ESTIMATOR: dict[str, object] = {
+    "estimator": "encoder",
+    "estimator_options": {"tuning": {"torque_drift": 1.0}},
+}
 
 
 #: Registered id of every policy env -> what it observes.
@@ -96,6 +126,9 @@ POLICY_ENVS: dict[str, PolicyEnvSpec] = {
     "RotorFrictionObservedTracking-v0": PolicyEnvSpec("x_hat", "setpoint", True),
     "RotorFrictionObservedIntegral-v0": PolicyEnvSpec("x_hat", "integral", True),
     "RotorFrictionObservedCondIntegral-v0": PolicyEnvSpec("x_hat", "integral", True, "saturation"),
+    "RotorFrictionObservedTorqueIntegral-v0": PolicyEnvSpec(
+        "x_hat", "integral", True, "saturation", torques=True
+    ),
     "RotorFrictionFrameStack-v0": PolicyEnvSpec("y", "framestack", False),
     "RotorFrictionState-v0": PolicyEnvSpec("state", "setpoint", True),
 }
@@ -112,6 +145,11 @@ TRAINING_DEFAULTS: dict[str, dict[str, float]] = {
         "reward_width": 0.15,
         "shaping": 1.0,
     },
+    "RotorFrictionObservedTorqueIntegral-v0": {
+        "horizon": 10.0,
+        "reward_width": 0.15,
+        "shaping": 1.0,
+    },
     "RotorFrictionFrameStack-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
     "RotorFrictionState-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
 }
@@ -121,6 +159,7 @@ ALIASES: dict[str, str] = {
     "observer": "RotorFrictionObservedTracking-v0",
     "observer-integral": "RotorFrictionObservedIntegral-v0",
     "observer-cond-integral": "RotorFrictionObservedCondIntegral-v0",
+    "observer-torque-integral": "RotorFrictionObservedTorqueIntegral-v0",
     "framestack": "RotorFrictionFrameStack-v0",
     "state": "RotorFrictionState-v0",
 }

@@ -67,6 +67,11 @@ RotorFrictionObservedIntegral-v0: &integral
 RotorFrictionObservedCondIntegral-v0:
   <<: *integral
 
+# the conditional-integration features plus the estimated disc torques (d_u, d_l) of the
+# encoder observer (agents.envs.ids.TORQUE_ESTIMATOR unless observer_kwargs names one)
+RotorFrictionObservedTorqueIntegral-v0:
+  <<: *integral
+
 # Read by agents.training only (RL-Zoo reads just the entry of the env it trains):
 # periodic harness evaluation on a scenario suite, and crash-safe checkpoints (env steps).
 agents.training:

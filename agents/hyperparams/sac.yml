@@ -44,6 +44,11 @@ RotorFrictionObservedIntegral-v0: &integral
 RotorFrictionObservedCondIntegral-v0:
   <<: *integral
 
+# the conditional-integration features plus the estimated disc torques (d_u, d_l) of the
+# encoder observer (agents.envs.ids.TORQUE_ESTIMATOR unless observer_kwargs names one)
+RotorFrictionObservedTorqueIntegral-v0:
+  <<: *integral
+
 agents.training:
   eval_freq: 25000
   checkpoint_freq: 10000
