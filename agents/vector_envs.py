@@ -243,9 +243,7 @@ class PolicyVectorEnv(
         #: The names ``reset(options=...)`` accepts: the set-point, the inner vector env's
         #: (``x0_hat`` with an observer in the loop).
         self.reset_option_keys: tuple[str, ...] = tuple(dict.fromkeys(own + inner_keys))
-        if spec.torques and not (
-            self._estimators and hasattr(self._estimators[0], "disturbance")
-        ):
+        if spec.torques and not (self._estimators and hasattr(self._estimators[0], "disturbance")):
             has = type(self._estimators[0]).__name__ if self._estimators else "the SPR observer"
             raise ValueError(
                 "torque features need an estimator of the disc torques in the loop, such "

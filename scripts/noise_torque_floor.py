@@ -8,7 +8,9 @@ the LQI over a sweep of its weights ``(Q, R)`` in two forms:
 * on the *true state* (``LQIController(observation="state")``, through the harness);
 * on the encoder observer with **disturbance feed-forward**: the observer's estimates of
   the torques on both discs, ``(d_u, d_l)``, shift the LQI's equilibrium
-  (``LQIController(x_hat, torques=(d_u, d_l))``).
+  (``LQIController(x_hat, torques=(d_u, d_l))``), with the observer's default tuning and
+  with the faster torque estimate of the torque-feature policy id
+  (:data:`agents.envs.TORQUE_ESTIMATOR`).
 
 It prints the tracking RMS on that scenario and the floor it puts under the suite's mean.
 See docs/agents.md (result on mismatch-v1).
@@ -36,12 +38,16 @@ SWEEP: tuple[tuple[tuple[float, float, float, float], float], ...] = (
     ((1.0, 0.1, 100.0, 100.0), 0.1),
     ((1.0, 0.1, 1000.0, 1000.0), 1.0),
     ((1.0, 0.1, 1000.0, 1000.0), 0.1),
+    ((1.0, 0.1, 10.0, 10.0), 0.01),
 )
 
 
-def feedforward_rms(scenario: Any, Q: Any, R: float) -> float:
-    """Tracking RMS (t >= t_transient) of the LQI on the encoder observer with the
-    observer's torque estimates fed forward, on ``scenario`` (Table I model)."""
+def feedforward_rms(
+    scenario: Any, Q: Any, R: float, tuning: dict[str, float] | None = None
+) -> float:
+    """Tracking RMS (t >= t_transient) of the LQI on the encoder observer (``tuning``:
+    overrides of its default tuning) with the observer's torque estimates fed forward,
+    on ``scenario`` (Table I model)."""
     import gymnasium as gym
     import numpy as np
 
@@ -56,7 +62,7 @@ def feedforward_rms(scenario: Any, Q: Any, R: float) -> float:
     base: Any = env.unwrapped
     lqi = LQIController(Q=Q, R=R)
     lqi.reset(ScenarioContext(scenario.name, scenario.omega_ref, base.dt, params))
-    est = EncoderObserver(params, base.dt)
+    est = EncoderObserver(params, base.dt, tuning=tuning)
     x0 = scenario.x0_hat if scenario.x0_hat is not None else (3.0, 3.0, 3.0)
     x_hat = est.reset(np.asarray(x0, dtype=np.float64), np.asarray(obs, dtype=np.float64))
     errors = []
@@ -79,8 +85,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from agents.baselines import LQIController
+    from agents.envs import TORQUE_ESTIMATOR
     from agents.evaluation import run_scenario
     from agents.scenarios import load_suite
+
+    fast: Any = TORQUE_ESTIMATOR["estimator_options"]
 
     suite = load_suite("mismatch-v1")
     by_name = {s.name: s for s in suite.scenarios}
@@ -89,13 +98,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     sc = by_name[args.scenario]
     n = len(suite.scenarios)
     print(f"{sc.name}: tracking RMS [rad/s] (and RMS/{n}, its share of the suite's mean)")
-    print("| Q | R | LQI, true state | LQI, encoder observer + torque feed-forward |")
-    print("|---|---|---|---|")
+    print(
+        "| Q | R | LQI, true state | LQI, encoder observer + torque feed-forward "
+        f"| the same, observer tuning {fast['tuning']} |"
+    )
+    print("|---|---|---|---|---|")
     for Q, R in SWEEP:
         lqi = LQIController(Q=Q, R=R, observation="state")
         state = run_scenario(lqi, sc, observation="state", record=False).metrics["tracking_rms"]
-        ff = feedforward_rms(sc, Q, R)
-        print(f"| {Q} | {R} | {state:.4g} ({state / n:.2g}) | {ff:.4g} ({ff / n:.2g}) |")
+        cells = [state, feedforward_rms(sc, Q, R), feedforward_rms(sc, Q, R, fast["tuning"])]
+        print(f"| {Q} | {R} | " + " | ".join(f"{v:.4g} ({v / n:.2g})" for v in cells) + " |")
     return 0
 
 

@@ -57,6 +57,7 @@ def test_which_ids_act_around_the_feedforward() -> None:
         "RotorFrictionObservedTracking-v0": True,
         "RotorFrictionObservedIntegral-v0": True,
         "RotorFrictionObservedCondIntegral-v0": True,
+        "RotorFrictionObservedTorqueIntegral-v0": True,
         "RotorFrictionFrameStack-v0": False,  # the model-free policy knows no model
         "RotorFrictionState-v0": True,
     }

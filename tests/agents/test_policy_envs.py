@@ -47,11 +47,11 @@ def test_one_vocabulary_ids_and_aliases() -> None:
 @pytest.mark.parametrize("env_id", IDS)
 def test_registered_id_passes_the_env_checker(env_id: str) -> None:
     env = gym.make(env_id, horizon=0.5)
-    features = POLICY_ENVS[env_id].features
+    spec = POLICY_ENVS[env_id]
     n = 16 if env_id == FRAMESTACK else 8
     env = gym.make(env_id, horizon=0.5, n_frames=n) if env_id == FRAMESTACK else env
     assert env.observation_space.shape == ((2 * n + 1,) if env_id == FRAMESTACK else
-                                           (DIMS[features],))  # fmt: skip
+                                           (DIMS[spec.features] + 2 * spec.torques,))  # fmt: skip
     check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=3)
     w = float(env.unwrapped.omega_ref)
@@ -249,7 +249,12 @@ def test_estimator_option_errors() -> None:
 
 @pytest.mark.parametrize(
     ("env_id", "estimator"),
-    [(i, None) for i in IDS] + [(i, "luenberger") for i in IDS if POLICY_ENVS[i].base == "x_hat"],
+    [(i, None) for i in IDS]
+    + [
+        (i, "encoder" if POLICY_ENVS[i].torques else "luenberger")
+        for i in IDS
+        if POLICY_ENVS[i].base == "x_hat"
+    ],
 )
 def test_unknown_reset_option_names_are_refused_changing_nothing(
     env_id: str, estimator: str | None
