@@ -56,6 +56,7 @@ from agents.envs.features import (
     shaped_reward,
     slip_state,
     torque_features,
+    torque_feedforward_action,
 )
 from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS, policy_env_id
 from agents.envs.setpoints import (
@@ -323,7 +324,10 @@ class PolicyVectorEnv(
                 self._ff_w = self.omega_ref.copy()
                 self._ff = feedforward_action(self.nominal, self._ff_w)
             raw = np.asarray(actions, dtype=np.float64).reshape(self.num_envs)
-            actions = np.clip(raw + self._ff, -1.0, 1.0).astype(np.float32).reshape(-1, 1)
+            ff = self._ff
+            if self._spec.torques:  # the estimate the observation came from
+                ff = ff + torque_feedforward_action(self.nominal, self._torques())
+            actions = np.clip(raw + ff, -1.0, 1.0).astype(np.float32).reshape(-1, 1)
         obs, _, terminated, truncated, info = self.inner.step(actions)
         a = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs), -1.0, 1.0)
         pend = self._pending.copy()

@@ -50,6 +50,7 @@ def _slug(label: str) -> str:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``evaluate``."""
     from agents.baselines import BUILTIN_POLICIES
+    from agents.envs.ids import ALIASES
     from agents.scenarios import list_suites
     from agents.sweeps import SWEEPS
 
@@ -79,8 +80,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="ID",
         help="what a --load agent observes where its files do not say (a bare SB3 zip): a "
-        "policy env id or alias (observer, observer-integral, framestack, state); checked "
-        "against the files where they do",
+        f"policy env id or alias ({', '.join(ALIASES)}); checked against the files where "
+        "they do",
     )
     p.add_argument(
         "--suite",

@@ -234,7 +234,7 @@ def make_policy_env(
     if shaping > 0.0:
         env = TrackingShaping(env, nominal, shaping)
     if feedforward_of(env_id, feedforward):
-        env = SetpointFeedforward(env, nominal)
+        env = SetpointFeedforward(env, nominal, torques=spec.torques)
     if spec.features == "framestack":
         return FrameStackFeatures(env, nominal, n_frames)
     if spec.features == "integral":

@@ -44,6 +44,7 @@ __all__ = [
     "slip_input",
     "slip_state",
     "torque_features",
+    "torque_feedforward_action",
 ]
 
 
@@ -122,20 +123,55 @@ class SetpointFeedforward(gym.ActionWrapper[Any, Any, Any]):
     stick-slips at low set-points; the feedback is the policy's to learn), as the LQI's
     feed-forward does. Without it a policy must first find the operating point from rest,
     and a clipped Gaussian policy that overshoots to the bound gets no gradient back.
+
+    With ``torques=True`` the feed-forward also undoes the estimated disc torques, as the
+    LQI's does (:class:`agents.baselines.LQIController` with ``torques``): the estimator
+    in the loop (its ``disturbance`` ``(d_u, d_l)``, the estimate the policy's observation
+    came from) shifts the input by :func:`torque_feedforward_action`.
     """
 
-    def __init__(self, env: gym.Env[Any, Any], params: RotorParams) -> None:
+    def __init__(
+        self, env: gym.Env[Any, Any], params: RotorParams, *, torques: bool = False
+    ) -> None:
         super().__init__(env)
         self.params = params
         self._w = math.nan  # the set-point the cached feed-forward belongs to
         self._ff = 0.0
+        self.estimator = _torque_estimator(env) if torques else None
 
     def action(self, action: Any) -> Any:
         w = float(_base(self.env).omega_ref)
         if w != self._w:  # a new set-point (reset): the law (13) once, not every step
             self._w, self._ff = w, feedforward_action(self.params, w)
+        ff = self._ff
+        if self.estimator is not None:
+            ff = ff + float(torque_feedforward_action(self.params, self.estimator.disturbance))
         a = np.asarray(action, dtype=np.float64)
-        return np.clip(a + self._ff, -1.0, 1.0).astype(np.float32)
+        return np.clip(a + ff, -1.0, 1.0).astype(np.float32)
+
+
+def torque_feedforward_action(params: RotorParams, torques: Any) -> Any:
+    """The input shift that undoes estimated disc torques, as a normalised action:
+    ``-(d_u + d_l) / (km u_max)`` for ``torques = (d_u, d_l)`` of shape ``(2,)`` or
+    ``(N, 2)``. A torque ``d_l`` on the lower disc moves the slip equilibrium's twist to
+    ``x1* - d_l / k_theta`` and, with ``d_u``, its input to ``u* - (d_u + d_l) / km`` (12)."""
+    d = np.asarray(torques, dtype=np.float64)
+    return -(d[..., 0] + d[..., 1]) / (params.km * params.u_max)
+
+
+def _torque_estimator(env: gym.Env[Any, Any]) -> Any:
+    """The estimator of the disc torques in the loop of ``env`` (its ``disturbance``)."""
+    try:
+        estimator = env.get_wrapper_attr("estimator")
+    except AttributeError:
+        estimator = None
+    if estimator is None or not hasattr(estimator, "disturbance"):
+        name = "no estimator" if estimator is None else type(estimator).__name__
+        raise ValueError(
+            "torque features need an estimator of the disc torques in the loop, such "
+            f"as observer_kwargs={{'estimator': 'encoder'}}; the env has {name}"
+        )
+    return estimator
 
 
 class TrackingShaping(gym.Wrapper[Any, Any, Any, Any]):
@@ -355,17 +391,7 @@ class TorqueFeatures(gym.ObservationWrapper[NDArray[np.float32], Any, Any]):
 
     def __init__(self, env: gym.Env[Any, Any], params: RotorParams) -> None:
         super().__init__(env)
-        try:
-            estimator = env.get_wrapper_attr("estimator")
-        except AttributeError:
-            estimator = None
-        if estimator is None or not hasattr(estimator, "disturbance"):
-            name = "no estimator" if estimator is None else type(estimator).__name__
-            raise ValueError(
-                "torque features need an estimator of the disc torques in the loop, such "
-                f"as observer_kwargs={{'estimator': 'encoder'}}; the env has {name}"
-            )
-        self.estimator = estimator
+        self.estimator = _torque_estimator(env)
         self.scale = ObservationScale(params)
         n = int(np.prod(env.observation_space.shape or (0,)))
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n + 2,), dtype=np.float32)

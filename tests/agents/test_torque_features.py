@@ -9,6 +9,7 @@ import pytest
 
 import rotor_gym  # noqa: F401  (registers every id)
 from agents.envs import TORQUE_ESTIMATOR, policy_env_spec, with_default_estimator
+from agents.envs.features import slip_input
 from agents.training import make_config
 from agents.vector_envs import PolicyVectorEnv
 from rotor_gym import DEFAULT_PARAMS
@@ -33,28 +34,26 @@ def test_the_spec_and_the_default_estimator() -> None:
 
 
 def test_the_features_are_the_estimated_torques_and_measure_a_load() -> None:
+    p = DEFAULT_PARAMS
     env = gym.make(TORQUE_ID, disturbance={"lower": {"kind": "constant", "value": LOAD}})
     obs, _ = env.reset(seed=1, options={"omega_ref": 3.5})
     estimator = env.get_wrapper_attr("estimator")
     np.testing.assert_array_equal(obs[6:], 0.0)  # d^ = 0 at a reset
-    for _ in range(1500):  # 15 s: slip at the set-point with the feed-forward alone
-        obs, *_ = env.step(np.zeros(1, dtype=np.float32))
-    np.testing.assert_array_equal(
-        obs[6:], (estimator.disturbance / DEFAULT_PARAMS.Tsl).astype(np.float32)
-    )
-    # the lower-disc torque estimate finds the load (the upper one stays near zero)
-    d_u, d_l = obs[6:] * DEFAULT_PARAMS.Tsl
+    u_star = slip_input(p, 3.5)
+    for _ in range(1500):  # 15 s of the feed-forward alone (it stick-slips: no feedback)
+        d_u, d_l = estimator.disturbance  # the estimate the observation came from
+        obs, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
+        # the action 0 is the LQI's feed-forward with the torque estimates (12)
+        u = np.float32(np.clip((u_star - (d_u + d_l) / p.km) / p.u_max, -1.0, 1.0))
+        assert info["u"] == pytest.approx(p.u_max * float(u), rel=1e-6)
+    np.testing.assert_array_equal(obs[6:], (estimator.disturbance / p.Tsl).astype(np.float32))
+    # the lower-disc torque estimate finds the load through stick and slip
+    d_u, d_l = obs[6:] * p.Tsl
     assert abs(d_l - LOAD) < 0.1 * LOAD and abs(d_u) < 0.1 * LOAD
-    # the first six entries are the conditional-integration features of the same loop
-    twin = gym.make(
-        "RotorFrictionObservedCondIntegral-v0",
-        observer_kwargs=TORQUE_ESTIMATOR,
-        disturbance={"lower": {"kind": "constant", "value": LOAD}},
-    )
-    t_obs, _ = twin.reset(seed=1, options={"omega_ref": 3.5})
-    for _ in range(1500):
-        t_obs, *_ = twin.step(np.zeros(1, dtype=np.float32))
-    np.testing.assert_array_equal(obs[:6], t_obs)
+    # without the feed-forward the action is the voltage itself
+    raw = gym.make(TORQUE_ID, feedforward=False)
+    raw.reset(seed=1)
+    assert raw.step(np.zeros(1, dtype=np.float32))[4]["u"] == 0.0
 
 
 def test_batched_rows_equal_the_single_envs() -> None:
