@@ -30,8 +30,9 @@ display labels (:func:`alias_of`).
     two discs, ``(d_u, d_l) / Tsl`` (:class:`~agents.envs.features.TorqueFeatures`), from
     an estimator that estimates them: by default the encoder observer
     (:class:`observers.rotor.encoders.EncoderObserver`) with a faster torque estimate
-    (:data:`TORQUE_ESTIMATOR`). The task of a policy that rejects unknown loads: the
-    torques tell it what the integral learns only slowly.
+    (:data:`TORQUE_ESTIMATOR`); the feed-forward undoes them as well (action 0 is
+    ``u*(omega_ref) - (d_u + d_l) / km``). The task of a policy that rejects unknown
+    loads: the torques tell it what the integral learns only slowly.
 ``RotorFrictionFrameStack-v0`` (alias ``framestack``)
     The last ``n_frames`` raw measurements ``y`` and the previous actions, plus the
     set-point: no observer; the policy must infer the speeds itself.

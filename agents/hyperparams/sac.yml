@@ -1,20 +1,23 @@
 # SAC hyperparameters in the RL-Baselines3-Zoo layout (see ppo.yml for the keys and for
 # RL-Zoo's evaluation env: --eval-env-kwargs, agents.zoo.zoo_eval_env_args("sac", <id>)).
-# Not yet shown to reach parity (docs/agents.md): the budget is an upper bound, training
-# stops at parity with the LQI (agents.training: parity_*). gamma 0.998 for the same
-# reason as PPO's: a 5 s horizon against the 4.2 s stick-slip mode.
+# Not yet shown to reach parity (docs/agents.md, "SAC"): the budget is an upper bound,
+# training stops at parity with the LQI (agents.training: parity_*). 16 batched envs with
+# 2 gradient steps per 16 env steps: about 10 x the env steps per second of one env with
+# one gradient step per step (680 against 85 steps/s, two runs sharing the 2 cores), and
+# on the integral task closer to the LQI (best 1.5 x on default-v1 in 700k steps). gamma
+# 0.998 for the same reason as PPO's: a 5 s horizon against the 4.2 s stick-slip mode.
 RotorFrictionObservedTracking-v0: &observer
-  n_timesteps: 300000
+  n_timesteps: 1500000
   policy: MlpPolicy
-  n_envs: 1
+  n_envs: 16
   learning_rate: 0.001
-  buffer_size: 100000
-  learning_starts: 1000
+  buffer_size: 1000000
+  learning_starts: 10000
   batch_size: 256
   tau: 0.02
   gamma: 0.998
-  train_freq: 8
-  gradient_steps: 8
+  train_freq: 1
+  gradient_steps: 2
   ent_coef: auto
   policy_kwargs: "dict(net_arch=[64, 64])"
   env_kwargs: &env
@@ -50,9 +53,9 @@ RotorFrictionObservedTorqueIntegral-v0:
   <<: *integral
 
 agents.training:
-  eval_freq: 25000
-  checkpoint_freq: 10000
+  eval_freq: 100000
+  checkpoint_freq: 100000
   eval_suite: smoke-v1
   parity_suite: parity-v1
   parity_ratio: 1.05
-  parity_freq: 10000
+  parity_freq: 50000
