@@ -442,9 +442,14 @@ def test_anchored_resolvent_is_the_exact_resolvent(system, design, a, k, anchor,
 def test_resolvent_chain_from_saturation_stays_exact(system, design, direction):
     """A long slip phase carried on one anchor: the root moves by up to ~0.06 per call,
     down from (or up to) tanh saturation, where the addition theorem amplifies the
-    anchor's error; the carried error bound triggers exact tanh in time."""
+    anchor's error; the carried error bound triggers exact tanh in time.
+
+    The invariant: the anchor's true tanh error stays within the bound the kernel carries
+    (plus the rounding of the exact tanh it is compared with), and that bound below the
+    tolerance ``etol`` whose effect on the root is below the Newton acceptance."""
     c, b0, _ = _rotor_coef(system, design)
     rho = system.rho
+    etol = c[ik._ETOL]
     sa, e1, e2, err = 0.0, 0.0, 0.0, 0.0
     worst = 0.0
     for i in range(400):
@@ -453,7 +458,9 @@ def test_resolvent_chain_from_saturation_stays_exact(system, design, direction):
         z, sa, e1, e2, err = ik._resolvent(c, 0, a, sa, e1, e2, err)
         ref = float(friction_resolvent(a, b0, rho.params, rho.m))
         worst = max(worst, abs(z - ref) / max(1.0, abs(ref)))
-        assert abs(e1 - math.tanh(c[ik._C1] * sa)) <= 1e-15
+        assert err < etol
+        assert abs(e1 - math.tanh(c[ik._C1] * sa)) <= err + 2.3e-16
+        assert abs(e2 - math.tanh(c[ik._C2] * sa)) <= err + 2.3e-16
     assert worst <= 1e-15
 
 
