@@ -214,9 +214,11 @@ def test_one_estimator_factory() -> None:
     code = (
         "import sys, gymnasium as gym, rotor_gym, agents.envs, agents.vector_envs\n"
         "assert 'observers' not in sys.modules  # imported on first use\n"
-        "for i in agents.envs.POLICY_ENVS:\n"
+        # the torque ids need an estimator of the disc torques
+        "for i, spec in agents.envs.POLICY_ENVS.items():\n"
+        "    name = 'encoder' if spec.torques else 'luenberger'\n"
         "    gym.make(i, horizon=0.1, observer_kwargs=None if 'Obs' not in i else\n"
-        "             {'estimator': 'luenberger'}).reset(seed=0)\n"
+        "             {'estimator': name}).reset(seed=0)\n"
         "bad = [m for m in sys.modules if m.startswith(('agents.ablation', 'torch'))]\n"
         "assert not bad, bad\n"
     )
