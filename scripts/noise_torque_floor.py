@@ -82,6 +82,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Print the sweep; the exit status."""
     parser = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     parser.add_argument("--scenario", default="torque-both-noise", help="a mismatch-v1 scenario")
+    parser.add_argument(
+        "--suite",
+        action="store_true",
+        help="instead of the sweep: the whole of mismatch-v1 for the LQI with torque "
+        "feed-forward at Q = (1, 0.1, 10, 10), R = 0.01 on the faster torque estimate",
+    )
     args = parser.parse_args(argv)
 
     from agents.baselines import LQIController
@@ -97,6 +103,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"unknown scenario {args.scenario!r}; mismatch-v1 has {sorted(by_name)}")
     sc = by_name[args.scenario]
     n = len(suite.scenarios)
+    if args.suite:
+        Q, R = SWEEP[-1]
+        rms = {s.name: feedforward_rms(s, Q, R, fast["tuning"]) for s in suite.scenarios}
+        rest = [v for k, v in rms.items() if k != sc.name]
+        worst = max((k for k in rms if k != sc.name), key=rms.__getitem__)
+        print(
+            f"mismatch-v1, LQI Q = {Q}, R = {R} with torque feed-forward, observer tuning "
+            f"{fast['tuning']}: mean RMS {sum(rms.values()) / n:.4g} rad/s over {n} "
+            f"scenarios; {sc.name} {rms[sc.name]:.4g}; the other {n - 1}: mean "
+            f"{sum(rest) / len(rest):.3g}, worst {worst} {rms[worst]:.3g}"
+        )
+        return 0
     print(f"{sc.name}: tracking RMS [rad/s] (and RMS/{n}, its share of the suite's mean)")
     print(
         "| Q | R | LQI, true state | LQI, encoder observer + torque feed-forward "
