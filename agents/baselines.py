@@ -30,7 +30,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import cont2discrete
 
-from agents.envs.features import slip_input, slip_state
+from agents.envs.features import slip_input, slip_state, torque_input_shift
 from agents.policies import ScenarioContext
 from rotor_gym import (
     DEFAULT_PARAMS,
@@ -426,7 +426,7 @@ class LQIController:
         if torques is not None:
             du, dl = _check_obs(torques, 2, "LQIController torques")
             x_eq = x_eq - np.array((dl / self._params.k_theta, 0.0, 0.0))
-            u_eq = u_eq - (du + dl) / self._params.km
+            u_eq = u_eq + torque_input_shift(self._params, (du, dl))
         u_max = self._params.u_max
         err = x[2] - d.equilibrium.omega
         ki = float(d.Ki[0, 0])

@@ -48,6 +48,7 @@ from agents.envs.features import (
     INTEGRAL_BAND,
     INTEGRAL_CLIP,
     ObservationScale,
+    check_torque_estimator,
     feedforward_action,
     frame_stack_features,
     integrate_speed_error,
@@ -244,12 +245,8 @@ class PolicyVectorEnv(
         #: The names ``reset(options=...)`` accepts: the set-point, the inner vector env's
         #: (``x0_hat`` with an observer in the loop).
         self.reset_option_keys: tuple[str, ...] = tuple(dict.fromkeys(own + inner_keys))
-        if spec.torques and not (self._estimators and hasattr(self._estimators[0], "disturbance")):
-            has = type(self._estimators[0]).__name__ if self._estimators else "the SPR observer"
-            raise ValueError(
-                "torque features need an estimator of the disc torques in the loop, such "
-                f"as observer_kwargs={{'estimator': 'encoder'}}; {self.env_id} has {has}"
-            )
+        if spec.torques:
+            check_torque_estimator(self._estimators[0] if self._estimators else None, self.env_id)
         dim = spec.size(self.n_frames)
         self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)

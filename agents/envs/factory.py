@@ -17,6 +17,7 @@ imports only the plant; neither torch nor stable-baselines3.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -124,10 +125,7 @@ def with_default_estimator(
         return None if observer_kwargs is None else dict(observer_kwargs)
     okw = dict(observer_kwargs or {})
     if okw.get("estimator") is None:
-        okw.update(
-            estimator=TORQUE_ESTIMATOR["estimator"],
-            estimator_options=dict(TORQUE_ESTIMATOR["estimator_options"]),  # type: ignore[call-overload]
-        )
+        okw.update(copy.deepcopy(TORQUE_ESTIMATOR))  # the caller may edit its options
     return okw
 
 

@@ -35,6 +35,7 @@ __all__ = [
     "TorqueFeatures",
     "TrackingShaping",
     "TrueStateObservation",
+    "check_torque_estimator",
     "feedforward_action",
     "frame_stack_features",
     "integrate_speed_error",
@@ -45,6 +46,7 @@ __all__ = [
     "slip_state",
     "torque_features",
     "torque_feedforward_action",
+    "torque_input_shift",
 ]
 
 
@@ -150,13 +152,31 @@ class SetpointFeedforward(gym.ActionWrapper[Any, Any, Any]):
         return np.clip(a + ff, -1.0, 1.0).astype(np.float32)
 
 
-def torque_feedforward_action(params: RotorParams, torques: Any) -> Any:
-    """The input shift that undoes estimated disc torques, as a normalised action:
-    ``-(d_u + d_l) / (km u_max)`` for ``torques = (d_u, d_l)`` of shape ``(2,)`` or
-    ``(N, 2)``. A torque ``d_l`` on the lower disc moves the slip equilibrium's twist to
-    ``x1* - d_l / k_theta`` and, with ``d_u``, its input to ``u* - (d_u + d_l) / km`` (12)."""
+def torque_input_shift(params: RotorParams, torques: Any) -> Any:
+    """The input shift [V] that undoes disc torques ``torques = (d_u, d_l)`` (shape
+    ``(2,)`` or ``(N, 2)``): ``-(d_u + d_l) / km``. A torque ``d_l`` on the lower disc
+    moves the slip equilibrium's twist to ``x1* - d_l / k_theta`` and, with ``d_u``, its
+    input to ``u* - (d_u + d_l) / km`` (12); the LQI's torque feed-forward
+    (:class:`agents.baselines.LQIController`) and :func:`torque_feedforward_action`."""
     d = np.asarray(torques, dtype=np.float64)
-    return -(d[..., 0] + d[..., 1]) / (params.km * params.u_max)
+    return -(d[..., 0] + d[..., 1]) / params.km
+
+
+def torque_feedforward_action(params: RotorParams, torques: Any) -> Any:
+    """:func:`torque_input_shift` as a normalised action (divided by ``u_max``)."""
+    return torque_input_shift(params, torques) / params.u_max
+
+
+def check_torque_estimator(estimator: Any, where: str) -> Any:
+    """``estimator`` if it estimates the disc torques (a ``disturbance`` attribute);
+    otherwise ``ValueError`` naming what ``where`` (an env) has in the loop."""
+    if estimator is None or not hasattr(estimator, "disturbance"):
+        name = "no estimator" if estimator is None else type(estimator).__name__
+        raise ValueError(
+            "torque features need an estimator of the disc torques in the loop, such "
+            f"as observer_kwargs={{'estimator': 'encoder'}}; {where} has {name}"
+        )
+    return estimator
 
 
 def _torque_estimator(env: gym.Env[Any, Any]) -> Any:
@@ -165,13 +185,7 @@ def _torque_estimator(env: gym.Env[Any, Any]) -> Any:
         estimator = env.get_wrapper_attr("estimator")
     except AttributeError:
         estimator = None
-    if estimator is None or not hasattr(estimator, "disturbance"):
-        name = "no estimator" if estimator is None else type(estimator).__name__
-        raise ValueError(
-            "torque features need an estimator of the disc torques in the loop, such "
-            f"as observer_kwargs={{'estimator': 'encoder'}}; the env has {name}"
-        )
-    return estimator
+    return check_torque_estimator(estimator, "the env")
 
 
 class TrackingShaping(gym.Wrapper[Any, Any, Any, Any]):
