@@ -362,6 +362,11 @@ class OpenLoopController:
         return np.array([self.u / self.u_max], dtype=np.float32)
 
 
+#: Designs an :class:`LQIController` keeps (oldest dropped first): the scenarios of a
+#: suite; a training env with a residual on the LQI draws a new set-point at every reset.
+_LQI_CACHE_SIZE = 128
+
+
 class LQIController:
     """LQR + integral output feedback on the observer estimate (see :func:`design_lqi`).
 
@@ -400,6 +405,8 @@ class LQIController:
         """(Re)design for ``context`` (cached) and clear the integrator."""
         key = (context.omega_ref, context.dt, context.params)
         if key not in self._cache:
+            if len(self._cache) >= _LQI_CACHE_SIZE:  # training draws a new w* each episode
+                del self._cache[next(iter(self._cache))]
             self._cache[key] = design_lqi(
                 context.params, context.omega_ref, context.dt, self.Q, self.R
             )

@@ -60,6 +60,7 @@ from agents.envs.features import (
     torque_feedforward_action,
 )
 from agents.envs.ids import BASE_ENV_ID, POLICY_ENVS, policy_env_id
+from agents.envs.residual import residual_context, residual_lqi
 from agents.envs.setpoints import (
     START_MOVING,
     START_PLANT,
@@ -247,6 +248,11 @@ class PolicyVectorEnv(
         self.reset_option_keys: tuple[str, ...] = tuple(dict.fromkeys(own + inner_keys))
         if spec.torques:
             check_torque_estimator(self._estimators[0] if self._estimators else None, self.env_id)
+        # a residual on the LQI: one controller per sub-env (the single env's LQIResidual)
+        residual = spec.residual and self.feedforward
+        self._lqis = [residual_lqi() for _ in range(n)] if residual else []
+        if self._lqis and not self._estimators:
+            raise ValueError(f"{self.env_id} needs an estimator in the loop for its LQI")
         dim = spec.size(self.n_frames)
         self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
@@ -310,13 +316,20 @@ class PolicyVectorEnv(
         self._pending[mask] = False
         if x0 is not None:
             obs = self._estimate(obs, info, mask, x0, None)
+        self._reset_lqis(mask)
         return self._features(obs, info, mask, None), info
 
     def step(
         self, actions: Any
     ) -> tuple[NDArray[np.float32], F64, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         """Step all sub-envs; sub-envs that finished last step are reset (NEXT_STEP)."""
-        if self.feedforward:  # the single env's SetpointFeedforward, row by row
+        if self._lqis:  # the single env's LQIResidual, row by row
+            raw = np.asarray(actions, dtype=np.float64).reshape(self.num_envs)
+            torques = self._torques() if self._spec.torques else [None] * self.num_envs
+            rows = zip(self._lqis, self._xhat, torques, strict=True)
+            lqi = np.array([float(c(x, torques=d)[0]) for c, x, d in rows])
+            actions = np.clip(raw + lqi, -1.0, 1.0).astype(np.float32).reshape(-1, 1)
+        elif self.feedforward:  # the single env's SetpointFeedforward, row by row
             if not np.array_equal(self._ff_w, self.omega_ref):  # new set-points only
                 self._ff_w = self.omega_ref.copy()
                 self._ff = feedforward_action(self.nominal, self._ff_w)
@@ -335,6 +348,7 @@ class PolicyVectorEnv(
             obs = self._estimate(
                 obs, info, pend, self._x0, np.asarray(info["u"], dtype=np.float64)
             )
+        self._reset_lqis(pend)
         x3 = np.asarray(info["state"], dtype=np.float64)[:, 2]
         w = self.omega_ref
         reward: F64 = stick_slip_reward(  # type: ignore[call-overload]
@@ -468,6 +482,11 @@ class PolicyVectorEnv(
         if not self._spec.torques:
             return f
         return np.concatenate((f, torque_features(self._torques(), s)), axis=1)
+
+    def _reset_lqis(self, rows: NDArray[np.bool_]) -> None:
+        """Redesign the residual's LQI of the sub-envs of ``rows`` for their set-points."""
+        for i in np.flatnonzero(rows).tolist() if self._lqis else ():
+            self._lqis[i].reset(residual_context(self.omega_ref[i], self.dt, self.nominal))
 
     def _torques(self) -> F64:
         """The estimated disc torques ``(N, 2)`` of the estimators in the loop."""

@@ -80,6 +80,11 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
         "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
         "kwargs": {"env_id": "RotorFrictionObservedTorqueIntegral-v0"},
     },
+    "RotorFrictionObservedResidual-v0": {
+        "entry_point": "agents.envs:policy_env",
+        "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",
+        "kwargs": {"env_id": "RotorFrictionObservedResidual-v0"},
+    },
     "RotorFrictionFrameStack-v0": {
         "entry_point": "agents.envs:policy_env",
         "vector_entry_point": "agents.vector_envs:PolicyVectorEnv",

@@ -15,6 +15,7 @@ One concern per module:
   (:class:`ObservationScale`, :class:`SetpointFeatures`, :class:`IntegralErrorFeature`,
   :class:`FrameStackFeatures`, :class:`TrueStateObservation`) and the training-only
   :class:`TrackingShaping`;
+* :mod:`agents.envs.residual`: the residual on the LQI (:class:`LQIResidual`);
 * :mod:`agents.envs.factory`: :func:`make_base_env`, :func:`make_policy_env` and
   :func:`policy_env` (the entry point of the registered ids).
 
@@ -67,6 +68,7 @@ from agents.envs.ids import (
     policy_env_id,
     policy_env_spec,
 )
+from agents.envs.residual import LQIResidual
 from agents.envs.setpoints import (
     TRAINING_RANDOMIZE,
     SetpointRandomizer,
@@ -89,6 +91,7 @@ __all__ = [
     "EstimatorObservation",
     "FrameStackFeatures",
     "IntegralErrorFeature",
+    "LQIResidual",
     "ObservationScale",
     "PolicyEnvSpec",
     "SetpointFeatures",

@@ -43,6 +43,7 @@ from agents.envs.ids import (
     policy_env_id,
     policy_env_spec,
 )
+from agents.envs.residual import LQIResidual
 from agents.envs.setpoints import TRAINING_RANDOMIZE, SetpointRandomizer, randomize_tuple
 from rotor_gym import RotorParams
 
@@ -232,7 +233,11 @@ def make_policy_env(
     if shaping > 0.0:
         env = TrackingShaping(env, nominal, shaping)
     if feedforward_of(env_id, feedforward):
-        env = SetpointFeedforward(env, nominal, torques=spec.torques)
+        env = (
+            LQIResidual(env, nominal, torques=spec.torques)
+            if spec.residual
+            else SetpointFeedforward(env, nominal, torques=spec.torques)
+        )
     if spec.features == "framestack":
         return FrameStackFeatures(env, nominal, n_frames)
     if spec.features == "integral":

@@ -33,6 +33,12 @@ display labels (:func:`alias_of`).
     (:data:`TORQUE_ESTIMATOR`); the feed-forward undoes them as well (action 0 is
     ``u*(omega_ref) - (d_u + d_l) / km``). The task of a policy that rejects unknown
     loads: the torques tell it what the integral learns only slowly.
+``RotorFrictionObservedResidual-v0`` (alias ``observer-residual``)
+    The torque id's features, and an action that corrects the LQI's
+    (:mod:`agents.envs.residual`): action 0 is the LQI on ``x_hat`` with the estimated
+    torques fed forward, redesigned at every reset for the set-point. The policy starts
+    from the baseline and learns what the linear design misses (residual policy
+    learning).
 ``RotorFrictionFrameStack-v0`` (alias ``framestack``)
     The last ``n_frames`` raw measurements ``y`` and the previous actions, plus the
     set-point: no observer; the policy must infer the speeds itself.
@@ -102,6 +108,10 @@ class PolicyEnvSpec(NamedTuple):
     #: (:class:`~agents.envs.features.TorqueFeatures`); the id then needs an estimator
     #: that estimates them, :data:`TORQUE_ESTIMATOR` unless ``observer_kwargs`` names one.
     torques: bool = False
+    #: Whether the action is a correction on the LQI's (:mod:`agents.envs.residual`):
+    #: with the feed-forward on, action 0 is the LQI on ``x_hat`` (with the torques fed
+    #: forward when :attr:`torques` is set) instead of the feed-forward alone.
+    residual: bool = False
 
     def size(self, n_frames: int = 8) -> int:
         """Length of the policy observation: 5 set-point features, one more with the
@@ -130,6 +140,9 @@ POLICY_ENVS: dict[str, PolicyEnvSpec] = {
     "RotorFrictionObservedTorqueIntegral-v0": PolicyEnvSpec(
         "x_hat", "integral", True, "saturation", torques=True
     ),
+    "RotorFrictionObservedResidual-v0": PolicyEnvSpec(
+        "x_hat", "integral", True, "saturation", torques=True, residual=True
+    ),
     "RotorFrictionFrameStack-v0": PolicyEnvSpec("y", "framestack", False),
     "RotorFrictionState-v0": PolicyEnvSpec("state", "setpoint", True),
 }
@@ -151,6 +164,11 @@ TRAINING_DEFAULTS: dict[str, dict[str, float]] = {
         "reward_width": 0.15,
         "shaping": 1.0,
     },
+    "RotorFrictionObservedResidual-v0": {
+        "horizon": 10.0,
+        "reward_width": 0.05,
+        "shaping": 1.0,
+    },
     "RotorFrictionFrameStack-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
     "RotorFrictionState-v0": {"horizon": 10.0, "reward_width": 0.5, "shaping": 1.0},
 }
@@ -161,6 +179,7 @@ ALIASES: dict[str, str] = {
     "observer-integral": "RotorFrictionObservedIntegral-v0",
     "observer-cond-integral": "RotorFrictionObservedCondIntegral-v0",
     "observer-torque-integral": "RotorFrictionObservedTorqueIntegral-v0",
+    "observer-residual": "RotorFrictionObservedResidual-v0",
     "framestack": "RotorFrictionFrameStack-v0",
     "state": "RotorFrictionState-v0",
 }

@@ -72,6 +72,18 @@ RotorFrictionObservedCondIntegral-v0:
 RotorFrictionObservedTorqueIntegral-v0:
   <<: *integral
 
+# the torque entry's features; the action corrects the LQI's (agents.envs.residual), so
+# the policy starts at the baseline: a smaller learning rate and exploration noise (std
+# 0.08 of u_max) that leaves its tracking almost intact, and a sharper Gaussian (0.05),
+# whose slope is where the LQI's errors are (0.01-0.1 rad/s under noise torques)
+RotorFrictionObservedResidual-v0:
+  <<: *integral
+  learning_rate: lin_1e-4
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.5, activation_fn=nn.Tanh)"
+  env_kwargs:
+    <<: *env
+    reward_width: 0.05
+
 # Read by agents.training only (RL-Zoo reads just the entry of the env it trains):
 # periodic harness evaluation on a scenario suite, and crash-safe checkpoints (env steps).
 agents.training:

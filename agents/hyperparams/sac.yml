@@ -52,6 +52,13 @@ RotorFrictionObservedCondIntegral-v0:
 RotorFrictionObservedTorqueIntegral-v0:
   <<: *integral
 
+# the action corrects the LQI's (agents.envs.residual); the Gaussian as ppo.yml's entry
+RotorFrictionObservedResidual-v0:
+  <<: *integral
+  env_kwargs:
+    <<: *env
+    reward_width: 0.05
+
 agents.training:
   eval_freq: 100000
   checkpoint_freq: 100000

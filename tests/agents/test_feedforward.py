@@ -58,6 +58,7 @@ def test_which_ids_act_around_the_feedforward() -> None:
         "RotorFrictionObservedIntegral-v0": True,
         "RotorFrictionObservedCondIntegral-v0": True,
         "RotorFrictionObservedTorqueIntegral-v0": True,
+        "RotorFrictionObservedResidual-v0": True,  # on the LQI (test_residual.py)
         "RotorFrictionFrameStack-v0": False,  # the model-free policy knows no model
         "RotorFrictionState-v0": True,
     }

@@ -1,0 +1,112 @@
+"""``RotorFrictionObservedResidual-v0``: the action corrects the LQI's
+(:mod:`agents.envs.residual`)."""
+
+from __future__ import annotations
+
+import copy
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rotor_gym  # noqa: F401  (registers every id)
+from agents.baselines import LQIController
+from agents.envs import TORQUE_ESTIMATOR, policy_env_spec, with_default_estimator
+from agents.envs.residual import RESIDUAL_LQI_Q, RESIDUAL_LQI_R
+from agents.policies import ScenarioContext
+from agents.training import make_config
+from agents.vector_envs import PolicyVectorEnv
+from observers.rotor.encoders import EncoderObserver
+from rotor_gym import DEFAULT_PARAMS
+
+RESIDUAL_ID = "RotorFrictionObservedResidual-v0"
+LOAD = {"lower": {"kind": "constant", "value": 0.03}}  # N m on the lower disc
+TUNING = TORQUE_ESTIMATOR["estimator_options"]["tuning"]  # type: ignore[index]
+
+
+def test_the_spec_and_the_default_estimator() -> None:
+    spec = policy_env_spec("observer-residual")
+    assert (spec.base, spec.features, spec.windup, spec.torques, spec.residual) == (
+        "x_hat", "integral", "saturation", True, True,
+    )  # fmt: skip
+    assert spec.size() == 8
+    assert with_default_estimator(RESIDUAL_ID, None) == TORQUE_ESTIMATOR
+    assert make_config("ppo", RESIDUAL_ID).observer_kwargs == TORQUE_ESTIMATOR
+
+
+def test_action_zero_is_the_lqi_with_torque_feedforward() -> None:
+    """Against an independent loop: the plant, the encoder observer and the LQI stepped by
+    hand. The states agree exactly, and the LQI rejects the load."""
+    p, w = DEFAULT_PARAMS, 3.5
+    env = gym.make(RESIDUAL_ID, randomize=None, omega_ref=w, disturbance=LOAD)
+    env.reset(seed=2)
+    plant = gym.make("RotorFriction-v0", omega_ref=w, disturbance=LOAD, observe_encoders=True)
+    obs, _ = plant.reset(seed=2)
+    lqi = LQIController(Q=RESIDUAL_LQI_Q, R=RESIDUAL_LQI_R)
+    lqi.reset(ScenarioContext("reference", w, 0.01, p))
+    est = EncoderObserver(p, 0.01, tuning=dict(TUNING))
+    x_hat = est.reset(np.array([3.0, 3.0, 3.0]), np.asarray(obs, dtype=np.float64))
+    for _ in range(800):
+        action = lqi(x_hat, torques=est.disturbance)
+        obs, _, _, _, ref = plant.step(action)
+        x_hat = est.update(np.array([ref["u"]]), np.asarray(obs, dtype=np.float64))
+        _, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
+        assert info["u"] == ref["u"]
+        np.testing.assert_array_equal(info["state"], ref["state"])
+    assert abs(info["state"][2] - w) < 0.01  # tracking under the load after 8 s
+
+
+def test_the_residual_adds_to_the_lqi_and_the_lqi_is_redesigned_at_reset() -> None:
+    p = DEFAULT_PARAMS
+    env = gym.make(RESIDUAL_ID)
+    rng = np.random.default_rng(0)
+    for w in (2.0, 5.5):
+        env.reset(seed=3, options={"omega_ref": w})
+        wrapper = env.get_wrapper_attr("lqi")
+        assert wrapper.design.equilibrium.omega == w
+        for _ in range(50):
+            a = rng.uniform(-0.3, 0.3, size=1).astype(np.float32)
+            base = copy.deepcopy(wrapper)(
+                env.get_wrapper_attr("_x_hat"),
+                torques=env.get_wrapper_attr("estimator").disturbance,
+            )
+            _, _, _, _, info = env.step(a)
+            expected = p.u_max * np.clip(np.float64(a[0]) + float(base[0]), -1.0, 1.0)
+            assert info["u"] == pytest.approx(expected, rel=1e-6)
+    raw = gym.make(RESIDUAL_ID, feedforward=False)  # the voltage itself
+    raw.reset(seed=1)
+    assert raw.step(np.zeros(1, dtype=np.float32))[4]["u"] == 0.0
+
+
+def test_batched_rows_equal_the_single_envs_through_resets() -> None:
+    noise = {"lower": {"kind": "noise", "std": 0.01, "tau": 0.5}}
+    n, steps = 3, 130  # 0.5 s episodes: two autoresets, each redesigns the LQI
+    vec = PolicyVectorEnv(n, env_id=RESIDUAL_ID, disturbance=noise, horizon=0.5)
+    singles = [gym.make(RESIDUAL_ID, disturbance=noise, horizon=0.5) for _ in range(n)]
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-0.2, 0.2, size=(steps, n, 1)).astype(np.float32)
+    v_obs, _ = vec.reset(seed=7)
+    s_obs = [e.reset(seed=7 + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_array_equal(v_obs, np.stack(s_obs))
+    done = np.zeros(n, dtype=bool)
+    resets = 0
+    for k in range(steps):
+        v_obs, v_rew, v_term, v_trunc, _ = vec.step(actions[k])
+        for i, e in enumerate(singles):
+            if done[i]:  # NEXT_STEP: this step of the vector env is the reset
+                o, _ = e.reset()
+                resets += 1
+            else:
+                o, r, *_ = e.step(actions[k, i])
+                assert v_rew[i] == pytest.approx(r, abs=1e-12)
+            np.testing.assert_array_equal(v_obs[i], o)
+        done = np.logical_or(v_term, v_trunc)
+    assert resets >= 2 * n
+
+
+@pytest.mark.parametrize("estimator", ["spr", "numdiff"])
+def test_an_estimator_without_torques_is_refused(estimator: str) -> None:
+    with pytest.raises(ValueError, match="torque features need an estimator of the disc torques"):
+        gym.make(RESIDUAL_ID, observer_kwargs={"estimator": estimator})
+    with pytest.raises(ValueError, match="torque features need an estimator of the disc torques"):
+        PolicyVectorEnv(2, env_id=RESIDUAL_ID, observer_kwargs={"estimator": estimator})
