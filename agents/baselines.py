@@ -49,6 +49,7 @@ __all__ = [
     "LQIDesign",
     "OpenLoopController",
     "SlipEquilibrium",
+    "TorqueFeedforwardLQI",
     "builtin_policy",
     "design_lqi",
     "discretize_zoh",
@@ -447,9 +448,32 @@ class LQIController:
         return np.array([u / u_max], dtype=np.float32)
 
 
+class TorqueFeedforwardLQI:
+    """The LQI with the estimated disc torques fed forward, on the encoder observer.
+
+    It runs as action 0 of ``RotorFrictionObservedResidual-v0``, whose env applies that
+    LQI (:mod:`agents.envs.residual`: :data:`~agents.envs.residual.RESIDUAL_LQI_Q`,
+    ``torques=`` from the estimator of :data:`agents.envs.ids.TORQUE_ESTIMATOR`): the
+    baseline a residual agent corrects, with the same estimator and the same LQI, written
+    once. Its :attr:`feedforward` tells the harness to apply the env's action shift.
+    """
+
+    #: What the controller uses, for the tables.
+    observes: ClassVar[str] = "x_hat + torques (encoder observer)"
+    #: The harness applies the id's action shift (here: the LQI).
+    feedforward: ClassVar[bool] = True
+
+    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        """The residual 0: the env's LQI alone."""
+        return np.zeros(1, dtype=np.float32)
+
+
 #: The built-in policies by name (``rotor-gym evaluate --policy``, the leaderboard):
-#: the open loop, and the LQI on each estimate of the state.
-BUILTIN_POLICIES = ("open-loop", "lqi", "lqi-encoders", "lqi-numdiff", "lqi-state")
+#: the open loop, the LQI on each estimate of the state, and the LQI with the encoder
+#: observer's torque estimates fed forward.
+BUILTIN_POLICIES = (
+    "open-loop", "lqi", "lqi-encoders", "lqi-numdiff", "lqi-state", "lqi-torques",
+)  # fmt: skip
 #: The estimator behind the ``x_hat`` of a built-in LQI (keyword arguments of
 #: :func:`agents.evaluation.evaluate`); the others run on the SPR observer's estimate.
 BUILTIN_ESTIMATORS: dict[str, dict[str, Any]] = {
@@ -460,6 +484,8 @@ BUILTIN_ESTIMATORS: dict[str, dict[str, Any]] = {
     },
     # differentiated encoder angles, 10 Hz Butterworth (observers.rotor.numdiff)
     "lqi-numdiff": {"observer_kwargs": {"estimator": "numdiff"}},
+    # the residual id's action 0 (TorqueFeedforwardLQI): its LQI and its estimator
+    "lqi-torques": {"env_id": "RotorFrictionObservedResidual-v0"},
 }
 _LABELS = {
     "open-loop": "open-loop",
@@ -467,6 +493,7 @@ _LABELS = {
     "lqi-encoders": "LQI (x_hat, encoder observer)",
     "lqi-numdiff": "LQI (x_hat, numerical differentiation)",
     "lqi-state": "LQI (true state)",
+    "lqi-torques": "LQI + torque feed-forward (x_hat, encoder observer)",
 }
 
 
@@ -483,6 +510,8 @@ def builtin_policy(name: str) -> tuple[Any, str, dict[str, Any]]:
         raise ValueError(f"unknown built-in policy {name!r}; choose from {BUILTIN_POLICIES}")
     if name == "open-loop":
         ctrl: Any = OpenLoopController()
+    elif name == "lqi-torques":
+        ctrl = TorqueFeedforwardLQI()
     else:
         ctrl = LQIController(observation="state" if name == "lqi-state" else "x_hat")
     return ctrl, _LABELS[name], dict(BUILTIN_ESTIMATORS.get(name, {}))

@@ -110,3 +110,34 @@ def test_an_estimator_without_torques_is_refused(estimator: str) -> None:
         gym.make(RESIDUAL_ID, observer_kwargs={"estimator": estimator})
     with pytest.raises(ValueError, match="torque features need an estimator of the disc torques"):
         PolicyVectorEnv(2, env_id=RESIDUAL_ID, observer_kwargs={"estimator": estimator})
+
+
+def test_the_builtin_lqi_torques_is_that_lqi_in_the_harness() -> None:
+    """``--policy lqi-torques`` runs what the LQI stepped by hand on the scenario does."""
+    from agents.baselines import builtin_policy
+    from agents.evaluation import evaluate
+    from agents.scenarios import load_suite
+
+    ctrl, label, kwargs = builtin_policy("lqi-torques")
+    assert kwargs == {"env_id": RESIDUAL_ID} and ctrl.feedforward
+    assert "torque" in label
+    suite = load_suite("mismatch-v1").select(["torque-both-noise"])
+    (sc,) = suite.scenarios
+    (result,) = evaluate(ctrl, suite, record=True, **kwargs).results
+    p = DEFAULT_PARAMS
+    env = gym.make("RotorFriction-v0", **{**sc.env_kwargs(p), "observe_encoders": True})
+    obs, info = env.reset(seed=sc.seed, options=sc.reset_options())
+    lqi = LQIController(Q=RESIDUAL_LQI_Q, R=RESIDUAL_LQI_R)
+    lqi.reset(ScenarioContext(sc.name, sc.omega_ref, 0.01, p))
+    est = EncoderObserver(p, 0.01, tuning=dict(TUNING))
+    x0 = sc.x0_hat if sc.x0_hat is not None else (3.0, 3.0, 3.0)
+    x_hat = est.reset(np.asarray(x0, dtype=np.float64), np.asarray(obs, dtype=np.float64))
+    states = [info["state"]]
+    for _ in range(env.unwrapped.max_steps):
+        obs, _, _, _, info = env.step(lqi(x_hat, torques=est.disturbance))
+        x_hat = est.update(np.array([info["u"]]), np.asarray(obs, dtype=np.float64))
+        states.append(info["state"])
+    assert result.trajectory is not None
+    np.testing.assert_array_equal(result.trajectory.x, np.asarray(states))
+    # it follows the noise torques (the LQI without the feed-forward: 0.16 rad/s)
+    assert 0.01 < result.metrics["tracking_rms"] < 0.05
