@@ -39,6 +39,8 @@ SWEEP: tuple[tuple[tuple[float, float, float, float], float], ...] = (
     ((1.0, 0.1, 1000.0, 1000.0), 1.0),
     ((1.0, 0.1, 1000.0, 1000.0), 0.1),
     ((1.0, 0.1, 10.0, 10.0), 0.01),
+    ((1.0, 0.1, 20.0, 20.0), 0.01),
+    ((1.0, 0.1, 30.0, 30.0), 0.01),
 )
 
 
@@ -51,6 +53,7 @@ def feedforward_rms(
     import gymnasium as gym
     import numpy as np
 
+    from agents import metrics
     from agents.baselines import LQIController
     from agents.policies import ScenarioContext
     from observers.rotor.encoders import EncoderObserver
@@ -58,24 +61,24 @@ def feedforward_rms(
 
     params = DEFAULT_PARAMS
     env = gym.make("RotorFriction-v0", **{**scenario.env_kwargs(params), "observe_encoders": True})
-    obs, _ = env.reset(seed=scenario.seed, options=scenario.reset_options())
+    obs, info = env.reset(seed=scenario.seed, options=scenario.reset_options())
     base: Any = env.unwrapped
     lqi = LQIController(Q=Q, R=R)
     lqi.reset(ScenarioContext(scenario.name, scenario.omega_ref, base.dt, params))
     est = EncoderObserver(params, base.dt, tuning=tuning)
     x0 = scenario.x0_hat if scenario.x0_hat is not None else (3.0, 3.0, 3.0)
     x_hat = est.reset(np.asarray(x0, dtype=np.float64), np.asarray(obs, dtype=np.float64))
-    errors = []
-    for k in range(base.max_steps):
+    x3 = [float(info["state"][2])]
+    for _ in range(base.max_steps):
         action = lqi(x_hat, torques=est.disturbance)
         obs, _, terminated, truncated, info = env.step(action)
         x_hat = est.update(np.array([info["u"]]), np.asarray(obs, dtype=np.float64))
-        if k * base.dt >= scenario.t_transient:
-            errors.append(float(info["state"][2]) - scenario.omega_ref)
+        x3.append(float(info["state"][2]))
         if terminated or truncated:
             break
     env.close()
-    return float(np.sqrt(np.mean(np.square(errors))))
+    t = np.arange(len(x3)) * base.dt  # the harness's window and metric
+    return metrics.tracking_rms(t, np.asarray(x3), scenario.omega_ref, scenario.t_transient)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -86,7 +89,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--suite",
         action="store_true",
         help="instead of the sweep: the whole of mismatch-v1 for the LQI with torque "
-        "feed-forward at Q = (1, 0.1, 10, 10), R = 0.01 on the faster torque estimate",
+        "feed-forward of the residual policy id (agents.envs.residual: Q = (1, 0.1, 20, "
+        "20), R = 0.01) on the faster torque estimate",
     )
     args = parser.parse_args(argv)
 
@@ -104,7 +108,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     sc = by_name[args.scenario]
     n = len(suite.scenarios)
     if args.suite:
-        Q, R = SWEEP[-1]
+        from agents.envs.residual import RESIDUAL_LQI_Q, RESIDUAL_LQI_R
+
+        Q, R = RESIDUAL_LQI_Q, RESIDUAL_LQI_R
         rms = {s.name: feedforward_rms(s, Q, R, fast["tuning"]) for s in suite.scenarios}
         rest = [v for k, v in rms.items() if k != sc.name]
         worst = max((k for k in rms if k != sc.name), key=rms.__getitem__)

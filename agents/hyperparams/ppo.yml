@@ -79,7 +79,7 @@ RotorFrictionObservedTorqueIntegral-v0:
 RotorFrictionObservedResidual-v0:
   <<: *integral
   learning_rate: lin_1e-4
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.5, activation_fn=nn.Tanh)"
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-4.0, activation_fn=nn.Tanh)"
   env_kwargs:
     <<: *env
     reward_width: 0.05

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 import torch
 
-from agents.envs import policy_env_id
+from agents.envs import TORQUE_ESTIMATOR, policy_env_id
 from agents.io import CorruptFileError
 from agents.training import load_agent, train
 
@@ -126,7 +126,8 @@ SHIPPED = {
     "ppo-observer": ("observer", {}),
     "ppo-observer-integral": ("observer-integral", {}),
     "ppo-encoders-integral": ("observer-cond-integral", {"estimator": "encoder"}),
-    "ppo-robust": ("observer-cond-integral", {"estimator": "encoder"}),
+    "ppo-robust-cond-integral": ("observer-cond-integral", {"estimator": "encoder"}),
+    "ppo-robust": ("observer-residual", TORQUE_ESTIMATOR),
 }
 
 
