@@ -73,9 +73,12 @@ RotorFrictionObservedTorqueIntegral-v0:
   <<: *integral
 
 # the torque entry's features; the action corrects the LQI's (agents.envs.residual), so
-# the policy starts at the baseline: a smaller learning rate and exploration noise (std
-# 0.08 of u_max) that leaves its tracking almost intact, and a sharper Gaussian (0.05),
-# whose slope is where the LQI's errors are (0.01-0.1 rad/s under noise torques)
+# the policy starts at the baseline: a smaller learning rate, exploration noise of std
+# 0.018 u_max (with 0.08 one run of two lost a corner plant of mismatch-v1,
+# docs/agents.md), and a sharper Gaussian (0.05), whose slope is where the LQI's errors
+# are (0.01-0.1 rad/s under noise torques). Train it with --no-stop: the parity stop
+# scores precision on undisturbed plants against the LQI with the default weights, where
+# the heavier weights of this LQI are behind on 2000-count encoders.
 RotorFrictionObservedResidual-v0:
   <<: *integral
   learning_rate: lin_1e-4
