@@ -141,3 +141,28 @@ def test_the_builtin_lqi_torques_is_that_lqi_in_the_harness() -> None:
     np.testing.assert_array_equal(result.trajectory.x, np.asarray(states))
     # it follows the noise torques (the LQI without the feed-forward: 0.16 rad/s)
     assert 0.01 < result.metrics["tracking_rms"] < 0.05
+
+
+def test_the_leaderboard_records_ppo_robust_at_its_bar() -> None:
+    """The generated leaderboard (checked against the shipped agents elsewhere) holds
+    ``ppo-robust`` at 0 % stuck and a mean RMS <= 1e-3 rad/s on ``mismatch-v1``."""
+    import json
+    from pathlib import Path
+
+    board = json.loads((Path(__file__).parents[2] / "docs" / "leaderboard.json").read_text())
+    row = next(r for r in board["suites"]["mismatch-v1"] if r["name"] == "ppo-robust")
+    assert row["stuck_fraction"] == 0.0 and row["n_stick_slip_free"] == row["n_scenarios"]
+    assert row["tracking_rms"] <= 1e-3
+
+
+@pytest.mark.slow
+def test_ppo_robust_meets_its_bar_on_mismatch_v1() -> None:
+    """The shipped agent itself, scored again (about 1 min on 2 cores)."""
+    from agents.evaluation import evaluate
+    from agents.training import load_agent
+
+    agent = load_agent("ppo-robust")
+    assert agent.env_id == RESIDUAL_ID
+    aggregate = evaluate(agent, "mismatch-v1", record=False, n_jobs=2).aggregate
+    assert aggregate["stuck_fraction"] == 0.0
+    assert aggregate["tracking_rms"] <= 1e-3
