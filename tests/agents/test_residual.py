@@ -104,14 +104,6 @@ def test_batched_rows_equal_the_single_envs_through_resets() -> None:
     assert resets >= 2 * n
 
 
-@pytest.mark.parametrize("estimator", ["spr", "numdiff"])
-def test_an_estimator_without_torques_is_refused(estimator: str) -> None:
-    with pytest.raises(ValueError, match="torque features need an estimator of the disc torques"):
-        gym.make(RESIDUAL_ID, observer_kwargs={"estimator": estimator})
-    with pytest.raises(ValueError, match="torque features need an estimator of the disc torques"):
-        PolicyVectorEnv(2, env_id=RESIDUAL_ID, observer_kwargs={"estimator": estimator})
-
-
 def test_the_builtin_lqi_torques_is_that_lqi_in_the_harness() -> None:
     """``--policy lqi-torques`` runs what the LQI stepped by hand on the scenario does."""
     from agents.baselines import builtin_policy

@@ -75,9 +75,10 @@ def test_batched_rows_equal_the_single_envs() -> None:
     assert np.any(v_obs[:, 6:] != 0.0)
 
 
+@pytest.mark.parametrize("env_id", [TORQUE_ID, "RotorFrictionObservedResidual-v0"])
 @pytest.mark.parametrize("estimator", ["spr", "numdiff"])
-def test_an_estimator_without_torques_is_refused(estimator: str) -> None:
+def test_an_estimator_without_torques_is_refused(env_id: str, estimator: str) -> None:
     with pytest.raises(ValueError, match="torque features need an estimator of the disc torques"):
-        gym.make(TORQUE_ID, observer_kwargs={"estimator": estimator})
+        gym.make(env_id, observer_kwargs={"estimator": estimator})
     with pytest.raises(ValueError, match="torque features need an estimator of the disc torques"):
-        PolicyVectorEnv(2, env_id=TORQUE_ID, observer_kwargs={"estimator": estimator})
+        PolicyVectorEnv(2, env_id=env_id, observer_kwargs={"estimator": estimator})
