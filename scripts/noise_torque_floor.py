@@ -88,9 +88,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--suite",
         action="store_true",
-        help="instead of the sweep: the whole of mismatch-v1 for the LQI with torque "
-        "feed-forward of the residual policy id (agents.envs.residual: Q = (1, 0.1, 20, "
-        "20), R = 0.01) on the faster torque estimate",
+        help="instead of the sweep: the whole of mismatch-v1 for the built-in lqi-torques "
+        "(the LQI with torque feed-forward of the residual policy id, agents.envs.residual: "
+        "Q = (1, 0.1, 20, 20), R = 0.01, on the faster torque estimate), by the harness",
     )
     args = parser.parse_args(argv)
 
@@ -107,11 +107,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"unknown scenario {args.scenario!r}; mismatch-v1 has {sorted(by_name)}")
     sc = by_name[args.scenario]
     n = len(suite.scenarios)
-    if args.suite:
+    if args.suite:  # the built-in lqi-torques, through the harness
+        from agents.baselines import builtin_policy
         from agents.envs.residual import RESIDUAL_LQI_Q, RESIDUAL_LQI_R
+        from agents.evaluation import evaluate
 
         Q, R = RESIDUAL_LQI_Q, RESIDUAL_LQI_R
-        rms = {s.name: feedforward_rms(s, Q, R, fast["tuning"]) for s in suite.scenarios}
+        ctrl, _, kwargs = builtin_policy("lqi-torques")
+        result = evaluate(ctrl, suite, record=False, **kwargs)
+        rms = {r.scenario.name: r.metrics["tracking_rms"] for r in result.results}
         rest = [v for k, v in rms.items() if k != sc.name]
         worst = max((k for k in rms if k != sc.name), key=rms.__getitem__)
         print(
